@@ -1,0 +1,181 @@
+//! Joint torques and the toe force (MODEL.md section 3), and the neck-control modes.
+//!
+//! Sign conventions: each torque acts on the distal body of its joint and its reaction on the
+//! proximal one, so that with `q = (phi, l_p, theta, alpha, gamma, beta)`:
+//! `Q_lp = f_toe`, `Q_theta = tau_hip`, `Q_alpha += tau_t, Q_phi -= tau_t`,
+//! `Q_gamma += tau_n, Q_alpha -= tau_n`, `Q_beta += tau_h, Q_gamma -= tau_h`.
+
+use std::fmt;
+use std::sync::Arc;
+
+use crate::model::{ALPHA, BETA, GAMMA, LP, NQ, PHI, THETA};
+use crate::params::WalkerParams;
+
+/// A state-feedback neck law `(q, q') -> (tau_n, tau_h)` in N m.
+pub type NeckFeedback = Arc<dyn Fn(&[f64; NQ], &[f64; NQ]) -> [f64; 2] + Send + Sync>;
+
+/// Who sets the neck torque `tau_n` (torso-neck joint) and head torque `tau_h` (neck-head joint).
+/// Model A ties the neck and head to the torso, so these torques are internal there and ignored.
+#[derive(Clone, Default)]
+pub enum NeckControl {
+    /// The paper's head stabilization: `tau_n = -K_n,p gamma - K_n,d gamma'`,
+    /// `tau_h = -K_h,p beta - K_h,d beta'`.
+    #[default]
+    PaperPd,
+    /// Constant external torques `(tau_n, tau_h)` (N m) replacing the PD (the RL action, held over
+    /// a control period).
+    External([f64; 2]),
+    /// The paper's PD plus a constant residual `(tau_n, tau_h)` (N m).
+    Residual([f64; 2]),
+    /// A state feedback replacing the PD, evaluated at every dynamics evaluation.
+    Feedback(NeckFeedback),
+}
+
+impl fmt::Debug for NeckControl {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NeckControl::PaperPd => write!(f, "PaperPd"),
+            NeckControl::External(t) => write!(f, "External({t:?})"),
+            NeckControl::Residual(t) => write!(f, "Residual({t:?})"),
+            NeckControl::Feedback(_) => write!(f, "Feedback(<fn>)"),
+        }
+    }
+}
+
+/// The paper's neck and head PD torques `(tau_n, tau_h)` (N m) on the absolute angles.
+#[inline]
+pub fn paper_neck_pd(q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> [f64; 2] {
+    [
+        -p.k_n_p * q[GAMMA] - p.k_n_d * qd[GAMMA],
+        -p.k_h_p * q[BETA] - p.k_h_d * qd[BETA],
+    ]
+}
+
+impl NeckControl {
+    /// Neck and head torques `(tau_n, tau_h)` (N m) at state `(q, q')`.
+    #[inline]
+    pub fn torques(&self, q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> [f64; 2] {
+        match self {
+            NeckControl::PaperPd => paper_neck_pd(q, qd, p),
+            NeckControl::External(t) => *t,
+            NeckControl::Residual(r) => {
+                let pd = paper_neck_pd(q, qd, p);
+                [pd[0] + r[0], pd[1] + r[1]]
+            }
+            NeckControl::Feedback(f) => f(q, qd),
+        }
+    }
+}
+
+/// Forces and torques acting in single support at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct JointTorques {
+    /// Axial toe force along the stance leg (N), >= 0 when the toe is unilateral.
+    pub f_toe: f64,
+    /// Hip torque on the inter-leg angle (N m).
+    pub tau_hip: f64,
+    /// Trunk torque between stance leg and torso (N m).
+    pub tau_t: f64,
+    /// Neck torque at the torso-neck joint (N m).
+    pub tau_n: f64,
+    /// Head torque at the neck-head joint (N m).
+    pub tau_h: f64,
+    /// True when the toe spring-damper would pull and the force was clamped to zero.
+    pub toe_clamped: bool,
+}
+
+/// The torques of MODEL.md section 3 with the neck and head torques `neck` supplied by the caller.
+#[inline]
+pub fn joint_torques(
+    q: &[f64; NQ],
+    qd: &[f64; NQ],
+    neck: [f64; 2],
+    p: &WalkerParams,
+) -> JointTorques {
+    let raw = -p.k_toe_p * (q[LP] - p.l_p0) - p.k_toe_d * qd[LP];
+    let (f_toe, toe_clamped) = if p.toe_unilateral && raw < 0.0 {
+        (0.0, true)
+    } else {
+        (raw, false)
+    };
+    JointTorques {
+        f_toe,
+        tau_hip: -p.k_hip_p * (q[THETA] - p.theta_r) - p.k_hip_d * qd[THETA],
+        tau_t: -p.k_t_p * q[ALPHA] - p.k_t_d * qd[ALPHA],
+        tau_n: neck[0],
+        tau_h: neck[1],
+        toe_clamped,
+    }
+}
+
+/// Generalized forces Q (Model B layout) of the torques.
+#[inline]
+pub fn generalized_forces(t: &JointTorques) -> [f64; NQ] {
+    let mut g = [0.0; NQ];
+    g[LP] = t.f_toe;
+    g[THETA] = t.tau_hip;
+    g[ALPHA] = t.tau_t - t.tau_n;
+    g[PHI] = -t.tau_t;
+    g[GAMMA] = t.tau_n - t.tau_h;
+    g[BETA] = t.tau_h;
+    g
+}
+
+/// Potential energy (J) stored in the springs and PD proportional terms, for energy checks:
+/// toe spring (only while compressed if unilateral), hip, trunk, neck and head.
+pub fn spring_energy(q: &[f64; NQ], p: &WalkerParams) -> f64 {
+    let dl = q[LP] - p.l_p0;
+    let toe = if p.toe_unilateral && dl > 0.0 {
+        0.0
+    } else {
+        0.5 * p.k_toe_p * dl * dl
+    };
+    toe + 0.5 * p.k_hip_p * (q[THETA] - p.theta_r).powi(2)
+        + 0.5 * p.k_t_p * q[ALPHA].powi(2)
+        + 0.5 * p.k_n_p * q[GAMMA].powi(2)
+        + 0.5 * p.k_h_p * q[BETA].powi(2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn toe_cannot_pull() {
+        let p = WalkerParams::default();
+        let mut q = [0.0; NQ];
+        q[LP] = 1.01;
+        let t = joint_torques(&q, &[0.0; NQ], [0.0, 0.0], &p);
+        assert_eq!(t.f_toe, 0.0);
+        assert!(t.toe_clamped);
+        q[LP] = 0.99;
+        let t = joint_torques(&q, &[0.0; NQ], [0.0, 0.0], &p);
+        assert!((t.f_toe - 500.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn torques_are_action_reaction() {
+        let t = JointTorques {
+            f_toe: 0.0,
+            tau_hip: 0.0,
+            tau_t: 3.0,
+            tau_n: 5.0,
+            tau_h: 7.0,
+            toe_clamped: false,
+        };
+        let g = generalized_forces(&t);
+        // Internal torques sum to zero over the rotations of the whole chain.
+        assert!((g[PHI] + g[ALPHA] + g[GAMMA] + g[BETA]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn residual_adds_to_pd() {
+        let p = WalkerParams::default();
+        let q = [0.0, 1.0, 0.3, 0.01, 0.02, 0.03];
+        let qd = [0.0, 0.0, 0.0, 0.1, 0.2, 0.3];
+        let pd = NeckControl::PaperPd.torques(&q, &qd, &p);
+        let r = NeckControl::Residual([1.0, -2.0]).torques(&q, &qd, &p);
+        assert!((r[0] - pd[0] - 1.0).abs() < 1e-12 && (r[1] - pd[1] + 2.0).abs() < 1e-12);
+        assert_eq!(NeckControl::External([4.0, 5.0]).torques(&q, &qd, &p), [4.0, 5.0]);
+    }
+}

@@ -1,0 +1,480 @@
+//! Reduced-coordinate equations of motion `M(q) q'' + h(q, q') = Q` (MODEL.md section 3).
+//!
+//! `M = sum_i m_i J_i^T J_i` and `h = sum_i m_i J_i^T (J_i' q' + g e_y)` are written in closed form
+//! (each sine and cosine computed once per evaluation, no allocation); the test module checks them
+//! against the term-by-term Jacobians of [`crate::model::mass_jacobians`], the Hessian of the
+//! kinetic energy and a finite-difference Lagrangian. Model A is the 6x6 system with the alpha,
+//! gamma, beta rows and columns summed (`q_B = T q_A`, `M_A = T^T M_B T`).
+
+use crate::control::{generalized_forces, joint_torques, JointTorques, NeckControl};
+use crate::error::{HeadstabError, Result};
+use crate::model::{Model, ALPHA, BETA, GAMMA, LP, NQ, PHI, THETA};
+use crate::params::WalkerParams;
+
+/// Symmetric mass matrix and bias vector at one state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MassBias {
+    /// Mass matrix M(q) (kg, kg m, kg m^2 by entry), full symmetric storage.
+    pub m: [[f64; NQ]; NQ],
+    /// Bias h(q, q') = Coriolis/centrifugal + gravity terms (N, N m).
+    pub h: [f64; NQ],
+}
+
+/// M(q) and h(q, q') in Model B coordinates, closed form.
+#[inline]
+pub fn mass_and_bias(q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> MassBias {
+    let (sp, cp) = q[PHI].sin_cos();
+    let psi = q[THETA] - q[PHI];
+    let (ss, cs) = psi.sin_cos();
+    let (sa, ca) = q[ALPHA].sin_cos();
+    let (sg, cg) = q[GAMMA].sin_cos();
+    let (sb, cb) = q[BETA].sin_cos();
+    let lp = q[LP];
+    let (ll, lt, ln, lh) = (p.l_l, p.l_t, p.l_n, p.l_h);
+    let (m0, m1, m2, m3, m4) = (p.m_l, p.m_l, p.m_t, p.m_n, p.m_h);
+    let mu = m1 + m2 + m3 + m4;
+
+    // unit vectors: e(phi), its derivative, d(psi)'s derivative, e(.)' of the upper angles
+    let e_phi = [sp, cp];
+    let t_phi = [cp, -sp];
+    let u_s = [ss, -cs];
+    let t_s = [cs, ss];
+    let e_a = [sa, ca];
+    let t_a = [ca, -sa];
+    let e_g = [sg, cg];
+    let t_g = [cg, -sg];
+    let e_b = [sb, cb];
+    let t_b = [cb, -sb];
+    let dot = |a: [f64; 2], b: [f64; 2]| a[0] * b[0] + a[1] * b[1];
+
+    let ca_coef = 0.5 * m2 * lt + (m3 + m4) * lt;
+    let cg_coef = 0.5 * m3 * ln + m4 * ln;
+    let cb_coef = m4 * lh;
+    let sw = m1 * ll;
+
+    // lp t_phi . v and e_phi . v for the composite vectors C[k]
+    let tp_s = dot(t_phi, t_s);
+    let ep_s = dot(e_phi, t_s);
+    let tp_a = dot(t_phi, t_a);
+    let ep_a = dot(e_phi, t_a);
+    let tp_g = dot(t_phi, t_g);
+    let ep_g = dot(e_phi, t_g);
+    let tp_b = dot(t_phi, t_b);
+    let ep_b = dot(e_phi, t_b);
+    let ta_g = dot(t_a, t_g);
+    let ta_b = dot(t_a, t_b);
+    let tg_b = dot(t_g, t_b);
+
+    let mut m = [[0.0; NQ]; NQ];
+    m[PHI][PHI] = m0 * (lp - ll) * (lp - ll) + mu * lp * lp - 2.0 * lp * sw * tp_s + m1 * ll * ll;
+    m[PHI][LP] = -sw * ep_s;
+    m[LP][LP] = m0 + mu;
+    m[PHI][THETA] = lp * sw * tp_s - m1 * ll * ll;
+    m[LP][THETA] = sw * ep_s;
+    m[THETA][THETA] = m1 * ll * ll;
+    m[PHI][ALPHA] = lp * ca_coef * tp_a;
+    m[LP][ALPHA] = ca_coef * ep_a;
+    m[PHI][GAMMA] = lp * cg_coef * tp_g;
+    m[LP][GAMMA] = cg_coef * ep_g;
+    m[PHI][BETA] = lp * cb_coef * tp_b;
+    m[LP][BETA] = cb_coef * ep_b;
+    m[ALPHA][ALPHA] = 0.25 * m2 * lt * lt + (m3 + m4) * lt * lt;
+    m[ALPHA][GAMMA] = lt * cg_coef * ta_g;
+    m[ALPHA][BETA] = lt * cb_coef * ta_b;
+    m[GAMMA][GAMMA] = 0.25 * m3 * ln * ln + m4 * ln * ln;
+    m[GAMMA][BETA] = ln * cb_coef * tg_b;
+    m[BETA][BETA] = m4 * lh * lh;
+    // optional segment inertias (angular-rate rows: see model::segment_rate_rows)
+    m[PHI][PHI] += 2.0 * p.i_l;
+    m[PHI][THETA] -= p.i_l;
+    m[THETA][THETA] += p.i_l;
+    m[ALPHA][ALPHA] += p.i_t;
+    m[GAMMA][GAMMA] += p.i_n;
+    m[BETA][BETA] += p.i_h;
+    for i in 0..NQ {
+        for j in 0..i {
+            m[i][j] = m[j][i];
+        }
+    }
+
+    // velocity-product accelerations J_i' q' (q'' = 0), plus gravity
+    let (phid, lpd) = (qd[PHI], qd[LP]);
+    let psid = qd[THETA] - phid;
+    let (ad, gd, bd) = (qd[ALPHA], qd[GAMMA], qd[BETA]);
+    let cor = 2.0 * lpd * phid;
+    let acc_h = [
+        cor * t_phi[0] - lp * phid * phid * e_phi[0],
+        cor * t_phi[1] - lp * phid * phid * e_phi[1] + p.g,
+    ];
+    let r0 = (lp - ll) * phid * phid;
+    let f0 = [
+        m0 * (cor * t_phi[0] - r0 * e_phi[0]),
+        m0 * (cor * t_phi[1] - r0 * e_phi[1] + p.g),
+    ];
+    let w_s = ll * psid * psid;
+    let f1 = [
+        m1 * (acc_h[0] - w_s * u_s[0]),
+        m1 * (acc_h[1] - w_s * u_s[1]),
+    ];
+    let a2 = 0.5 * lt * ad * ad;
+    let f2 = [
+        m2 * (acc_h[0] - a2 * e_a[0]),
+        m2 * (acc_h[1] - a2 * e_a[1]),
+    ];
+    let a3 = lt * ad * ad;
+    let g3 = 0.5 * ln * gd * gd;
+    let f3 = [
+        m3 * (acc_h[0] - a3 * e_a[0] - g3 * e_g[0]),
+        m3 * (acc_h[1] - a3 * e_a[1] - g3 * e_g[1]),
+    ];
+    let g4 = ln * gd * gd;
+    let b4 = lh * bd * bd;
+    let f4 = [
+        m4 * (acc_h[0] - a3 * e_a[0] - g4 * e_g[0] - b4 * e_b[0]),
+        m4 * (acc_h[1] - a3 * e_a[1] - g4 * e_g[1] - b4 * e_b[1]),
+    ];
+    let f_up = [
+        f1[0] + f2[0] + f3[0] + f4[0],
+        f1[1] + f2[1] + f3[1] + f4[1],
+    ];
+    let f34 = [f3[0] + f4[0], f3[1] + f4[1]];
+    let mut h = [0.0; NQ];
+    h[PHI] = (lp - ll) * dot(t_phi, f0) + lp * dot(t_phi, f_up) - ll * dot(t_s, f1);
+    h[LP] = dot(e_phi, [f0[0] + f_up[0], f0[1] + f_up[1]]);
+    h[THETA] = ll * dot(t_s, f1);
+    h[ALPHA] = dot(t_a, [0.5 * lt * f2[0] + lt * f34[0], 0.5 * lt * f2[1] + lt * f34[1]]);
+    h[GAMMA] = dot(t_g, [0.5 * ln * f3[0] + ln * f4[0], 0.5 * ln * f3[1] + ln * f4[1]]);
+    h[BETA] = lh * dot(t_b, f4);
+    MassBias { m, h }
+}
+
+/// In-place Cholesky factorisation `A = L L^T` of the leading `n x n` block (lower triangle).
+/// Returns false when the block is not positive definite.
+#[inline]
+pub fn cholesky_in_place(a: &mut [[f64; NQ]; NQ], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j][j];
+        for k in 0..j {
+            d -= a[j][k] * a[j][k];
+        }
+        if d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j][j] = d;
+        let inv = 1.0 / d;
+        for i in (j + 1)..n {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= a[i][k] * a[j][k];
+            }
+            a[i][j] = s * inv;
+        }
+    }
+    true
+}
+
+/// Solve `L L^T x = b` with the factor of [`cholesky_in_place`] (leading `n` entries).
+#[inline]
+pub fn cholesky_solve(l: &[[f64; NQ]; NQ], n: usize, b: &mut [f64; NQ]) {
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i][k] * b[k];
+        }
+        b[i] = s / l[i][i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in (i + 1)..n {
+            s -= l[k][i] * b[k];
+        }
+        b[i] = s / l[i][i];
+    }
+}
+
+/// Reduce a Model B system to Model A's 4x4 one (alpha, gamma, beta summed into slot ALPHA).
+#[inline]
+pub fn reduce_to_model_a(m: &mut [[f64; NQ]; NQ], rhs: &mut [f64; NQ]) {
+    for row in m.iter_mut() {
+        row[ALPHA] += row[GAMMA] + row[BETA];
+    }
+    for c in 0..=ALPHA {
+        m[ALPHA][c] += m[GAMMA][c] + m[BETA][c];
+    }
+    for c in 0..ALPHA {
+        m[c][ALPHA] = m[ALPHA][c];
+    }
+    rhs[ALPHA] += rhs[GAMMA] + rhs[BETA];
+}
+
+/// Solve `M q'' = Q - h` for the model; Model A's result is expanded back to six entries with
+/// `gamma'' = beta'' = alpha''`. `None` if M is not positive definite (a degenerate configuration).
+#[inline]
+pub fn solve_accelerations(model: Model, mb: &MassBias, gen_forces: &[f64; NQ]) -> Option<[f64; NQ]> {
+    let mut m = mb.m;
+    let mut rhs = [0.0; NQ];
+    for i in 0..NQ {
+        rhs[i] = gen_forces[i] - mb.h[i];
+    }
+    let n = match model {
+        Model::B => NQ,
+        Model::A => {
+            reduce_to_model_a(&mut m, &mut rhs);
+            4
+        }
+    };
+    if !cholesky_in_place(&mut m, n) {
+        return None;
+    }
+    cholesky_solve(&m, n, &mut rhs);
+    if model == Model::A {
+        rhs[GAMMA] = rhs[ALPHA];
+        rhs[BETA] = rhs[ALPHA];
+    }
+    Some(rhs)
+}
+
+/// The continuous single-support dynamics of one walker.
+#[derive(Debug, Clone)]
+pub struct Dynamics {
+    /// Which walker.
+    pub model: Model,
+    /// Its parameters.
+    pub params: WalkerParams,
+    /// Source of the neck and head torques (ignored by Model A).
+    pub neck: NeckControl,
+}
+
+impl Dynamics {
+    /// New dynamics with validated parameters.
+    pub fn new(model: Model, params: WalkerParams, neck: NeckControl) -> Result<Self> {
+        params.validate()?;
+        Ok(Dynamics {
+            model,
+            params,
+            neck,
+        })
+    }
+
+    /// All joint torques at `(q, q')`, with the neck torques of this dynamics' neck control.
+    #[inline]
+    pub fn torques(&self, q: &[f64; NQ], qd: &[f64; NQ]) -> JointTorques {
+        let neck = match self.model {
+            Model::B => self.neck.torques(q, qd, &self.params),
+            Model::A => [0.0, 0.0],
+        };
+        joint_torques(q, qd, neck, &self.params)
+    }
+
+    /// q'' at `(q, q')` (Model B layout; Model A's tied entries equal alpha''). `None` when the
+    /// mass matrix is singular or the result non-finite.
+    #[inline]
+    pub fn accelerations(&self, q: &[f64; NQ], qd: &[f64; NQ]) -> Option<[f64; NQ]> {
+        let t = self.torques(q, qd);
+        let mb = mass_and_bias(q, qd, &self.params);
+        let qdd = solve_accelerations(self.model, &mb, &generalized_forces(&t))?;
+        qdd.iter().all(|v| v.is_finite()).then_some(qdd)
+    }
+
+    /// First-order form `x' = f(x)` with `x = (q, q')`. Non-finite entries signal failure.
+    #[inline]
+    pub fn rhs(&self, x: &[f64; 2 * NQ]) -> [f64; 2 * NQ] {
+        let mut q = [0.0; NQ];
+        let mut qd = [0.0; NQ];
+        q.copy_from_slice(&x[..NQ]);
+        qd.copy_from_slice(&x[NQ..]);
+        let qdd = self.accelerations(&q, &qd).unwrap_or([f64::NAN; NQ]);
+        let mut out = [0.0; 2 * NQ];
+        out[..NQ].copy_from_slice(&qd);
+        out[NQ..].copy_from_slice(&qdd);
+        out
+    }
+
+    /// Mechanical power (W): d/dt(kinetic + gravitational) = q' . Q, the power of every spring,
+    /// damper and actuator (the paper's mechanical power, impulses excluded).
+    pub fn mechanical_power(&self, q: &[f64; NQ], qd: &[f64; NQ]) -> f64 {
+        let g = generalized_forces(&self.torques(q, qd));
+        let n = NQ;
+        (0..n).map(|i| g[i] * qd[i]).sum()
+    }
+}
+
+/// q'' for arbitrary neck torques (N m) — the function `(q, q', neck torques) -> q''` that callers
+/// verify and linearise. Model A ignores `neck`.
+pub fn accelerations_with_neck(
+    model: Model,
+    params: &WalkerParams,
+    q: &[f64; NQ],
+    qd: &[f64; NQ],
+    neck: Option<[f64; 2]>,
+) -> Result<[f64; NQ]> {
+    if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
+        return Err(HeadstabError::arg("state", "q and q' must be finite"));
+    }
+    let mut q = *q;
+    let mut qd = *qd;
+    model.tie(&mut q, &mut qd);
+    let control = match neck {
+        Some(t) => NeckControl::External(t),
+        None => NeckControl::PaperPd,
+    };
+    let dynamics = Dynamics {
+        model,
+        params: params.clone(),
+        neck: control,
+    };
+    dynamics
+        .accelerations(&q, &qd)
+        .ok_or_else(|| HeadstabError::arg("state", "mass matrix singular or result non-finite"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{
+        gravitational_energy, kinetic_energy, mass_jacobians, masses, segment_inertias,
+        segment_rate_rows, N_MASSES,
+    };
+
+    fn sample() -> ([f64; NQ], [f64; NQ]) {
+        (
+            [0.21, 0.985, 0.48, -0.03, -0.02, 0.01],
+            [-1.3, 0.02, 1.1, -0.28, -0.07, -0.013],
+        )
+    }
+
+    fn params_with_inertia() -> WalkerParams {
+        WalkerParams {
+            i_h: 0.02,
+            i_n: 0.003,
+            i_t: 2.1,
+            i_l: 0.9,
+            ..WalkerParams::default()
+        }
+    }
+
+    fn reference_mass_matrix(q: &[f64; NQ], p: &WalkerParams) -> [[f64; NQ]; NQ] {
+        let j = mass_jacobians(q, p);
+        let m = masses(p);
+        let w = segment_rate_rows();
+        let inertia = segment_inertias(p);
+        let mut out = [[0.0; NQ]; NQ];
+        for i in 0..N_MASSES {
+            for a in 0..NQ {
+                for b in 0..NQ {
+                    out[a][b] += m[i] * (j[i][a][0] * j[i][b][0] + j[i][a][1] * j[i][b][1]);
+                    out[a][b] += inertia[i] * w[i][a] * w[i][b];
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn mass_matrix_matches_jacobians_and_is_spd() {
+        for p in [WalkerParams::default(), params_with_inertia()] {
+            let (q, qd) = sample();
+            let mb = mass_and_bias(&q, &qd, &p);
+            let r = reference_mass_matrix(&q, &p);
+            for a in 0..NQ {
+                for b in 0..NQ {
+                    assert!((mb.m[a][b] - r[a][b]).abs() < 1e-12, "M[{a}][{b}]");
+                    assert_eq!(mb.m[a][b], mb.m[b][a]);
+                }
+            }
+            let mut l = mb.m;
+            assert!(cholesky_in_place(&mut l, NQ));
+        }
+    }
+
+    #[test]
+    fn mass_matrix_is_hessian_of_kinetic_energy() {
+        let p = params_with_inertia();
+        let (q, qd) = sample();
+        let mb = mass_and_bias(&q, &qd, &p);
+        let h = 1e-3; // KE is exactly quadratic in q': central differences are exact up to rounding
+        for a in 0..NQ {
+            for b in 0..NQ {
+                let ke = |da: f64, db: f64| {
+                    let mut v = qd;
+                    v[a] += da;
+                    v[b] += db;
+                    kinetic_energy(&q, &v, &p)
+                };
+                let fd = (ke(h, h) - ke(h, -h) - ke(-h, h) + ke(-h, -h)) / (4.0 * h * h);
+                assert!((fd - mb.m[a][b]).abs() < 1e-6, "d2T/dqd{a}dqd{b}: {fd} vs {}", mb.m[a][b]);
+            }
+        }
+    }
+
+    /// Lagrange's equations by finite differences: d/dt(dL/dq') - dL/dq with L = T - V_g, along
+    /// the exact motion q'' = f(q, q'), must equal Q.
+    #[test]
+    fn accelerations_satisfy_finite_difference_lagrangian() {
+        let p = params_with_inertia();
+        let (q, qd) = sample();
+        for model in [Model::B, Model::A] {
+            let (mut q, mut qd) = (q, qd);
+            model.tie(&mut q, &mut qd);
+            let dynamics = Dynamics::new(model, p.clone(), NeckControl::PaperPd).unwrap();
+            let qdd = dynamics.accelerations(&q, &qd).unwrap();
+            let gen_forces = generalized_forces(&dynamics.torques(&q, &qd));
+            let lag = |q: &[f64; NQ], qd: &[f64; NQ]| {
+                kinetic_energy(q, qd, &p) - gravitational_energy(q, &p)
+            };
+            let h = 1e-4;
+            // generalized momentum p(t) = dL/dq' along (q + t q', q' + t q'')
+            let momentum = |t: f64| -> [f64; NQ] {
+                let mut qq = q;
+                let mut vv = qd;
+                for i in 0..NQ {
+                    qq[i] += t * qd[i] + 0.5 * t * t * qdd[i];
+                    vv[i] += t * qdd[i];
+                }
+                let mut out = [0.0; NQ];
+                for (i, o) in out.iter_mut().enumerate() {
+                    let mut vp = vv;
+                    let mut vm = vv;
+                    vp[i] += h;
+                    vm[i] -= h;
+                    *o = (lag(&qq, &vp) - lag(&qq, &vm)) / (2.0 * h);
+                }
+                out
+            };
+            let pp = momentum(h);
+            let pm = momentum(-h);
+            // Model A: the equations hold in the tied directions (T^T applied).
+            let mut resid = [0.0; NQ];
+            for i in 0..NQ {
+                let mut qp = q;
+                let mut qm = q;
+                qp[i] += h;
+                qm[i] -= h;
+                let dl_dq = (lag(&qp, &qd) - lag(&qm, &qd)) / (2.0 * h);
+                resid[i] = (pp[i] - pm[i]) / (2.0 * h) - dl_dq - gen_forces[i];
+            }
+            if model == Model::A {
+                resid[ALPHA] += resid[GAMMA] + resid[BETA];
+                resid[GAMMA] = 0.0;
+                resid[BETA] = 0.0;
+            }
+            for (i, r) in resid.iter().enumerate() {
+                // forces here are O(1e3) N: 1e-6 relative; a wrong term shows as O(1-100)
+                assert!(r.abs() < 1e-3, "{model:?} coordinate {i}: residual {r}");
+            }
+        }
+    }
+
+    #[test]
+    fn model_a_ignores_neck_torques() {
+        let p = WalkerParams::default();
+        let (q, qd) = sample();
+        let a = accelerations_with_neck(Model::A, &p, &q, &qd, Some([10.0, -20.0])).unwrap();
+        let b = accelerations_with_neck(Model::A, &p, &q, &qd, Some([0.0, 0.0])).unwrap();
+        for i in 0..NQ {
+            assert!((a[i] - b[i]).abs() < 1e-10);
+        }
+        assert!(accelerations_with_neck(Model::B, &p, &[f64::NAN; NQ], &qd, None).is_err());
+    }
+}

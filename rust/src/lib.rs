@@ -1,0 +1,36 @@
+//! # headstab
+//!
+//! Exact hybrid dynamics of the planar anthropometric walkers of "On the mechanical contribution
+//! of head stabilization to passive dynamics of anthropometric walkers": Model A (rigid neck,
+//! 4 DoF) and Model B (PD head stabilization, 6 DoF), on flat or rough terrain.
+//!
+//! The contract is `MODEL.md`: reduced-coordinate Lagrangian dynamics of point masses on massless
+//! links ([`dynamics`]), a unilateral toe spring-damper, PD joint torques ([`control`]), heel
+//! strikes located by re-integration and the closed-form heel-strike map ([`events`]), seeded
+//! per-episode slopes ([`terrain`]), RK4 or adaptive Dormand-Prince ([`integrate`]), the
+//! step-to-step map ([`walker`]) and its fixed point with Floquet multipliers ([`limit_cycle`]).
+//!
+//! ```
+//! use headstab::{limit_cycle::paper_limit_cycle, Model, Walker};
+//! let cycle = paper_limit_cycle(&Walker::paper(Model::A)).unwrap();
+//! assert!(cycle.floquet_moduli[0] < 1.0);
+//! ```
+
+pub mod control;
+pub mod dynamics;
+pub mod error;
+pub mod events;
+pub mod integrate;
+pub mod limit_cycle;
+pub mod model;
+pub mod params;
+pub mod terrain;
+pub mod walker;
+
+pub use control::NeckControl;
+pub use error::{HeadstabError, Result};
+pub use events::{Fall, FallReason};
+pub use model::Model;
+pub use params::{Integrator, WalkerParams};
+pub use terrain::{RoughTerrain, SlopeSequence, SlopeSource};
+pub use walker::{StepRecord, Trajectory, Walker, WalkerState};

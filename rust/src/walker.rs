@@ -1,0 +1,643 @@
+//! One walker in time: single support integrated with event location, the heel-strike map, and the
+//! step-to-step (Poincare) map on the paper's 12-entry pre-impact section (MODEL.md sections 5-7).
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::{joint_torques, JointTorques, NeckControl};
+use crate::dynamics::Dynamics;
+use crate::error::{HeadstabError, Result};
+use crate::events::{apply_toe_off_impulse, check_fall, leg_exchange, Fall, HeelStrikeInfo};
+use crate::integrate::{dp_step, error_norm, pi_factor, rk4_step_with_k1, State, NX};
+use crate::model::{
+    gravitational_energy, kinetic_energy, phi_at_heel_strike, swing_toe_height, Model, ALPHA,
+    BETA, GAMMA, LP, NQ, PHI, THETA, V2,
+};
+use crate::params::{Integrator, WalkerParams};
+use crate::terrain::SlopeSource;
+
+/// Number of entries of the paper's pre-impact state.
+pub const NXI: usize = 12;
+/// Names of the pre-impact state entries, in the paper's order.
+pub const SECTION_NAMES: [&str; NXI] = [
+    "theta",
+    "theta_dot",
+    "phi_dot",
+    "eta",
+    "alpha",
+    "alpha_dot",
+    "gamma",
+    "gamma_dot",
+    "beta",
+    "beta_dot",
+    "lp_minus_lp0",
+    "lp_dot",
+];
+/// Index of the slope eta in the section.
+pub const XI_ETA: usize = 3;
+
+/// Free components of the section for Newton (eta excluded; Model A also drops the tied angles).
+pub fn free_components(model: Model) -> &'static [usize] {
+    match model {
+        Model::B => &[0, 1, 2, 4, 5, 6, 7, 8, 9, 10, 11],
+        Model::A => &[0, 1, 2, 4, 5, 10, 11],
+    }
+}
+
+/// The complete state of one walker between integration steps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WalkerState {
+    /// Generalized coordinates (Model B layout; Model A keeps gamma = beta = alpha).
+    pub q: [f64; NQ],
+    /// Generalized velocities.
+    pub qd: [f64; NQ],
+    /// Time since the start of the simulation (s).
+    pub time: f64,
+    /// Time since the last heel strike (s).
+    pub step_time: f64,
+    /// Slope (rad, uphill > 0) of the ground under the stance toe.
+    pub slope: f64,
+    /// World position of the stance toe (m).
+    pub stance_toe: V2,
+    /// Walking steps (heel strikes) completed.
+    pub steps: u64,
+    /// The swing toe was above the ground at the last sample (heel strike armed).
+    pub toe_above: bool,
+    /// The toe force clamped to zero at some sample of the current step.
+    pub liftoff: bool,
+    /// Largest stance-leg extension beyond rest length in the current step (m).
+    pub max_extension: f64,
+    /// Next trial step of the adaptive integrator (s).
+    pub h_adaptive: f64,
+}
+
+/// A completed walking step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// 1-based index of the heel strike.
+    pub index: u64,
+    /// Time of the heel strike (s).
+    pub time: f64,
+    /// Duration of the single support that ended (s).
+    pub period: f64,
+    /// Pre-impact state in the paper's order.
+    pub xi: [f64; NXI],
+    /// Length of the step: distance between the old and new stance toes (m).
+    pub step_length: f64,
+    /// Horizontal advance of the stance toe (m).
+    pub advance: f64,
+    /// Slope drawn for the new stance (rad).
+    pub next_slope: f64,
+    /// The toe force clamped to zero during the step.
+    pub liftoff: bool,
+    /// Largest leg extension beyond rest length during the step (m).
+    pub max_extension: f64,
+    /// What the heel-strike map did.
+    pub impact: HeelStrikeInfo,
+}
+
+/// How an integration call ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Advance {
+    /// The requested duration elapsed.
+    TimeUp,
+    /// The state is just before a heel strike (the map is not yet applied).
+    PreImpact,
+    /// The walker fell.
+    Fall(Fall),
+}
+
+/// Result of [`Walker::run`].
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunOutcome {
+    /// Steps completed during the run, in order.
+    pub steps: Vec<StepRecord>,
+    /// The fall that ended it, if any.
+    pub fall: Option<Fall>,
+}
+
+/// Sampled time series of a simulation (MODEL.md "trajectories for analysis").
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Trajectory {
+    /// Record every `stride`-th integration step (>= 1) plus every heel strike.
+    pub stride: usize,
+    /// Time (s).
+    pub t: Vec<f64>,
+    /// Walking steps completed at the sample.
+    pub step: Vec<u64>,
+    /// Generalized coordinates.
+    pub q: Vec<[f64; NQ]>,
+    /// Generalized velocities.
+    pub qd: Vec<[f64; NQ]>,
+    /// Toe force (N).
+    pub f_toe: Vec<f64>,
+    /// Hip torque (N m).
+    pub tau_hip: Vec<f64>,
+    /// Trunk torque (N m).
+    pub tau_t: Vec<f64>,
+    /// Neck torque (N m).
+    pub tau_n: Vec<f64>,
+    /// Head torque (N m).
+    pub tau_h: Vec<f64>,
+    /// Mechanical energy = kinetic + gravitational, world frame (J).
+    pub energy: Vec<f64>,
+    /// Mechanical power d(energy)/dt = q' . Q (W).
+    pub power: Vec<f64>,
+    /// World position of the stance toe (m).
+    pub stance_toe: Vec<V2>,
+    /// Slope under the stance (rad).
+    pub slope: Vec<f64>,
+    counter: usize,
+}
+
+impl Trajectory {
+    /// An empty trajectory recording every `stride`-th step.
+    pub fn new(stride: usize) -> Self {
+        Trajectory {
+            stride: stride.max(1),
+            ..Default::default()
+        }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// True when nothing was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    fn push(&mut self, w: &Walker, st: &WalkerState, force: bool) {
+        self.counter += 1;
+        if !force && self.counter % self.stride.max(1) != 0 {
+            return;
+        }
+        let tq: JointTorques = w.dynamics.torques(&st.q, &st.qd);
+        self.t.push(st.time);
+        self.step.push(st.steps);
+        self.q.push(st.q);
+        self.qd.push(st.qd);
+        self.f_toe.push(tq.f_toe);
+        self.tau_hip.push(tq.tau_hip);
+        self.tau_t.push(tq.tau_t);
+        self.tau_n.push(tq.tau_n);
+        self.tau_h.push(tq.tau_h);
+        self.energy.push(w.mechanical_energy(st));
+        self.power.push(w.dynamics.mechanical_power(&st.q, &st.qd));
+        self.stance_toe.push(st.stance_toe);
+        self.slope.push(st.slope);
+    }
+}
+
+/// One walker: its dynamics and the hybrid simulation around them.
+#[derive(Debug, Clone)]
+pub struct Walker {
+    /// Continuous dynamics (model, parameters, neck control).
+    pub dynamics: Dynamics,
+}
+
+#[inline]
+fn pack(q: &[f64; NQ], qd: &[f64; NQ]) -> State {
+    let mut x = [0.0; NX];
+    x[..NQ].copy_from_slice(q);
+    x[NQ..].copy_from_slice(qd);
+    x
+}
+
+#[inline]
+fn unpack(x: &State) -> ([f64; NQ], [f64; NQ]) {
+    let mut q = [0.0; NQ];
+    let mut qd = [0.0; NQ];
+    q.copy_from_slice(&x[..NQ]);
+    qd.copy_from_slice(&x[NQ..]);
+    (q, qd)
+}
+
+impl Walker {
+    /// A walker of `model` with validated `params` and neck control `neck`.
+    pub fn new(model: Model, params: WalkerParams, neck: NeckControl) -> Result<Self> {
+        Ok(Walker {
+            dynamics: Dynamics::new(model, params, neck)?,
+        })
+    }
+
+    /// The paper's walker: Model A (rigid neck) or Model B (PD head stabilization), default gains.
+    pub fn paper(model: Model) -> Self {
+        Walker::new(model, WalkerParams::default(), NeckControl::PaperPd).expect("defaults valid")
+    }
+
+    /// Which model.
+    pub fn model(&self) -> Model {
+        self.dynamics.model
+    }
+
+    /// Parameters.
+    pub fn params(&self) -> &WalkerParams {
+        &self.dynamics.params
+    }
+
+    /// Replace the neck control (e.g. a new held action).
+    pub fn set_neck(&mut self, neck: NeckControl) {
+        self.dynamics.neck = neck;
+    }
+
+    /// Kinetic plus gravitational energy (J), gravity measured in the world frame.
+    pub fn mechanical_energy(&self, st: &WalkerState) -> f64 {
+        let p = self.params();
+        kinetic_energy(&st.q, &st.qd, p)
+            + gravitational_energy(&st.q, p)
+            + p.total_mass() * p.g * st.stance_toe[1]
+    }
+
+    /// Pre-impact state on the section `xi` (paper order), stance toe at the origin. phi follows
+    /// from the heel-strike condition on the slope `xi[3]`.
+    pub fn state_from_section(&self, xi: &[f64; NXI]) -> Result<WalkerState> {
+        if xi.iter().any(|v| !v.is_finite()) {
+            return Err(HeadstabError::arg("xi", "section state must be finite"));
+        }
+        let p = self.params();
+        let lp = p.l_p0 + xi[10];
+        let phi = phi_at_heel_strike(xi[0], lp, xi[XI_ETA], p).ok_or_else(|| {
+            HeadstabError::arg("xi", "no stance angle puts the swing toe on the ground")
+        })?;
+        let mut q = [phi, lp, xi[0], xi[4], xi[6], xi[8]];
+        let mut qd = [xi[2], xi[11], xi[1], xi[5], xi[7], xi[9]];
+        self.model().tie(&mut q, &mut qd);
+        Ok(WalkerState {
+            q,
+            qd,
+            time: 0.0,
+            step_time: 0.0,
+            slope: xi[XI_ETA],
+            stance_toe: [0.0, 0.0],
+            steps: 0,
+            toe_above: false,
+            liftoff: false,
+            max_extension: 0.0,
+            h_adaptive: p.dt,
+        })
+    }
+
+    /// The paper's 12-entry section vector of a state.
+    pub fn section(&self, st: &WalkerState) -> [f64; NXI] {
+        let (q, qd) = (&st.q, &st.qd);
+        [
+            q[THETA],
+            qd[THETA],
+            qd[PHI],
+            st.slope,
+            q[ALPHA],
+            qd[ALPHA],
+            q[GAMMA],
+            qd[GAMMA],
+            q[BETA],
+            qd[BETA],
+            q[LP] - self.params().l_p0,
+            qd[LP],
+        ]
+    }
+
+    /// Apply the heel-strike map (toe-off impulse, leg exchange) to a pre-impact state and start
+    /// the new stance on ground of slope `next_slope`. Counts one walking step.
+    pub fn heel_strike(&self, st: &mut WalkerState, next_slope: f64) -> HeelStrikeInfo {
+        let p = self.params();
+        let model = self.model();
+        let mut info = HeelStrikeInfo {
+            kinetic_energy_pre: kinetic_energy(&st.q, &st.qd, p),
+            ..Default::default()
+        };
+        if p.toe_off_impulse {
+            info.toe_off_impulse = apply_toe_off_impulse(model, &st.q, &mut st.qd, p);
+        }
+        info.kinetic_energy_after_impulse = kinetic_energy(&st.q, &st.qd, p);
+        let (q, qd, toe) = leg_exchange(model, &st.q, &st.qd, p);
+        st.q = q;
+        st.qd = qd;
+        st.stance_toe = [st.stance_toe[0] + toe[0], st.stance_toe[1] + toe[1]];
+        info.toe_displacement = toe;
+        info.kinetic_energy_post = kinetic_energy(&st.q, &st.qd, p);
+        st.slope = next_slope;
+        st.step_time = 0.0;
+        st.steps += 1;
+        st.toe_above = swing_toe_height(&st.q, st.slope, p) > 0.0;
+        st.liftoff = false;
+        st.max_extension = st.q[LP] - p.l_p0;
+        info
+    }
+
+    /// Start of single support on the limit cycle: the pre-impact state `xi` mapped through the
+    /// heel strike onto ground of slope `first_slope`. The step counter is reset to zero.
+    pub fn start_after_heel_strike(&self, xi: &[f64; NXI], first_slope: f64) -> Result<WalkerState> {
+        let mut st = self.state_from_section(xi)?;
+        self.heel_strike(&mut st, first_slope);
+        st.steps = 0;
+        st.time = 0.0;
+        st.stance_toe = [0.0, 0.0];
+        Ok(st)
+    }
+
+    /// Integrate single support for at most `duration` seconds. Stops early just before a heel
+    /// strike (located to `heel_strike_tol` on the toe height, by re-integrating the step) or at a
+    /// fall. A non-finite state is an error.
+    pub fn integrate(
+        &self,
+        st: &mut WalkerState,
+        duration: f64,
+        mut rec: Option<&mut Trajectory>,
+    ) -> Result<Advance> {
+        let p = self.params();
+        let f = |x: &State| self.dynamics.rhs(x);
+        let t_end = st.time + duration;
+        let mut k1_cache: Option<State> = None;
+        let mut err_prev = 1.0;
+        loop {
+            let remaining = t_end - st.time;
+            if remaining <= 1e-15 {
+                return Ok(Advance::TimeUp);
+            }
+            let x0 = pack(&st.q, &st.qd);
+            let k1 = match k1_cache {
+                Some(k) => k,
+                None => f(&x0),
+            };
+            let (h, x1, k_next) = match p.integrator {
+                Integrator::Rk4 => {
+                    let h = p.dt.min(remaining);
+                    (h, rk4_step_with_k1(&f, &x0, &k1, h), None)
+                }
+                Integrator::DormandPrince { rtol, atol, h_max } => {
+                    let mut h = st.h_adaptive.min(h_max).min(remaining);
+                    let mut tries = 0;
+                    loop {
+                        let s = dp_step(&f, &x0, &k1, h);
+                        let err = error_norm(&s.err, &x0, &s.x, rtol, atol);
+                        tries += 1;
+                        if err <= 1.0 || h < 1e-9 || tries > 60 {
+                            // a non-finite err (NaN) lands here through `h` shrinking: keep going
+                            let fac = if err.is_finite() { pi_factor(err, err_prev) } else { 0.2 };
+                            err_prev = err.max(1e-4);
+                            if remaining > h || st.h_adaptive <= h {
+                                st.h_adaptive = (h * fac).min(h_max);
+                            }
+                            break (h, s.x, Some(s.k7));
+                        }
+                        if !err.is_finite() {
+                            h *= 0.2;
+                        } else {
+                            h *= pi_factor(err, err_prev).min(1.0);
+                        }
+                    }
+                }
+            };
+            if x1.iter().any(|v| !v.is_finite()) {
+                return Err(HeadstabError::Diverged {
+                    t: st.time,
+                    steps: st.steps,
+                });
+            }
+            let (q1, qd1) = unpack(&x1);
+            let h1 = swing_toe_height(&q1, st.slope, p);
+            if st.toe_above && h1 <= 0.0 && q1[THETA] > p.theta_c {
+                let h0 = swing_toe_height(&st.q, st.slope, p);
+                let advance_to = |tau: f64| -> State {
+                    match p.integrator {
+                        Integrator::Rk4 => rk4_step_with_k1(&f, &x0, &k1, tau),
+                        Integrator::DormandPrince { .. } => dp_step(&f, &x0, &k1, tau).x,
+                    }
+                };
+                let (tau, xs) = locate_crossing(
+                    |tau| {
+                        let x = advance_to(tau);
+                        let (q, _) = unpack(&x);
+                        (swing_toe_height(&q, st.slope, p), x)
+                    },
+                    h0,
+                    h,
+                    h1,
+                    x1,
+                    p.heel_strike_tol,
+                );
+                let (qs, qds) = unpack(&xs);
+                if qs[THETA] > p.theta_c && xs.iter().all(|v| v.is_finite()) {
+                    st.q = qs;
+                    st.qd = qds;
+                    st.time += tau;
+                    st.step_time += tau;
+                    self.update_liftoff(st);
+                    if let Some(r) = rec.as_deref_mut() {
+                        r.push(self, st, true);
+                    }
+                    if let Some(fall) = check_fall(&st.q, st.slope, st.step_time, p) {
+                        return Ok(Advance::Fall(fall));
+                    }
+                    return Ok(Advance::PreImpact);
+                }
+            }
+            st.q = q1;
+            st.qd = qd1;
+            st.time += h;
+            st.step_time += h;
+            st.toe_above = h1 > 0.0;
+            k1_cache = k_next;
+            self.update_liftoff(st);
+            if let Some(r) = rec.as_deref_mut() {
+                r.push(self, st, false);
+            }
+            if let Some(fall) = check_fall(&st.q, st.slope, st.step_time, p) {
+                return Ok(Advance::Fall(fall));
+            }
+        }
+    }
+
+    fn update_liftoff(&self, st: &mut WalkerState) {
+        let p = self.params();
+        let ext = st.q[LP] - p.l_p0;
+        if ext > st.max_extension {
+            st.max_extension = ext;
+        }
+        if p.toe_unilateral && joint_torques(&st.q, &st.qd, [0.0, 0.0], p).toe_clamped {
+            st.liftoff = true;
+        }
+    }
+
+    /// Walk one step: integrate to the next heel strike (or a fall), then apply the heel-strike
+    /// map with the next slope from `terrain`. `Ok(Err(fall))` when the walker fell.
+    pub fn walk_step(
+        &self,
+        st: &mut WalkerState,
+        terrain: &mut dyn SlopeSource,
+        mut rec: Option<&mut Trajectory>,
+    ) -> Result<std::result::Result<StepRecord, Fall>> {
+        // t_max bounds single support (stall), so an unbounded duration terminates.
+        match self.integrate(st, f64::INFINITY, rec.as_deref_mut())? {
+            Advance::PreImpact => Ok(Ok(self.complete_step(st, terrain))),
+            Advance::Fall(f) => Ok(Err(f)),
+            Advance::TimeUp => unreachable!("infinite duration"),
+        }
+    }
+
+    fn complete_step(&self, st: &mut WalkerState, terrain: &mut dyn SlopeSource) -> StepRecord {
+        let xi = self.section(st);
+        let period = st.step_time;
+        let liftoff = st.liftoff;
+        let max_extension = st.max_extension;
+        let next_slope = terrain.next_slope();
+        let impact = self.heel_strike(st, next_slope);
+        let d = impact.toe_displacement;
+        StepRecord {
+            index: st.steps,
+            time: st.time,
+            period,
+            xi,
+            step_length: (d[0] * d[0] + d[1] * d[1]).sqrt(),
+            advance: d[0],
+            next_slope,
+            liftoff,
+            max_extension,
+            impact,
+        }
+    }
+
+    /// Simulate for `duration` seconds through any number of heel strikes (the env's control
+    /// period), stopping early at a fall.
+    pub fn run(
+        &self,
+        st: &mut WalkerState,
+        terrain: &mut dyn SlopeSource,
+        duration: f64,
+        mut rec: Option<&mut Trajectory>,
+    ) -> Result<RunOutcome> {
+        let t_end = st.time + duration;
+        let mut out = RunOutcome::default();
+        loop {
+            let left = t_end - st.time;
+            if left <= 1e-15 {
+                return Ok(out);
+            }
+            match self.integrate(st, left, rec.as_deref_mut())? {
+                Advance::TimeUp => return Ok(out),
+                Advance::Fall(f) => {
+                    out.fall = Some(f);
+                    return Ok(out);
+                }
+                Advance::PreImpact => out.steps.push(self.complete_step(st, terrain)),
+            }
+        }
+    }
+
+    /// Walk up to `max_steps` steps or until a fall.
+    pub fn walk(
+        &self,
+        st: &mut WalkerState,
+        terrain: &mut dyn SlopeSource,
+        max_steps: u64,
+        mut rec: Option<&mut Trajectory>,
+    ) -> Result<RunOutcome> {
+        let mut out = RunOutcome::default();
+        for _ in 0..max_steps {
+            match self.walk_step(st, terrain, rec.as_deref_mut())? {
+                Ok(r) => out.steps.push(r),
+                Err(f) => {
+                    out.fall = Some(f);
+                    break;
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The step-to-step map `S(xi, s)`: from the pre-impact state `xi`, apply the heel strike onto
+    /// ground of slope `next_slope` and integrate to the next pre-impact state.
+    pub fn step_map(&self, xi: &[f64; NXI], next_slope: f64) -> Result<(StepMapResult, [f64; NXI])> {
+        let mut st = self.state_from_section(xi)?;
+        self.heel_strike(&mut st, next_slope);
+        st.time = 0.0;
+        match self.integrate(&mut st, f64::INFINITY, None)? {
+            Advance::PreImpact => {
+                let out = self.section(&st);
+                Ok((
+                    StepMapResult {
+                        period: st.step_time,
+                        toe_displacement: self.toe_displacement(&st),
+                        fall: None,
+                    },
+                    out,
+                ))
+            }
+            Advance::Fall(f) => Ok((
+                StepMapResult {
+                    period: st.step_time,
+                    toe_displacement: [0.0, 0.0],
+                    fall: Some(f),
+                },
+                self.section(&st),
+            )),
+            Advance::TimeUp => unreachable!("infinite duration"),
+        }
+    }
+
+    fn toe_displacement(&self, st: &WalkerState) -> V2 {
+        crate::model::skeleton(&st.q, self.params()).swing_toe
+    }
+}
+
+/// Side information of one step-to-step map evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepMapResult {
+    /// Duration of the single support (s).
+    pub period: f64,
+    /// Swing toe at the heel strike relative to the stance toe (m): the step vector.
+    pub toe_displacement: V2,
+    /// Set when the walker fell instead of reaching the section.
+    pub fall: Option<Fall>,
+}
+
+/// Illinois (modified regula falsi) on `tau in (0, h]` for `g(tau) = 0` with `g(0) = g0 > 0`,
+/// `g(h) = g1 <= 0`; stops when `|g| <= tol` (or the bracket cannot shrink). Returns the root and
+/// the state there.
+fn locate_crossing<G: FnMut(f64) -> (f64, State)>(
+    mut g: G,
+    g0: f64,
+    h: f64,
+    g1: f64,
+    x1: State,
+    tol: f64,
+) -> (f64, State) {
+    let (mut a, mut fa) = (0.0, g0);
+    let (mut b, mut fb) = (h, g1);
+    let mut best = (h, x1, g1.abs());
+    if g1.abs() <= tol {
+        return (h, x1);
+    }
+    let mut side = 0;
+    for _ in 0..100 {
+        let mut c = b - fb * (b - a) / (fb - fa);
+        if !(c > a && c < b) {
+            c = 0.5 * (a + b);
+        }
+        let (fc, xc) = g(c);
+        if fc.abs() < best.2 {
+            best = (c, xc, fc.abs());
+        }
+        if fc.abs() <= tol || (b - a) < 1e-16 {
+            return (c, xc);
+        }
+        if fc > 0.0 {
+            a = c;
+            fa = fc;
+            if side == 1 {
+                fb *= 0.5;
+            }
+            side = 1;
+        } else {
+            b = c;
+            fb = fc;
+            if side == -1 {
+                fa *= 0.5;
+            }
+            side = -1;
+        }
+    }
+    (best.0, best.1)
+}
