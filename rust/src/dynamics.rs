@@ -208,31 +208,198 @@ pub fn reduce_to_model_a(m: &mut [[f64; NQ]; NQ], rhs: &mut [f64; NQ]) {
     rhs[ALPHA] += rhs[GAMMA] + rhs[BETA];
 }
 
+/// Factor and solve `A x = b` in place for a fixed size `N` (fully unrolled by the compiler):
+/// Cholesky `A = L L^T` with the reciprocal diagonal kept, then two triangular solves.
+/// Returns false when `A` is not positive definite.
+#[inline(always)]
+pub fn cholesky_solve_fixed<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -> bool {
+    let mut inv = [0.0; N];
+    for j in 0..N {
+        let mut d = a[j][j];
+        for k in 0..j {
+            d -= a[j][k] * a[j][k];
+        }
+        if !(d > 0.0) {
+            return false;
+        }
+        let r = 1.0 / d.sqrt();
+        inv[j] = r;
+        for i in (j + 1)..N {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= a[i][k] * a[j][k];
+            }
+            a[i][j] = s * r;
+        }
+    }
+    for i in 0..N {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= a[i][k] * b[k];
+        }
+        b[i] = s * inv[i];
+    }
+    for i in (0..N).rev() {
+        let mut s = b[i];
+        for k in (i + 1)..N {
+            s -= a[k][i] * b[k];
+        }
+        b[i] = s * inv[i];
+    }
+    true
+}
+
+/// Solve `M x = b` exploiting the sparsity of the walker's mass matrix: theta couples only to
+/// (phi, l_p), and so does the upper-body block (alpha, gamma, beta). Eliminating theta and the
+/// upper block first (closed-form 1x1 and 3x3 inverses, independent of each other) leaves a 2x2
+/// Schur complement on (phi, l_p). This is an exact factorisation of the SPD system with a short
+/// dependency chain (three independent divisions instead of a serial Cholesky). `upper` is 3 for
+/// Model B and 1 for Model A (whose upper block is the summed alpha entry).
+#[inline(always)]
+fn solve_arrowhead(m: &[[f64; NQ]; NQ], b: &mut [f64; NQ], upper: usize) -> bool {
+    // theta
+    let mtt = m[THETA][THETA];
+    if !(mtt > 0.0) {
+        return false;
+    }
+    let itt = 1.0 / mtt;
+    let mtc = [m[THETA][PHI], m[THETA][LP]];
+    // upper block inverse (symmetric)
+    let mut inv = [[0.0; 3]; 3];
+    if upper == 3 {
+        let (a, bb, c) = (m[ALPHA][ALPHA], m[ALPHA][GAMMA], m[ALPHA][BETA]);
+        let (d, e, f) = (m[GAMMA][GAMMA], m[GAMMA][BETA], m[BETA][BETA]);
+        let c00 = d * f - e * e;
+        let c01 = c * e - bb * f;
+        let c02 = bb * e - c * d;
+        let det = a * c00 + bb * c01 + c * c02;
+        if !(det > 0.0) {
+            return false;
+        }
+        let r = 1.0 / det;
+        inv[0][0] = c00 * r;
+        inv[0][1] = c01 * r;
+        inv[0][2] = c02 * r;
+        inv[1][1] = (a * f - c * c) * r;
+        inv[1][2] = (bb * c - a * e) * r;
+        inv[2][2] = (a * d - bb * bb) * r;
+        inv[1][0] = inv[0][1];
+        inv[2][0] = inv[0][2];
+        inv[2][1] = inv[1][2];
+    } else {
+        let a = m[ALPHA][ALPHA];
+        if !(a > 0.0) {
+            return false;
+        }
+        inv[0][0] = 1.0 / a;
+    }
+    let uidx = [ALPHA, GAMMA, BETA];
+    // Y = M_UU^-1 [M_UC | b_U]
+    let mut y = [[0.0; 3]; 3]; // columns: phi, lp, b
+    for i in 0..upper {
+        for (col, src) in [(0, None), (1, None), (2, Some(()))] {
+            let mut s = 0.0;
+            for k in 0..upper {
+                let v = match (col, src) {
+                    (0, _) => m[uidx[k]][PHI],
+                    (1, _) => m[uidx[k]][LP],
+                    _ => b[uidx[k]],
+                };
+                s += inv[i][k] * v;
+            }
+            y[i][col] = s;
+        }
+    }
+    // Schur complement on (phi, lp)
+    let mut s00 = m[PHI][PHI] - mtc[0] * mtc[0] * itt;
+    let mut s01 = m[PHI][LP] - mtc[0] * mtc[1] * itt;
+    let mut s11 = m[LP][LP] - mtc[1] * mtc[1] * itt;
+    let mut r0 = b[PHI] - mtc[0] * b[THETA] * itt;
+    let mut r1 = b[LP] - mtc[1] * b[THETA] * itt;
+    for k in 0..upper {
+        let (cp, cl) = (m[uidx[k]][PHI], m[uidx[k]][LP]);
+        s00 -= cp * y[k][0];
+        s01 -= cp * y[k][1];
+        s11 -= cl * y[k][1];
+        r0 -= cp * y[k][2];
+        r1 -= cl * y[k][2];
+    }
+    let det = s00 * s11 - s01 * s01;
+    if !(det > 0.0 && s00 > 0.0) {
+        return false;
+    }
+    let rd = 1.0 / det;
+    let x_phi = (s11 * r0 - s01 * r1) * rd;
+    let x_lp = (s00 * r1 - s01 * r0) * rd;
+    let x_theta = (b[THETA] - mtc[0] * x_phi - mtc[1] * x_lp) * itt;
+    let mut xu = [0.0; 3];
+    for (i, x) in xu.iter_mut().enumerate().take(upper) {
+        *x = y[i][2] - y[i][0] * x_phi - y[i][1] * x_lp;
+    }
+    b[PHI] = x_phi;
+    b[LP] = x_lp;
+    b[THETA] = x_theta;
+    b[ALPHA] = xu[0];
+    if upper == 3 {
+        b[GAMMA] = xu[1];
+        b[BETA] = xu[2];
+    } else {
+        b[GAMMA] = xu[0];
+        b[BETA] = xu[0];
+    }
+    true
+}
+
 /// Solve `M q'' = Q - h` for the model; Model A's result is expanded back to six entries with
 /// `gamma'' = beta'' = alpha''`. `None` if M is not positive definite (a degenerate configuration).
 #[inline]
 pub fn solve_accelerations(model: Model, mb: &MassBias, gen_forces: &[f64; NQ]) -> Option<[f64; NQ]> {
-    let mut m = mb.m;
     let mut rhs = [0.0; NQ];
     for i in 0..NQ {
         rhs[i] = gen_forces[i] - mb.h[i];
     }
-    let n = match model {
-        Model::B => NQ,
+    let ok = match model {
+        Model::B => solve_arrowhead(&mb.m, &mut rhs, 3),
         Model::A => {
+            let mut m = mb.m;
             reduce_to_model_a(&mut m, &mut rhs);
-            4
+            solve_arrowhead(&m, &mut rhs, 1)
         }
     };
-    if !cholesky_in_place(&mut m, n) {
-        return None;
+    ok.then_some(rhs)
+}
+
+/// Reference solve by dense Cholesky (used in tests against the structured solver).
+pub fn solve_accelerations_dense(
+    model: Model,
+    mb: &MassBias,
+    gen_forces: &[f64; NQ],
+) -> Option<[f64; NQ]> {
+    let mut rhs = [0.0; NQ];
+    for i in 0..NQ {
+        rhs[i] = gen_forces[i] - mb.h[i];
     }
-    cholesky_solve(&m, n, &mut rhs);
-    if model == Model::A {
-        rhs[GAMMA] = rhs[ALPHA];
-        rhs[BETA] = rhs[ALPHA];
+    match model {
+        Model::B => {
+            let mut m = mb.m;
+            cholesky_solve_fixed::<NQ>(&mut m, &mut rhs).then_some(rhs)
+        }
+        Model::A => {
+            let mut m = mb.m;
+            reduce_to_model_a(&mut m, &mut rhs);
+            let mut m4 = [[0.0; 4]; 4];
+            for i in 0..4 {
+                for j in 0..=i {
+                    m4[i][j] = m[i][j];
+                }
+            }
+            let mut r4 = [rhs[0], rhs[1], rhs[2], rhs[3]];
+            if !cholesky_solve_fixed::<4>(&mut m4, &mut r4) {
+                return None;
+            }
+            Some([r4[0], r4[1], r4[2], r4[3], r4[3], r4[3]])
+        }
     }
-    Some(rhs)
 }
 
 /// The continuous single-support dynamics of one walker.
@@ -462,6 +629,21 @@ mod tests {
             for (i, r) in resid.iter().enumerate() {
                 // forces here are O(1e3) N: 1e-6 relative; a wrong term shows as O(1-100)
                 assert!(r.abs() < 1e-3, "{model:?} coordinate {i}: residual {r}");
+            }
+        }
+    }
+
+    #[test]
+    fn structured_solve_equals_dense_cholesky() {
+        let p = params_with_inertia();
+        let (q, qd) = sample();
+        let mb = mass_and_bias(&q, &qd, &p);
+        let f = [3.0, -700.0, 2.0, -15.0, 1.5, -0.7];
+        for model in [Model::A, Model::B] {
+            let a = solve_accelerations(model, &mb, &f).unwrap();
+            let b = solve_accelerations_dense(model, &mb, &f).unwrap();
+            for i in 0..NQ {
+                assert!((a[i] - b[i]).abs() < 1e-10 * (1.0 + b[i].abs()), "{model:?} {i}");
             }
         }
     }

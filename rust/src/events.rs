@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::dynamics::{cholesky_in_place, cholesky_solve, mass_and_bias, reduce_to_model_a};
 use crate::model::{
     height_above_ground, mass_jacobians, mass_velocities, masses, segment_inertias,
-    segment_rate_rows, skeleton, Model, ALPHA, BETA, GAMMA, LP, NQ, N_MASSES, PHI, STANCE_LEG,
+    segment_rate_rows, skeleton, Model, Skeleton, ALPHA, BETA, GAMMA, LP, NQ, N_MASSES, PHI, STANCE_LEG,
     SWING_LEG, THETA, V2,
 };
 use crate::params::WalkerParams;
@@ -55,6 +55,19 @@ pub struct Fall {
 /// Check the fall conditions at configuration `q` on ground slope `slope`, `step_time` seconds
 /// after the last heel strike.
 pub fn check_fall(q: &[f64; NQ], slope: f64, step_time: f64, p: &WalkerParams) -> Option<Fall> {
+    check_fall_on(&skeleton(q, p), q, slope, step_time, p)
+}
+
+/// [`check_fall`] with the skeleton already computed (the integrator shares it with the
+/// heel-strike guard).
+#[inline]
+pub fn check_fall_on(
+    s: &Skeleton,
+    q: &[f64; NQ],
+    slope: f64,
+    step_time: f64,
+    p: &WalkerParams,
+) -> Option<Fall> {
     let fall = |reason| {
         Some(Fall {
             reason,
@@ -65,7 +78,6 @@ pub fn check_fall(q: &[f64; NQ], slope: f64, step_time: f64, p: &WalkerParams) -
     if q[PHI].abs() > p.phi_max {
         return fall(FallReason::Toppled);
     }
-    let s = skeleton(q, p);
     let points: [V2; 4] = [s.hip, s.neck_base, s.head_base, s.masses[crate::model::HEAD]];
     if points.iter().any(|&r| height_above_ground(r, slope) <= 0.0) {
         return fall(FallReason::BodyContact);

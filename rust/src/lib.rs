@@ -16,6 +16,7 @@
 //! assert!(cycle.floquet_moduli[0] < 1.0);
 //! ```
 
+pub mod batch;
 pub mod control;
 pub mod dynamics;
 pub mod error;
@@ -24,8 +25,12 @@ pub mod integrate;
 pub mod limit_cycle;
 pub mod model;
 pub mod params;
+pub mod rollout;
 pub mod terrain;
 pub mod walker;
+
+#[cfg(feature = "python")]
+mod python;
 
 pub use control::NeckControl;
 pub use error::{HeadstabError, Result};

@@ -3,14 +3,14 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{joint_torques, JointTorques, NeckControl};
+use crate::control::{JointTorques, NeckControl};
 use crate::dynamics::Dynamics;
 use crate::error::{HeadstabError, Result};
-use crate::events::{apply_toe_off_impulse, check_fall, leg_exchange, Fall, HeelStrikeInfo};
+use crate::events::{apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, Fall, HeelStrikeInfo};
 use crate::integrate::{dp_step, error_norm, pi_factor, rk4_step_with_k1, State, NX};
 use crate::model::{
-    gravitational_energy, kinetic_energy, phi_at_heel_strike, swing_toe_height, Model, ALPHA,
-    BETA, GAMMA, LP, NQ, PHI, THETA, V2,
+    gravitational_energy, height_above_ground, kinetic_energy, phi_at_heel_strike, skeleton,
+    swing_toe_height, Model, ALPHA, BETA, GAMMA, LP, NQ, PHI, THETA, V2,
 };
 use crate::params::{Integrator, WalkerParams};
 use crate::terrain::SlopeSource;
@@ -397,7 +397,8 @@ impl Walker {
                 });
             }
             let (q1, qd1) = unpack(&x1);
-            let h1 = swing_toe_height(&q1, st.slope, p);
+            let sk1 = skeleton(&q1, p);
+            let h1 = height_above_ground(sk1.swing_toe, st.slope);
             if st.toe_above && h1 <= 0.0 && q1[THETA] > p.theta_c {
                 let h0 = swing_toe_height(&st.q, st.slope, p);
                 let advance_to = |tau: f64| -> State {
@@ -444,7 +445,7 @@ impl Walker {
             if let Some(r) = rec.as_deref_mut() {
                 r.push(self, st, false);
             }
-            if let Some(fall) = check_fall(&st.q, st.slope, st.step_time, p) {
+            if let Some(fall) = check_fall_on(&sk1, &st.q, st.slope, st.step_time, p) {
                 return Ok(Advance::Fall(fall));
             }
         }
@@ -456,7 +457,7 @@ impl Walker {
         if ext > st.max_extension {
             st.max_extension = ext;
         }
-        if p.toe_unilateral && joint_torques(&st.q, &st.qd, [0.0, 0.0], p).toe_clamped {
+        if p.toe_unilateral && -p.k_toe_p * ext - p.k_toe_d * st.qd[LP] < 0.0 {
             st.liftoff = true;
         }
     }

@@ -1,0 +1,1 @@
+//! PyO3 layer (feature `python`): conversions, exceptions and GIL-released loops only.
