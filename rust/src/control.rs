@@ -121,8 +121,10 @@ pub fn generalized_forces(t: &JointTorques) -> [f64; NQ] {
     g
 }
 
-/// Potential energy (J) stored in the springs and PD proportional terms, for energy checks:
-/// toe spring (only while compressed if unilateral), hip, trunk, neck and head.
+/// Potential energy (J) of the conservative springs: the toe spring (only while compressed if
+/// unilateral) and the hip spring, which act on relative coordinates. The trunk, neck and head PD
+/// laws act on *absolute* angles with their reactions on the proximal body, so they are actuators,
+/// not springs with a potential: their work is in the mechanical power, not here.
 pub fn spring_energy(q: &[f64; NQ], p: &WalkerParams) -> f64 {
     let dl = q[LP] - p.l_p0;
     let toe = if p.toe_unilateral && dl > 0.0 {
@@ -131,9 +133,6 @@ pub fn spring_energy(q: &[f64; NQ], p: &WalkerParams) -> f64 {
         0.5 * p.k_toe_p * dl * dl
     };
     toe + 0.5 * p.k_hip_p * (q[THETA] - p.theta_r).powi(2)
-        + 0.5 * p.k_t_p * q[ALPHA].powi(2)
-        + 0.5 * p.k_n_p * q[GAMMA].powi(2)
-        + 0.5 * p.k_h_p * q[BETA].powi(2)
 }
 
 #[cfg(test)]
@@ -176,6 +175,9 @@ mod tests {
         let pd = NeckControl::PaperPd.torques(&q, &qd, &p);
         let r = NeckControl::Residual([1.0, -2.0]).torques(&q, &qd, &p);
         assert!((r[0] - pd[0] - 1.0).abs() < 1e-12 && (r[1] - pd[1] + 2.0).abs() < 1e-12);
-        assert_eq!(NeckControl::External([4.0, 5.0]).torques(&q, &qd, &p), [4.0, 5.0]);
+        assert_eq!(
+            NeckControl::External([4.0, 5.0]).torques(&q, &qd, &p),
+            [4.0, 5.0]
+        );
     }
 }

@@ -117,10 +117,7 @@ pub fn mass_and_bias(q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> MassBia
         m1 * (acc_h[1] - w_s * u_s[1]),
     ];
     let a2 = 0.5 * lt * ad * ad;
-    let f2 = [
-        m2 * (acc_h[0] - a2 * e_a[0]),
-        m2 * (acc_h[1] - a2 * e_a[1]),
-    ];
+    let f2 = [m2 * (acc_h[0] - a2 * e_a[0]), m2 * (acc_h[1] - a2 * e_a[1])];
     let a3 = lt * ad * ad;
     let g3 = 0.5 * ln * gd * gd;
     let f3 = [
@@ -133,17 +130,23 @@ pub fn mass_and_bias(q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> MassBia
         m4 * (acc_h[0] - a3 * e_a[0] - g4 * e_g[0] - b4 * e_b[0]),
         m4 * (acc_h[1] - a3 * e_a[1] - g4 * e_g[1] - b4 * e_b[1]),
     ];
-    let f_up = [
-        f1[0] + f2[0] + f3[0] + f4[0],
-        f1[1] + f2[1] + f3[1] + f4[1],
-    ];
+    let f_up = [f1[0] + f2[0] + f3[0] + f4[0], f1[1] + f2[1] + f3[1] + f4[1]];
     let f34 = [f3[0] + f4[0], f3[1] + f4[1]];
     let mut h = [0.0; NQ];
     h[PHI] = (lp - ll) * dot(t_phi, f0) + lp * dot(t_phi, f_up) - ll * dot(t_s, f1);
     h[LP] = dot(e_phi, [f0[0] + f_up[0], f0[1] + f_up[1]]);
     h[THETA] = ll * dot(t_s, f1);
-    h[ALPHA] = dot(t_a, [0.5 * lt * f2[0] + lt * f34[0], 0.5 * lt * f2[1] + lt * f34[1]]);
-    h[GAMMA] = dot(t_g, [0.5 * ln * f3[0] + ln * f4[0], 0.5 * ln * f3[1] + ln * f4[1]]);
+    h[ALPHA] = dot(
+        t_a,
+        [
+            0.5 * lt * f2[0] + lt * f34[0],
+            0.5 * lt * f2[1] + lt * f34[1],
+        ],
+    );
+    h[GAMMA] = dot(
+        t_g,
+        [0.5 * ln * f3[0] + ln * f4[0], 0.5 * ln * f3[1] + ln * f4[1]],
+    );
     h[BETA] = lh * dot(t_b, f4);
     MassBias { m, h }
 }
@@ -353,7 +356,11 @@ fn solve_arrowhead(m: &[[f64; NQ]; NQ], b: &mut [f64; NQ], upper: usize) -> bool
 /// Solve `M q'' = Q - h` for the model; Model A's result is expanded back to six entries with
 /// `gamma'' = beta'' = alpha''`. `None` if M is not positive definite (a degenerate configuration).
 #[inline]
-pub fn solve_accelerations(model: Model, mb: &MassBias, gen_forces: &[f64; NQ]) -> Option<[f64; NQ]> {
+pub fn solve_accelerations(
+    model: Model,
+    mb: &MassBias,
+    gen_forces: &[f64; NQ],
+) -> Option<[f64; NQ]> {
     let mut rhs = [0.0; NQ];
     for i in 0..NQ {
         rhs[i] = gen_forces[i] - mb.h[i];
@@ -570,7 +577,11 @@ mod tests {
                     kinetic_energy(&q, &v, &p)
                 };
                 let fd = (ke(h, h) - ke(h, -h) - ke(-h, h) + ke(-h, -h)) / (4.0 * h * h);
-                assert!((fd - mb.m[a][b]).abs() < 1e-6, "d2T/dqd{a}dqd{b}: {fd} vs {}", mb.m[a][b]);
+                assert!(
+                    (fd - mb.m[a][b]).abs() < 1e-6,
+                    "d2T/dqd{a}dqd{b}: {fd} vs {}",
+                    mb.m[a][b]
+                );
             }
         }
     }
@@ -643,7 +654,10 @@ mod tests {
             let a = solve_accelerations(model, &mb, &f).unwrap();
             let b = solve_accelerations_dense(model, &mb, &f).unwrap();
             for i in 0..NQ {
-                assert!((a[i] - b[i]).abs() < 1e-10 * (1.0 + b[i].abs()), "{model:?} {i}");
+                assert!(
+                    (a[i] - b[i]).abs() < 1e-10 * (1.0 + b[i].abs()),
+                    "{model:?} {i}"
+                );
             }
         }
     }

@@ -6,8 +6,8 @@ use serde::{Deserialize, Serialize};
 use crate::dynamics::{cholesky_in_place, cholesky_solve, mass_and_bias, reduce_to_model_a};
 use crate::model::{
     height_above_ground, mass_jacobians, mass_velocities, masses, segment_inertias,
-    segment_rate_rows, skeleton, Model, Skeleton, ALPHA, BETA, GAMMA, LP, NQ, N_MASSES, PHI, STANCE_LEG,
-    SWING_LEG, THETA, V2,
+    segment_rate_rows, skeleton, Model, Skeleton, ALPHA, BETA, GAMMA, LP, NQ, N_MASSES, PHI,
+    STANCE_LEG, SWING_LEG, THETA, V2,
 };
 use crate::params::WalkerParams;
 
@@ -78,7 +78,12 @@ pub fn check_fall_on(
     if q[PHI].abs() > p.phi_max {
         return fall(FallReason::Toppled);
     }
-    let points: [V2; 4] = [s.hip, s.neck_base, s.head_base, s.masses[crate::model::HEAD]];
+    let points: [V2; 4] = [
+        s.hip,
+        s.neck_base,
+        s.head_base,
+        s.masses[crate::model::HEAD],
+    ];
     if points.iter().any(|&r| height_above_ground(r, slope) <= 0.0) {
         return fall(FallReason::BodyContact);
     }
@@ -201,12 +206,7 @@ pub fn leg_exchange(
 }
 
 /// Angular momentum (kg m^2/s, clockwise positive as the angles) of the point masses about `o`.
-pub fn angular_momentum_about(
-    q: &[f64; NQ],
-    qd: &[f64; NQ],
-    o: V2,
-    p: &WalkerParams,
-) -> f64 {
+pub fn angular_momentum_about(q: &[f64; NQ], qd: &[f64; NQ], o: V2, p: &WalkerParams) -> f64 {
     let s = skeleton(q, p);
     let v = mass_velocities(q, qd, p);
     let m = masses(p);
@@ -263,7 +263,10 @@ mod tests {
             // angular momentum about the new toe is conserved (only a toe impulse acts)
             let l_pre = angular_momentum_about(&q, &qd, toe, &p);
             let l_post = angular_momentum_about(&qp, &qdp, [0.0, 0.0], &p);
-            assert!((l_pre - l_post).abs() < 1e-9 * l_pre.abs(), "{l_pre} {l_post}");
+            assert!(
+                (l_pre - l_post).abs() < 1e-9 * l_pre.abs(),
+                "{l_pre} {l_post}"
+            );
             // no axial impulse: total linear momentum along the new leg is continuous
             let vpre = mass_velocities(&q, &qd, &p);
             let vpost = mass_velocities(&qp, &qdp, &p);
@@ -306,7 +309,10 @@ mod tests {
     fn falls_are_detected() {
         let p = WalkerParams::default();
         let q = [1.3, 1.0, 0.2, 0.0, 0.0, 0.0];
-        assert_eq!(check_fall(&q, 0.0, 0.1, &p).unwrap().reason, FallReason::Toppled);
+        assert_eq!(
+            check_fall(&q, 0.0, 0.1, &p).unwrap().reason,
+            FallReason::Toppled
+        );
         let q = [1.1, 1.0, 0.4, 3.0, 3.0, 3.0];
         assert_eq!(
             check_fall(&q, 0.0, 0.1, &p).unwrap().reason,
@@ -314,6 +320,9 @@ mod tests {
         );
         let q = [0.2, 1.0, 0.4, 0.0, 0.0, 0.0];
         assert!(check_fall(&q, 0.0, 0.1, &p).is_none());
-        assert_eq!(check_fall(&q, 0.0, 3.5, &p).unwrap().reason, FallReason::Stall);
+        assert_eq!(
+            check_fall(&q, 0.0, 3.5, &p).unwrap().reason,
+            FallReason::Stall
+        );
     }
 }

@@ -111,8 +111,7 @@ pub fn dp_step<F: Fn(&State) -> State>(f: &F, x: &State, k1: &State, h: f64) -> 
     let k7 = f(&xn);
     let mut err = [0.0; NX];
     for i in 0..NX {
-        err[i] = h
-            * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+        err[i] = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
     }
     DpStep { x: xn, k7, err }
 }

@@ -228,7 +228,11 @@ pub fn find_limit_cycle(
 
 /// The paper's limit cycle solved from its own table as the starting guess.
 pub fn paper_limit_cycle(walker: &Walker) -> Result<LimitCycle> {
-    find_limit_cycle(walker, &paper_table(walker.model()), &NewtonOptions::default())
+    find_limit_cycle(
+        walker,
+        &paper_table(walker.model()),
+        &NewtonOptions::default(),
+    )
 }
 
 /// Result of the paper's random-start method.

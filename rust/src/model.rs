@@ -127,7 +127,10 @@ pub fn skeleton(q: &[f64; NQ], p: &WalkerParams) -> Skeleton {
         [(lp - p.l_l) * sp, (lp - p.l_l) * cp],
         [hip[0] + p.l_l * ss, hip[1] - p.l_l * cs],
         [hip[0] + 0.5 * p.l_t * sa, hip[1] + 0.5 * p.l_t * ca],
-        [neck_base[0] + 0.5 * p.l_n * sg, neck_base[1] + 0.5 * p.l_n * cg],
+        [
+            neck_base[0] + 0.5 * p.l_n * sg,
+            neck_base[1] + 0.5 * p.l_n * cg,
+        ],
         [head_base[0] + p.l_h * sb, head_base[1] + p.l_h * cb],
     ];
     Skeleton {

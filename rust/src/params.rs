@@ -297,16 +297,24 @@ impl WalkerParams {
             }
         }
         let positive = [
-            "g", "l_h", "l_n", "l_t", "l_p0", "l_l", "m_h", "m_n", "m_t", "m_l", "t_max", "dt",
+            "g",
+            "l_h",
+            "l_n",
+            "l_t",
+            "l_p0",
+            "l_l",
+            "m_h",
+            "m_n",
+            "m_t",
+            "m_l",
+            "t_max",
+            "dt",
             "heel_strike_tol",
         ];
         for name in positive {
             let v = self.get(name).expect("listed field");
             if v <= 0.0 {
-                return Err(HeadstabError::param(
-                    name,
-                    format!("must be > 0, got {v}"),
-                ));
+                return Err(HeadstabError::param(name, format!("must be > 0, got {v}")));
             }
         }
         let non_negative = [
@@ -316,10 +324,7 @@ impl WalkerParams {
         for name in non_negative {
             let v = self.get(name).expect("listed field");
             if v < 0.0 {
-                return Err(HeadstabError::param(
-                    name,
-                    format!("must be >= 0, got {v}"),
-                ));
+                return Err(HeadstabError::param(name, format!("must be >= 0, got {v}")));
             }
         }
         if self.l_l >= self.l_p0 {

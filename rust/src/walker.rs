@@ -6,7 +6,9 @@ use serde::{Deserialize, Serialize};
 use crate::control::{JointTorques, NeckControl};
 use crate::dynamics::Dynamics;
 use crate::error::{HeadstabError, Result};
-use crate::events::{apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, Fall, HeelStrikeInfo};
+use crate::events::{
+    apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, Fall, HeelStrikeInfo,
+};
 use crate::integrate::{dp_step, error_norm, pi_factor, rk4_step_with_k1, State, NX};
 use crate::model::{
     gravitational_energy, height_above_ground, kinetic_energy, phi_at_heel_strike, skeleton,
@@ -328,7 +330,11 @@ impl Walker {
 
     /// Start of single support on the limit cycle: the pre-impact state `xi` mapped through the
     /// heel strike onto ground of slope `first_slope`. The step counter is reset to zero.
-    pub fn start_after_heel_strike(&self, xi: &[f64; NXI], first_slope: f64) -> Result<WalkerState> {
+    pub fn start_after_heel_strike(
+        &self,
+        xi: &[f64; NXI],
+        first_slope: f64,
+    ) -> Result<WalkerState> {
         let mut st = self.state_from_section(xi)?;
         self.heel_strike(&mut st, first_slope);
         st.steps = 0;
@@ -375,7 +381,11 @@ impl Walker {
                         tries += 1;
                         if err <= 1.0 || h < 1e-9 || tries > 60 {
                             // a non-finite err (NaN) lands here through `h` shrinking: keep going
-                            let fac = if err.is_finite() { pi_factor(err, err_prev) } else { 0.2 };
+                            let fac = if err.is_finite() {
+                                pi_factor(err, err_prev)
+                            } else {
+                                0.2
+                            };
                             err_prev = err.max(1e-4);
                             if remaining > h || st.h_adaptive <= h {
                                 st.h_adaptive = (h * fac).min(h_max);
@@ -550,7 +560,11 @@ impl Walker {
 
     /// The step-to-step map `S(xi, s)`: from the pre-impact state `xi`, apply the heel strike onto
     /// ground of slope `next_slope` and integrate to the next pre-impact state.
-    pub fn step_map(&self, xi: &[f64; NXI], next_slope: f64) -> Result<(StepMapResult, [f64; NXI])> {
+    pub fn step_map(
+        &self,
+        xi: &[f64; NXI],
+        next_slope: f64,
+    ) -> Result<(StepMapResult, [f64; NXI])> {
         let mut st = self.state_from_section(xi)?;
         self.heel_strike(&mut st, next_slope);
         st.time = 0.0;

@@ -1,0 +1,149 @@
+//! Fixed points of both gaits, their stability, the random-start cross-check, and the
+//! heel-strike map on the cycle.
+
+mod common;
+
+use common::{cycle, dist, walker_dt};
+use headstab::events::{apply_toe_off_impulse, leg_exchange};
+use headstab::limit_cycle::{find_limit_cycle, paper_table, random_start_average, NewtonOptions};
+use headstab::model::{mass_velocities, LP};
+use headstab::{Model, NeckControl, Walker, WalkerParams};
+
+#[test]
+fn both_models_have_stable_fixed_points_from_the_paper_table() {
+    for model in [Model::A, Model::B] {
+        let c = cycle(&Walker::paper(model));
+        assert!(c.residual < 1e-10, "{model:?} residual {}", c.residual);
+        assert!(
+            c.floquet_moduli[0] < 1.0,
+            "{model:?} moduli {:?}",
+            c.floquet_moduli
+        );
+        assert_eq!(
+            c.floquet_moduli.len(),
+            if model == Model::B { 11 } else { 7 }
+        );
+        // it is a fixed point of the map itself
+        let w = Walker::paper(model);
+        let (_, next) = w.step_map(&c.xi, 0.0).unwrap();
+        assert!(dist(&next, &c.xi) < 1e-10);
+        // within a few percent of the paper's table where the entries are not near zero
+        let paper = paper_table(model);
+        for k in [0usize, 2, 10] {
+            let rel = (c.xi[k] - paper[k]).abs() / paper[k].abs();
+            assert!(
+                rel < 0.05,
+                "{model:?} entry {k}: ours {} paper {}",
+                c.xi[k],
+                paper[k]
+            );
+        }
+        assert!(c.step_period > 0.4 && c.step_period < 0.7);
+    }
+}
+
+/// Model A's steps are longer than Model B's (paper: 18 % longer).
+#[test]
+fn rigid_neck_takes_longer_steps() {
+    let a = cycle(&Walker::paper(Model::A));
+    let b = cycle(&Walker::paper(Model::B));
+    assert!(a.step_length > 1.1 * b.step_length);
+}
+
+#[test]
+fn random_starts_converge_to_the_newton_fixed_point() {
+    for model in [Model::A, Model::B] {
+        let w = Walker::paper(model);
+        let c = cycle(&w);
+        let mut half = [0.0; 12];
+        for (k, h) in half.iter_mut().enumerate() {
+            *h = 0.05 * paper_table(model)[k].abs();
+        }
+        let est = random_start_average(&w, &paper_table(model), &half, 8, 200, 220, 3).unwrap();
+        assert!(est.viable >= 6, "{model:?}: {} of 8 viable", est.viable);
+        assert!(dist(&est.mean, &c.xi) < 1e-8, "{model:?}: {:?}", est.mean);
+    }
+}
+
+/// On the limit cycle: Model B's new stance leg is barely loaded at heel strike (l_p'+ near
+/// zero), Model A's clearly compresses (MODEL.md section 6).
+#[test]
+fn post_impact_leg_velocity_on_the_cycle() {
+    let mut lpd = Vec::new();
+    for model in [Model::A, Model::B] {
+        let w = Walker::paper(model);
+        let c = cycle(&w);
+        let mut st = w.state_from_section(&c.xi).unwrap();
+        let p = w.params().clone();
+        let v_before = mass_velocities(&st.q, &st.qd, &p);
+        apply_toe_off_impulse(model, &st.q, &mut st.qd, &p);
+        assert!((st.qd[LP] - p.v_ref).abs() < 1e-12);
+        let (_q, qd, _) = leg_exchange(model, &st.q, &st.qd, &p);
+        lpd.push(qd[LP]);
+        let _ = v_before;
+    }
+    eprintln!("l_p'+: A {:.4} B {:.4}", lpd[0], lpd[1]);
+    assert!(lpd[0] < -0.1, "Model A l_p'+ = {}", lpd[0]);
+    assert!(lpd[1].abs() < 0.05, "Model B l_p'+ = {}", lpd[1]);
+}
+
+/// Model B driven through the external-torque hook by stiff springs on the relative angles
+/// (gamma - alpha, beta - gamma) approaches Model A's single-support motion as the stiffness
+/// grows (error ~ 1/k). The *gait* does not: a spring, however stiff, transmits no impulse, so at
+/// heel strike the neck and head velocities jump relative to the torso where Model A's rigid neck
+/// carries an impulsive torque; that relative motion is then damped out every step. The stiff-spring
+/// fixed point stays ~1.3 (in theta') from Model A's — see the closing note of the core issue.
+#[test]
+fn stiff_relative_neck_springs_approach_model_a_in_single_support() {
+    use headstab::integrate::{rk4_step, State};
+    let dt = 1e-4;
+    let a = cycle(&walker_dt(Model::A, dt));
+    let wa = walker_dt(Model::A, dt);
+    let start = wa.start_after_heel_strike(&a.xi, 0.0).unwrap();
+    let mut x0: State = [0.0; 12];
+    x0[..6].copy_from_slice(&start.q);
+    x0[6..].copy_from_slice(&start.qd);
+    let flow = |w: &Walker| {
+        let f = |s: &State| w.dynamics.rhs(s);
+        let mut x = x0;
+        for _ in 0..3000 {
+            x = rk4_step(&f, &x, dt);
+        }
+        x
+    };
+    let xa = flow(&wa);
+    let mut last = f64::INFINITY;
+    for k in [1e2, 1e3, 1e4] {
+        let c_damp = 0.5;
+        let neck: headstab::control::NeckFeedback =
+            std::sync::Arc::new(move |q: &[f64; 6], qd: &[f64; 6]| {
+                [
+                    -k * (q[4] - q[3]) - c_damp * (qd[4] - qd[3]),
+                    -k * (q[5] - q[4]) - c_damp * (qd[5] - qd[4]),
+                ]
+            });
+        let w = Walker::new(
+            Model::B,
+            WalkerParams {
+                dt,
+                ..WalkerParams::default()
+            },
+            NeckControl::Feedback(neck),
+        )
+        .unwrap();
+        let xb = flow(&w);
+        let d = xa
+            .iter()
+            .zip(&xb)
+            .take(4)
+            .chain(xa.iter().zip(&xb).skip(6).take(4))
+            .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        eprintln!("k = {k:e}: lower-body + torso distance to Model A after 0.3 s: {d:.3e}");
+        assert!(
+            d < 0.5 * last,
+            "distance {d} did not shrink enough (previous {last})"
+        );
+        last = d;
+    }
+    assert!(last < 1e-3, "final distance {last}");
+}
