@@ -39,11 +39,18 @@ fn walking(c: &mut Criterion) {
                 let id = BenchmarkId::new(format!("{model:?}/{iname}"), tname);
                 g.bench_function(id, |b| {
                     b.iter(|| {
-                        // seed 3 walks >= 50 steps for both models at sigma 0.01
-                        let mut terrain = RoughTerrain::new(sigma, 3, 0);
-                        let mut st = w.start_after_heel_strike(&xi, 0.0).unwrap();
-                        let out = w.walk(&mut st, &mut terrain, STEPS, None).unwrap();
-                        black_box(out.steps.len())
+                        // exactly STEPS walking steps: after a fall a new episode (next terrain
+                        // stream) restarts from the limit cycle
+                        let mut done = 0;
+                        let mut episode = 0;
+                        while done < STEPS {
+                            let mut terrain = RoughTerrain::new(sigma, 3, episode);
+                            let mut st = w.start_after_heel_strike(&xi, 0.0).unwrap();
+                            let out = w.walk(&mut st, &mut terrain, STEPS - done, None).unwrap();
+                            done += out.steps.len() as u64;
+                            episode += 1;
+                        }
+                        black_box(done)
                     })
                 });
             }

@@ -222,7 +222,7 @@ pub fn cholesky_solve_fixed<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64;
         for k in 0..j {
             d -= a[j][k] * a[j][k];
         }
-        if !(d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             return false;
         }
         let r = 1.0 / d.sqrt();
@@ -262,7 +262,7 @@ pub fn cholesky_solve_fixed<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64;
 fn solve_arrowhead(m: &[[f64; NQ]; NQ], b: &mut [f64; NQ], upper: usize) -> bool {
     // theta
     let mtt = m[THETA][THETA];
-    if !(mtt > 0.0) {
+    if mtt.is_nan() || mtt <= 0.0 {
         return false;
     }
     let itt = 1.0 / mtt;
@@ -276,7 +276,7 @@ fn solve_arrowhead(m: &[[f64; NQ]; NQ], b: &mut [f64; NQ], upper: usize) -> bool
         let c01 = c * e - bb * f;
         let c02 = bb * e - c * d;
         let det = a * c00 + bb * c01 + c * c02;
-        if !(det > 0.0) {
+        if det.is_nan() || det <= 0.0 {
             return false;
         }
         let r = 1.0 / det;
@@ -291,7 +291,7 @@ fn solve_arrowhead(m: &[[f64; NQ]; NQ], b: &mut [f64; NQ], upper: usize) -> bool
         inv[2][1] = inv[1][2];
     } else {
         let a = m[ALPHA][ALPHA];
-        if !(a > 0.0) {
+        if a.is_nan() || a <= 0.0 {
             return false;
         }
         inv[0][0] = 1.0 / a;
@@ -328,7 +328,7 @@ fn solve_arrowhead(m: &[[f64; NQ]; NQ], b: &mut [f64; NQ], upper: usize) -> bool
         r1 -= cl * y[k][2];
     }
     let det = s00 * s11 - s01 * s01;
-    if !(det > 0.0 && s00 > 0.0) {
+    if det.is_nan() || det <= 0.0 || s00 <= 0.0 {
         return false;
     }
     let rd = 1.0 / det;

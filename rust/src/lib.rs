@@ -16,6 +16,9 @@
 //! assert!(cycle.floquet_moduli[0] < 1.0);
 //! ```
 
+// Small dense linear algebra reads best with explicit indices (M[i][j], J[i][k][c]).
+#![allow(clippy::needless_range_loop)]
+
 pub mod batch;
 pub mod control;
 pub mod dynamics;

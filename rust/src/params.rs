@@ -10,10 +10,11 @@ use serde::{Deserialize, Serialize};
 use crate::error::{HeadstabError, Result};
 
 /// Numerical integrator of the single-support phase.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Integrator {
     /// Classic fixed-step 4th-order Runge-Kutta with step [`WalkerParams::dt`]. MODEL.md's reference.
+    #[default]
     Rk4,
     /// Adaptive Dormand-Prince 5(4) with a PI step-size controller. `rtol`/`atol` are the local
     /// error tolerances (relative, absolute in SI units of the state), `h_max` caps the step (s).
@@ -26,12 +27,6 @@ pub enum Integrator {
         /// Largest step (s).
         h_max: f64,
     },
-}
-
-impl Default for Integrator {
-    fn default() -> Self {
-        Integrator::Rk4
-    }
 }
 
 impl Integrator {
@@ -406,9 +401,11 @@ mod tests {
 
     #[test]
     fn json_round_trip() {
-        let mut p = WalkerParams::default();
-        p.k_hip_p = 12.5;
-        p.integrator = Integrator::dormand_prince_default();
+        let p = WalkerParams {
+            k_hip_p: 12.5,
+            integrator: Integrator::dormand_prince_default(),
+            ..WalkerParams::default()
+        };
         let back = WalkerParams::from_json(&p.to_json()).unwrap();
         assert_eq!(p, back);
     }
@@ -439,11 +436,13 @@ mod tests {
                 other => panic!("{field}={value}: expected InvalidParameter, got {other:?}"),
             }
         }
-        let mut p = WalkerParams::default();
-        p.integrator = Integrator::DormandPrince {
-            rtol: -1.0,
-            atol: 1e-9,
-            h_max: 1e-3,
+        let p = WalkerParams {
+            integrator: Integrator::DormandPrince {
+                rtol: -1.0,
+                atol: 1e-9,
+                h_max: 1e-3,
+            },
+            ..WalkerParams::default()
         };
         assert!(matches!(
             p.validate(),

@@ -478,10 +478,10 @@ impl Walker {
         &self,
         st: &mut WalkerState,
         terrain: &mut dyn SlopeSource,
-        mut rec: Option<&mut Trajectory>,
+        rec: Option<&mut Trajectory>,
     ) -> Result<std::result::Result<StepRecord, Fall>> {
         // t_max bounds single support (stall), so an unbounded duration terminates.
-        match self.integrate(st, f64::INFINITY, rec.as_deref_mut())? {
+        match self.integrate(st, f64::INFINITY, rec)? {
             Advance::PreImpact => Ok(Ok(self.complete_step(st, terrain))),
             Advance::Fall(f) => Ok(Err(f)),
             Advance::TimeUp => unreachable!("infinite duration"),

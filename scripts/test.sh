@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Install everything and run every check: Rust format/lint/tests, then the Python package's
+# lint and tests (slow tests excluded; run `python -m pytest -m slow` for those).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+python3 -m pip install --quiet --upgrade pip
+python3 -m pip install --quiet -e ".[test]"
+cargo fmt --all --check
+cargo clippy --all-targets -p headstab -- -D warnings
+cargo test --release -p headstab
+python3 -m ruff check headstab_gym tests benchmarks
+python3 -m ruff format --check headstab_gym tests benchmarks
+python3 -m pytest -q
