@@ -144,14 +144,20 @@ impl EnvConfig {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(HeadstabError::arg(name, format!("must be finite and > 0, got {v}")))
+                Err(HeadstabError::arg(
+                    name,
+                    format!("must be finite and > 0, got {v}"),
+                ))
             }
         };
         let nonneg = |name: &str, v: f64| -> Result<()> {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
             } else {
-                Err(HeadstabError::arg(name, format!("must be finite and >= 0, got {v}")))
+                Err(HeadstabError::arg(
+                    name,
+                    format!("must be finite and >= 0, got {v}"),
+                ))
             }
         };
         pos("control_dt", self.control_dt)?;
@@ -369,7 +375,10 @@ impl BatchEnv {
             ));
         }
         if actions.iter().flatten().any(|a| !a.is_finite()) {
-            return Err(HeadstabError::arg("action", "must be finite (got NaN or inf)"));
+            return Err(HeadstabError::arg(
+                "action",
+                "must be finite (got NaN or inf)",
+            ));
         }
         let cfg = &self.cfg;
         let xi = &self.cycle_xi;
@@ -425,7 +434,8 @@ fn reset_slot(
     slot.needs_reset = false;
     slot.last_torques = [0.0, 0.0];
     slot.footholds.clear();
-    slot.footholds.push_back((slot.state.stance_toe, slot.state.slope));
+    slot.footholds
+        .push_back((slot.state.stance_toe, slot.state.slope));
     Ok(())
 }
 
@@ -484,7 +494,8 @@ fn step_slot(
     }
     slot.elapsed += 1;
     let cost = cfg.control_dt
-        * ((applied[0] / cfg.torque_limits[0]).powi(2) + (applied[1] / cfg.torque_limits[1]).powi(2));
+        * ((applied[0] / cfg.torque_limits[0]).powi(2)
+            + (applied[1] / cfg.torque_limits[1]).powi(2));
     let new_steps = out.steps.len() as u32;
     let terminated = out.fall.is_some();
     let truncated = !terminated

@@ -1,0 +1,331 @@
+"""Native vector environments: N walkers stepped in Rust (rayon, GIL released).
+
+- :class:`HeadStabVectorEnv`: a ``gymnasium.vector.VectorEnv`` with autoreset ``NEXT_STEP``,
+  reached by ``gym.make_vec("HeadStabWalker-v0", num_envs=N,
+  vectorization_mode="vector_entry_point")``.
+- :class:`SB3VecEnv`: a Stable-Baselines3 ``VecEnv`` over the same engine (same-step autoreset,
+  ``terminal_observation`` and ``TimeLimit.truncated`` in the infos).
+
+Seeding: ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i``, so sub-env ``i`` replays exactly
+the single env reset with ``seed=s + i`` (and its later episodes the single env's ``reset()``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from headstab_gym._core import FALL_REASONS, BatchEnv, WalkerParams
+from headstab_gym.envs.walker import (
+    DEFAULT_CONTROL_DT,
+    DEFAULT_TERRAIN_SIGMA,
+    NECK_CONTROLS,
+    TORQUE_LIMITS,
+    check_action,
+    obs_layout,
+)
+
+_FALLS = np.array([*FALL_REASONS, None], dtype=object)  # index -1 -> None
+
+
+def _seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"expected {n} seeds, got {len(seeds)}")
+    return [None if s is None else int(s) for s in seeds]
+
+
+def _make_core(num_envs: int, autoreset: str, **kw: Any) -> BatchEnv:
+    neck_control = kw.get("neck_control", "torque")
+    if neck_control not in NECK_CONTROLS:
+        raise ValueError(f"neck_control must be one of {NECK_CONTROLS}, got {neck_control!r}")
+    tl = kw.pop("torque_limits", TORQUE_LIMITS)
+    return BatchEnv(
+        int(num_envs),
+        neck_control=neck_control,
+        params=kw.get("params"),
+        control_dt=float(kw.get("control_dt", DEFAULT_CONTROL_DT)),
+        terrain_sigma=float(kw.get("terrain_sigma", DEFAULT_TERRAIN_SIGMA)),
+        max_walking_steps=kw.get("max_walking_steps"),
+        max_episode_steps=kw.get("max_episode_steps"),
+        observe_next_slope=bool(kw.get("observe_next_slope", False)),
+        torque_limits=(float(tl[0]), float(tl[1])),
+        step_reward=float(kw.get("step_reward", 1.0)),
+        ctrl_cost_weight=float(kw.get("ctrl_cost_weight", 0.1)),
+        reset_noise_scale=float(kw.get("reset_noise_scale", 0.0)),
+        autoreset=autoreset,
+    )
+
+
+class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
+    """``num_envs`` copies of ``HeadStabWalker-v0`` stepped together in Rust.
+
+    Accepts the single env's arguments plus ``max_episode_steps`` (the per-sub-env TimeLimit,
+    applied in Rust). Observations come back as one ``(num_envs, obs_dim)`` float32 array.
+    Autoreset is ``NEXT_STEP``: the step after a sub-env's episode ended resets it (its action is
+    ignored, reward 0, ``terminated = truncated = False``).
+
+    ``infos`` holds arrays ``walking_steps``, ``slope``, ``neck_torques`` (num_envs, 2) and
+    ``fall_reason`` (object array, masked by ``_fall_reason``), Gymnasium's vector convention.
+    """
+
+    metadata: dict[str, Any] = {
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": ["rgb_array"],
+        "render_fps": int(round(1.0 / DEFAULT_CONTROL_DT)),
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        neck_control: str = "torque",
+        terrain_sigma: float = DEFAULT_TERRAIN_SIGMA,
+        control_dt: float = DEFAULT_CONTROL_DT,
+        max_walking_steps: int | None = None,
+        max_episode_steps: int | None = None,
+        params: WalkerParams | dict[str, Any] | None = None,
+        observe_next_slope: bool = False,
+        step_reward: float = 1.0,
+        ctrl_cost_weight: float = 0.1,
+        reset_noise_scale: float = 0.0,
+        torque_limits: tuple[float, float] = TORQUE_LIMITS,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (240, 320),
+    ) -> None:
+        self._core = _make_core(
+            num_envs,
+            "next_step",
+            neck_control=neck_control,
+            terrain_sigma=terrain_sigma,
+            control_dt=control_dt,
+            max_walking_steps=max_walking_steps,
+            max_episode_steps=max_episode_steps,
+            params=params,
+            observe_next_slope=observe_next_slope,
+            step_reward=step_reward,
+            ctrl_cost_weight=ctrl_cost_weight,
+            reset_noise_scale=reset_noise_scale,
+            torque_limits=torque_limits,
+        )
+        self.num_envs = int(num_envs)
+        self.neck_control = neck_control
+        self.control_dt = float(control_dt)
+        self.torque_limits = self._core.torque_limits
+        self.params = self._core.params
+        self.obs_names = obs_layout(observe_next_slope)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(
+            -np.inf, np.inf, shape=(self._core.obs_dim,), dtype=np.float32
+        )
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.control_dt)))}
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.render_size = render_size
+        self._seeded = False
+
+    @property
+    def core(self) -> BatchEnv:
+        """The Rust engine."""
+        return self._core
+
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if isinstance(seed, (int, np.integer)):
+            super().reset(seed=int(seed))
+        seeds = _seeds(seed, self.num_envs)
+        if seed is None and not self._seeded:
+            base = int(np.random.SeedSequence().generate_state(1, dtype=np.uint64)[0] >> 1)
+            seeds = _seeds(base, self.num_envs)
+        if any(s is not None for s in seeds):
+            self._seeded = True
+        obs = self._core.reset(seeds)
+        return obs, {}
+
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        a = check_action(actions, (self.num_envs, 2))
+        obs, reward, terminated, truncated, steps, slope, torques, fall, _reset, _final = (
+            self._core.step(a)
+        )
+        fell = fall >= 0
+        ones = np.ones(self.num_envs, dtype=bool)
+        infos: dict[str, Any] = {
+            "walking_steps": steps,
+            "_walking_steps": ones,
+            "slope": slope,
+            "_slope": ones,
+            "neck_torques": torques,
+            "_neck_torques": ones,
+        }
+        if fell.any():
+            infos["fall_reason"] = _FALLS[fall]
+            infos["_fall_reason"] = fell
+        return obs, reward, terminated, truncated, infos
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode != "rgb_array":
+            return None
+        from headstab_gym.rendering import draw_walker
+
+        h, w = self.render_size
+        return tuple(
+            draw_walker(self._core.render_data(i), width=w, height=h) for i in range(self.num_envs)
+        )
+
+    def close_extras(self, **kwargs: Any) -> None:
+        return None
+
+
+def _sb3_base() -> type:
+    try:
+        from stable_baselines3.common.vec_env import VecEnv
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise gym.error.DependencyNotInstalled(
+            "SB3VecEnv needs stable-baselines3: pip install 'headstab-gym[sb3]'"
+        ) from e
+    return VecEnv
+
+
+def make_sb3_vec_env(num_envs: int = 8, seed: int | None = None, **env_kwargs: Any) -> Any:
+    """A Stable-Baselines3 ``VecEnv`` of ``num_envs`` walkers stepped in Rust.
+
+    Same arguments as the env (plus ``max_episode_steps``, default the registered limit). Episode
+    ends are reset within the step (SB3 semantics): ``infos[i]["terminal_observation"]`` holds the
+    last observation and ``infos[i]["TimeLimit.truncated"]`` says whether it was a truncation.
+    """
+    from headstab_gym.envs.walker import DEFAULT_MAX_EPISODE_STEPS
+
+    env_kwargs.setdefault("max_episode_steps", DEFAULT_MAX_EPISODE_STEPS)
+    cls = _sb3_class()
+    venv = cls(num_envs, **env_kwargs)
+    if seed is not None:
+        venv.seed(seed)
+    return venv
+
+
+_SB3_CLASS: type | None = None
+
+
+def _sb3_class() -> type:
+    global _SB3_CLASS
+    if _SB3_CLASS is not None:
+        return _SB3_CLASS
+    base = _sb3_base()
+
+    class SB3VecEnv(base):  # type: ignore[valid-type, misc]
+        """Stable-Baselines3 ``VecEnv`` over the Rust engine (same-step autoreset)."""
+
+        def __init__(self, num_envs: int = 8, **kw: Any) -> None:
+            self._core = _make_core(num_envs, "same_step", **dict(kw))
+            self.neck_control = kw.get("neck_control", "torque")
+            self.control_dt = self._core.control_dt
+            self.torque_limits = self._core.torque_limits
+            obs_space = spaces.Box(-np.inf, np.inf, shape=(self._core.obs_dim,), dtype=np.float32)
+            act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+            super().__init__(num_envs, obs_space, act_space)
+            self._actions: np.ndarray | None = None
+            self._ever_seeded = False
+            self._episode_returns = np.zeros(num_envs)
+            self._episode_lengths = np.zeros(num_envs, dtype=np.int64)
+
+        def reset(self) -> np.ndarray:
+            seeds = list(self._seeds)
+            if not self._ever_seeded and all(s is None for s in seeds):
+                base = int(np.random.SeedSequence().generate_state(1, dtype=np.uint64)[0] >> 1)
+                seeds = _seeds(base, self.num_envs)
+            if any(s is not None for s in seeds):
+                self._ever_seeded = True
+            obs = self._core.reset(seeds)
+            self._reset_seeds()
+            self._reset_options()
+            self._episode_returns[:] = 0.0
+            self._episode_lengths[:] = 0
+            return obs
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._actions = check_action(actions, (self.num_envs, 2))
+
+        def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+            assert self._actions is not None, "step_async must be called first"
+            obs, reward, term, trunc, steps, slope, torques, fall, _reset, final = (
+                self._core.step(self._actions)
+            )
+            self._actions = None
+            dones = term | trunc
+            self._episode_returns += reward
+            self._episode_lengths += 1
+            infos: list[dict[str, Any]] = []
+            for i in range(self.num_envs):
+                info: dict[str, Any] = {
+                    "walking_steps": int(steps[i]),
+                    "slope": float(slope[i]),
+                    "neck_torques": torques[i],
+                }
+                if dones[i]:
+                    info["terminal_observation"] = final[i]
+                    info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+                    info["episode"] = {
+                        "r": float(self._episode_returns[i]),
+                        "l": int(self._episode_lengths[i]),
+                    }
+                    self._episode_returns[i] = 0.0
+                    self._episode_lengths[i] = 0
+                    if fall[i] >= 0:
+                        info["fall_reason"] = FALL_REASONS[int(fall[i])]
+                infos.append(info)
+            return obs, reward.astype(np.float32), dones, infos
+
+        def close(self) -> None:
+            return None
+
+        def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+            return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+
+        def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+            setattr(self, attr_name, value)
+
+        def env_method(
+            self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any
+        ) -> list[Any]:
+            return [
+                getattr(self, method_name)(*method_args, **method_kwargs)
+                for _ in self._get_indices(indices)
+            ]
+
+        def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+            return [False for _ in self._get_indices(indices)]
+
+        def get_images(self) -> list[np.ndarray]:
+            from headstab_gym.rendering import draw_walker
+
+            return [
+                draw_walker(self._core.render_data(i), width=320, height=240)
+                for i in range(self.num_envs)
+            ]
+
+    _SB3_CLASS = SB3VecEnv
+    return SB3VecEnv
+
+
+def __getattr__(name: str) -> Any:
+    if name == "SB3VecEnv":
+        return _sb3_class()
+    raise AttributeError(name)
