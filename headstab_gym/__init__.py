@@ -4,8 +4,8 @@ The physics (exact hybrid dynamics, terrain, falls, batched stepping) lives in t
 exposed as the native module :mod:`headstab_gym._core`. This package adds the Gymnasium
 environments, baseline policies and the ``headstab`` command line.
 
-``import headstab_gym`` registers ``HeadStabWalker-v0``; ``gym.make("headstab_gym:HeadStabWalker-v0")``
-works without a prior import.
+``import headstab_gym`` registers ``HeadStabWalker-v0``;
+``gym.make("headstab_gym:HeadStabWalker-v0")`` works without a prior import.
 """
 
 from __future__ import annotations

@@ -154,7 +154,9 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     if args.what in ("torque-limits", "all"):
         r = pd_torque_range()
-        print(f"PD torques over {r['samples']} 1 ms samples, {r['falls']} falls (N m): tau_n, tau_h")
+        print(
+            f"PD torques over {r['samples']} 1 ms samples, {r['falls']} falls (N m): tau_n, tau_h"
+        )
         print("  (max_all includes the falls; the others only completed walking steps)")
         for k in ("max_all", "max", "p999", "p99"):
             print(f"  {k:5s} {r[k][0]:8.3f} {r[k][1]:8.3f}")
@@ -167,7 +169,9 @@ def main(argv: list[str] | None = None) -> None:
                 f"| {row['pd_mfpt']:.2f} | {row['ratio']:.3f} |"
             )
     if args.what in ("pd-hold", "all"):
-        print("| dt = control_dt (s) | max |alpha, gamma, beta difference| over the first 0.5 s (rad) |")
+        print(
+            "| dt = control_dt (s) | max |alpha, gamma, beta difference| over the first 0.5 s (rad) |"
+        )
         print("|---|---|")
         for dt in (0.001, 0.0005, 0.00025, 0.000125):
             print(f"| {dt:.5f} | {pd_hold_difference(dt):.3e} |")

@@ -1,4 +1,4 @@
-"""Drawing the walker and the terrain (Pillow), and a matplotlib window for ``render_mode="human"``."""
+"""Drawing the walker and the terrain (Pillow); a matplotlib window for ``"human"`` mode."""
 
 from __future__ import annotations
 

@@ -265,8 +265,8 @@ def _sb3_class() -> type:
 
         def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
             assert self._actions is not None, "step_async must be called first"
-            obs, reward, term, trunc, steps, slope, torques, fall, _reset, final = (
-                self._core.step(self._actions)
+            obs, reward, term, trunc, steps, slope, torques, fall, _reset, final = self._core.step(
+                self._actions
             )
             self._actions = None
             dones = term | trunc

@@ -174,7 +174,9 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
         if neck_control not in NECK_CONTROLS:
             raise ValueError(f"neck_control must be one of {NECK_CONTROLS}, got {neck_control!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}"
+            )
         self.neck_control = neck_control
         self.control_dt = float(control_dt)
         self.observe_next_slope = bool(observe_next_slope)
@@ -224,7 +226,12 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
             self._core.reset_one(0, None)
         obs = self._core.observations()[0]
         st = self._core.state(0)
-        info = {"walking_steps": 0, "slope": st["slope"], "seed": st["seed"], "episode": st["episode"]}
+        info = {
+            "walking_steps": 0,
+            "slope": st["slope"],
+            "seed": st["seed"],
+            "episode": st["episode"],
+        }
         if self.render_mode == "human":
             self.render()
         return obs, info

@@ -1,0 +1,187 @@
+"""Stubs of the native module ``headstab_gym._core`` (checked by ``python -m mypy.stubtest``)."""
+
+from typing import Any, final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__version__: str
+SECTION_NAMES: list[str]
+COORD_NAMES: list[str]
+NUMERIC_FIELDS: list[str]
+FALL_REASONS: list[str]
+
+class HeadstabError(Exception): ...
+
+class InvalidParameterError(HeadstabError, ValueError):
+    field: str
+    reason: str
+
+class InvalidArgumentError(HeadstabError, ValueError):
+    name: str
+    reason: str
+
+class SimulationDivergedError(HeadstabError):
+    t: float
+    steps: int
+
+class NoFixedPointError(HeadstabError): ...
+
+@final
+class WalkerParams:
+    g: float
+    l_h: float
+    l_n: float
+    l_t: float
+    l_p0: float
+    l_l: float
+    m_h: float
+    m_n: float
+    m_t: float
+    m_l: float
+    i_h: float
+    i_n: float
+    i_t: float
+    i_l: float
+    k_toe_p: float
+    k_toe_d: float
+    v_ref: float
+    k_hip_p: float
+    k_hip_d: float
+    theta_r: float
+    k_t_p: float
+    k_t_d: float
+    k_n_p: float
+    k_n_d: float
+    k_h_p: float
+    k_h_d: float
+    theta_c: float
+    phi_max: float
+    t_max: float
+    dt: float
+    heel_strike_tol: float
+    @property
+    def integrator(self) -> dict[str, Any]: ...
+    @integrator.setter
+    def integrator(self, v: str | dict[str, Any]) -> None: ...
+    toe_unilateral: bool
+    toe_off_impulse: bool
+    def __new__(cls, **kwargs: Any) -> WalkerParams: ...
+    @staticmethod
+    def numeric_fields() -> list[str]: ...
+    @staticmethod
+    def field_names() -> list[str]: ...
+    def replace(self, **kwargs: Any) -> WalkerParams: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> WalkerParams: ...
+    def to_json(self) -> str: ...
+    @staticmethod
+    def from_json(text: str) -> WalkerParams: ...
+    def total_mass(self) -> float: ...
+    def copy(self) -> WalkerParams: ...
+    def __copy__(self) -> WalkerParams: ...
+    def __deepcopy__(self, _memo: Any) -> WalkerParams: ...
+    def __eq__(self, value: object, /) -> bool: ...
+    def __reduce__(self) -> tuple[Any, tuple[str]]: ...
+
+@final
+class LimitCycle:
+    @property
+    def model(self) -> str: ...
+    @property
+    def xi(self) -> NDArray[np.float64]: ...
+    @property
+    def step_period(self) -> float: ...
+    @property
+    def step_length(self) -> float: ...
+    @property
+    def speed(self) -> float: ...
+    @property
+    def floquet(self) -> NDArray[np.complex128]: ...
+    @property
+    def floquet_moduli(self) -> NDArray[np.float64]: ...
+    @property
+    def residual(self) -> float: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def jacobian(self) -> NDArray[np.float64]: ...
+    @property
+    def stable(self) -> bool: ...
+
+@final
+class Walker:
+    def __new__(
+        cls, model: str = "B", params: WalkerParams | dict[str, Any] | None = None
+    ) -> Walker: ...
+    @property
+    def model(self) -> str: ...
+    @property
+    def params(self) -> WalkerParams: ...
+    def accelerations(
+        self, q: ArrayLike, qd: ArrayLike, neck_torques: ArrayLike | None = None
+    ) -> NDArray[np.float64]: ...
+    def step_map(
+        self, xi: ArrayLike, slope: float = 0.0
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]: ...
+    def limit_cycle(self) -> LimitCycle: ...
+    def simulate(
+        self,
+        steps: int,
+        sigma: float = 0.0,
+        seed: int = 0,
+        episode: int = 0,
+        record: bool = False,
+        stride: int = 1,
+        xi0: ArrayLike | None = None,
+    ) -> dict[str, Any]: ...
+
+@final
+class BatchEnv:
+    def __new__(
+        cls,
+        num_envs: int = 1,
+        neck_control: str = "torque",
+        params: WalkerParams | dict[str, Any] | None = None,
+        control_dt: float = 0.01,
+        terrain_sigma: float = 0.03,
+        max_walking_steps: int | None = None,
+        max_episode_steps: int | None = None,
+        observe_next_slope: bool = False,
+        torque_limits: tuple[float, float] = ...,
+        step_reward: float = 1.0,
+        ctrl_cost_weight: float = 0.1,
+        reset_noise_scale: float = 0.0,
+        autoreset: str = "disabled",
+    ) -> BatchEnv: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def obs_dim(self) -> int: ...
+    @property
+    def control_dt(self) -> float: ...
+    @property
+    def torque_limits(self) -> tuple[float, float]: ...
+    @property
+    def model(self) -> str: ...
+    @property
+    def params(self) -> WalkerParams: ...
+    @property
+    def cycle_xi(self) -> NDArray[np.float64]: ...
+    def reset(self, seeds: list[int | None] | None = None) -> NDArray[np.float32]: ...
+    def reset_one(self, index: int, seed: int | None = None) -> NDArray[np.float32]: ...
+    def observations(self) -> NDArray[np.float32]: ...
+    def step(self, actions: ArrayLike) -> tuple[Any, ...]: ...
+    def step_single(
+        self, action: ArrayLike
+    ) -> tuple[NDArray[np.float32], float, bool, bool, int, float, float, float, str | None]: ...
+    def run_native(self, steps: int, action: tuple[float, float]) -> int: ...
+    def state(self, index: int) -> dict[str, Any]: ...
+    def render_data(self, index: int) -> dict[str, Any]: ...
+
+def paper_limit_cycle_table(model: str) -> NDArray[np.float64]: ...
+def skeleton_points(
+    q: ArrayLike, params: WalkerParams | dict[str, Any] | None = None
+) -> dict[str, Any]: ...
+def _panic_for_tests() -> None: ...

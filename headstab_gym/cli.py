@@ -1,0 +1,175 @@
+"""The ``headstab`` command line.
+
+``headstab limit-cycle --model A|B``
+    solve the fixed point and print it beside the paper's table, with period, length, speed and
+    Floquet multipliers.
+``headstab simulate --model B --sigma 0.02 --steps 100 --seed 0 [--csv F] [--video F]``
+    walk on rough terrain, print a per-step summary and the fall reason, write the per-step
+    records as CSV and an optional video (.gif with Pillow, .mp4 with imageio[ffmpeg]).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from typing import Any
+
+import numpy as np
+
+from headstab_gym._core import (
+    SECTION_NAMES,
+    HeadstabError,
+    Walker,
+    paper_limit_cycle_table,
+    skeleton_points,
+)
+
+
+def _limit_cycle(args: argparse.Namespace) -> int:
+    w = Walker(args.model)
+    lc = w.limit_cycle()
+    paper = paper_limit_cycle_table(args.model)
+    print(
+        f"Model {args.model} limit cycle (Newton, residual {lc.residual:.2e}, "
+        f"{lc.iterations} iterations)"
+    )
+    print(f"{'entry':>14} {'ours':>13} {'paper':>13} {'difference':>12}")
+    for name, ours, ref in zip(SECTION_NAMES, lc.xi, paper, strict=True):
+        print(f"{name:>14} {ours:13.5e} {ref:13.5e} {ours - ref:12.3e}")
+    print(f"step period  {lc.step_period:.6f} s")
+    print(f"step length  {lc.step_length:.6f} m")
+    print(f"speed        {lc.speed:.6f} m/s")
+    mods = ", ".join(f"{m:.4f}" for m in lc.floquet_moduli)
+    print(f"|Floquet multipliers| {mods}")
+    print(f"stable: {lc.stable}")
+    return 0
+
+
+def _frames(w: Walker, traj: dict[str, Any], fps: float, size: tuple[int, int]) -> list[np.ndarray]:
+    from headstab_gym.rendering import draw_walker
+
+    t = traj["t"]
+    if len(t) == 0:
+        return []
+    toe = traj["stance_toe"]
+    slope = traj["slope"]
+    # footholds: the stance toe and its slope at every change of stance
+    change = np.r_[True, np.any(np.diff(toe, axis=0) != 0, axis=1)]
+    holds = np.c_[toe[change], slope[change]]
+    first_of = np.cumsum(change) - 1
+    out = []
+    params = w.params
+    for target in np.arange(t[0], t[-1], 1.0 / fps):
+        k = min(int(np.searchsorted(t, target)), len(t) - 1)
+        s = skeleton_points(traj["q"][k], params)
+        ox, oy = toe[k]
+        data = {key: (v[0] + ox, v[1] + oy) for key, v in s.items() if key != "masses"}
+        data["masses"] = s["masses"] + np.array([ox, oy])
+        data["stance_toe"] = (ox, oy)
+        j = first_of[k]
+        data["footholds"] = holds[max(0, j - 10) : j + 1]
+        data["time"] = float(t[k])
+        data["steps"] = int(traj["step"][k])
+        out.append(draw_walker(data, width=size[1], height=size[0]))
+    return out
+
+
+def _write_video(path: str, frames: list[np.ndarray], fps: float) -> None:
+    if path.lower().endswith(".gif"):
+        from PIL import Image
+
+        imgs = [Image.fromarray(f) for f in frames]
+        imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0)
+        return
+    try:
+        import imageio.v2 as imageio
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise SystemExit("--video needs imageio (pip install 'headstab-gym[video]')") from e
+    imageio.mimsave(path, frames, fps=fps)
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    w = Walker(args.model)
+    record = args.video is not None
+    r = w.simulate(args.steps, sigma=args.sigma, seed=args.seed, record=record, stride=1)
+    print(
+        f"Model {args.model}, sigma = {args.sigma} rad, seed {args.seed}: first slope "
+        f"{r['first_slope']:+.4f}"
+    )
+    print(f"{'step':>5} {'time':>9} {'period':>8} {'length':>8} {'next slope':>11} {'theta':>8}")
+    for k in range(r["steps"]):
+        print(
+            f"{r['index'][k]:5d} {r['time'][k]:9.4f} {r['period'][k]:8.4f} "
+            f"{r['step_length'][k]:8.4f} {r['next_slope'][k]:+11.4f} {r['xi'][k, 0]:8.4f}"
+        )
+    if r["fall_reason"] is None:
+        print(f"walked all {r['steps']} steps without falling")
+    else:
+        side = "forward" if r["fall_forward"] else "backward"
+        print(f"fell after {r['steps']} steps: {r['fall_reason']} ({side})")
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(
+                [
+                    "index",
+                    "time",
+                    "period",
+                    "step_length",
+                    "advance",
+                    "next_slope",
+                    "liftoff",
+                    "max_extension",
+                    "toe_off_impulse",
+                    *SECTION_NAMES,
+                ]
+            )
+            for k in range(r["steps"]):
+                wr.writerow(
+                    [
+                        r["index"][k],
+                        r["time"][k],
+                        r["period"][k],
+                        r["step_length"][k],
+                        r["advance"][k],
+                        r["next_slope"][k],
+                        int(r["liftoff"][k]),
+                        r["max_extension"][k],
+                        r["toe_off_impulse"][k],
+                        *r["xi"][k],
+                    ]
+                )
+        print(f"wrote {args.csv}")
+    if args.video:
+        frames = _frames(w, r["trajectory"], args.fps, (360, 480))
+        _write_video(args.video, frames, args.fps)
+        print(f"wrote {args.video} ({len(frames)} frames at {args.fps} fps)")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="headstab", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    lc = sub.add_parser("limit-cycle", help="fixed point beside the paper's table")
+    lc.add_argument("--model", choices=["A", "B"], default="B")
+    sim = sub.add_parser("simulate", help="walk on rough terrain")
+    sim.add_argument("--model", choices=["A", "B"], default="B")
+    sim.add_argument("--sigma", type=float, default=0.02, help="terrain texture (rad)")
+    sim.add_argument("--steps", type=int, default=100)
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--csv", default=None, help="write per-step records here")
+    sim.add_argument("--video", default=None, help="write a video here (.gif or .mp4)")
+    sim.add_argument("--fps", type=float, default=30.0)
+    args = ap.parse_args(argv)
+    try:
+        if args.cmd == "limit-cycle":
+            return _limit_cycle(args)
+        return _simulate(args)
+    except HeadstabError as e:
+        print(f"headstab: error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

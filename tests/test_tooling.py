@@ -1,0 +1,73 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from headstab_gym import SECTION_NAMES
+from headstab_gym.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_stubs_match_the_binary():
+    env = {**os.environ, "MYPYPATH": str(ROOT)}
+    out = subprocess.run(
+        [sys.executable, "-m", "mypy.stubtest", "headstab_gym._core", "--ignore-missing-stub"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_cli_limit_cycle(capsys):
+    assert main(["limit-cycle", "--model", "A"]) == 0
+    out = capsys.readouterr().out
+    for name in SECTION_NAMES:
+        assert name in out
+    assert "Floquet" in out and "paper" in out
+
+
+def test_cli_simulate_csv_and_video(tmp_path, capsys):
+    csv = tmp_path / "steps.csv"
+    gif = tmp_path / "walk.gif"
+    rc = main(
+        [
+            "simulate",
+            "--model",
+            "B",
+            "--sigma",
+            "0.02",
+            "--steps",
+            "4",
+            "--seed",
+            "0",
+            "--csv",
+            str(csv),
+            "--video",
+            str(gif),
+            "--fps",
+            "10",
+        ]
+    )
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "walked all 4 steps" in out or "fell after" in out
+    rows = np.genfromtxt(csv, delimiter=",", names=True)
+    assert len(rows) == 4 and "theta" in rows.dtype.names
+    assert gif.stat().st_size > 1000
+
+
+def test_console_script_installed():
+    out = subprocess.run(["headstab", "--help"], capture_output=True, text=True)
+    if out.returncode != 0:  # not on PATH outside the venv: run the module instead
+        out = subprocess.run(
+            [sys.executable, "-m", "headstab_gym.cli", "--help"],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+    assert "limit-cycle" in out.stdout

@@ -1,0 +1,90 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import headstab_gym  # noqa: F401
+from headstab_gym.envs.walker import HeadStabWalkerEnv
+from headstab_gym.policies import PDHeadStabilization
+from headstab_gym.vector import HeadStabVectorEnv, make_sb3_vec_env
+
+KW = dict(neck_control="torque", terrain_sigma=0.05, reset_noise_scale=0.02)
+
+
+def test_make_vec_entry_point():
+    venv = gym.make_vec("HeadStabWalker-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    assert isinstance(venv.unwrapped, HeadStabVectorEnv)
+    obs, _ = venv.reset(seed=0)
+    assert isinstance(obs, np.ndarray) and obs.shape == (4, 14) and obs.dtype == np.float32
+    obs, r, te, tr, info = venv.step(venv.action_space.sample())
+    assert obs.shape == (4, 14) and r.shape == (4,) and info["neck_torques"].shape == (4, 2)
+
+
+def test_vector_equals_single_envs_step_for_step():
+    n, horizon, limit = 3, 260, 90
+    venv = HeadStabVectorEnv(num_envs=n, max_episode_steps=limit, **KW)
+    singles = [gym.wrappers.TimeLimit(HeadStabWalkerEnv(**KW), limit) for _ in range(n)]
+    pol = PDHeadStabilization.from_env(venv)
+    rng = np.random.default_rng(0)
+    vobs, _ = venv.reset(seed=10)
+    sobs = [e.reset(seed=10 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(vobs, np.stack(sobs))
+    done = [False] * n
+    ends = 0
+    for _ in range(horizon):
+        acts = np.clip(pol(vobs) + rng.normal(0, 0.3, (n, 2)), -1, 1).astype(np.float32)
+        vobs, vr, vte, vtr, _ = venv.step(acts)
+        for i, e in enumerate(singles):
+            if done[i]:  # NEXT_STEP autoreset: the vector env resets now
+                o = e.reset()[0]
+                r, te, tr = 0.0, False, False
+                done[i] = False
+            else:
+                o, r, te, tr, _ = e.step(acts[i])
+                done[i] = te or tr
+                ends += done[i]
+            np.testing.assert_array_equal(vobs[i], o)
+            assert (vr[i], vte[i], vtr[i]) == (r, te, tr)
+    assert ends >= n, "the comparison crossed episode ends"
+
+
+def test_vector_bad_actions():
+    venv = HeadStabVectorEnv(num_envs=2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError):
+        venv.step(np.zeros((3, 2)))
+    with pytest.raises(ValueError):
+        venv.step(np.array([[0.0, np.nan], [0.0, 0.0]]))
+
+
+def test_sb3_adapter_semantics_and_training():
+    venv = make_sb3_vec_env(num_envs=4, seed=3, max_episode_steps=40, **KW)
+    obs = venv.reset()
+    assert obs.shape == (4, 14)
+    saw_end = False
+    for _ in range(45):
+        obs, rew, dones, infos = venv.step(np.zeros((4, 2), np.float32))
+        assert rew.dtype == np.float32 and obs.shape == (4, 14)
+        for i in np.flatnonzero(dones):
+            saw_end = True
+            assert infos[i]["terminal_observation"].shape == (14,)
+            assert "TimeLimit.truncated" in infos[i]
+            assert not np.array_equal(infos[i]["terminal_observation"], obs[i])
+    assert saw_end
+    from stable_baselines3 import PPO
+
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=128)
+    act, _ = model.predict(obs, deterministic=True)
+    assert act.shape == (4, 2)
+
+
+def test_sb3_vec_env_matches_single_env():
+    venv = make_sb3_vec_env(num_envs=2, seed=20, max_episode_steps=1000, **KW)
+    obs = venv.reset()
+    e = HeadStabWalkerEnv(**KW)
+    o, _ = e.reset(seed=21)
+    np.testing.assert_array_equal(obs[1], o)
+    for _ in range(50):
+        obs, *_ = venv.step(np.full((2, 2), 0.1, np.float32))
+        o, *_ = e.step(np.full(2, 0.1, np.float32))
+    np.testing.assert_array_equal(obs[1], o)
