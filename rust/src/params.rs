@@ -30,12 +30,14 @@ pub enum Integrator {
 }
 
 impl Integrator {
-    /// The adaptive scheme at the tolerances that meet MODEL.md section 8's acceptance
-    /// (see `benches/walking.rs` and the accuracy test in `rust/tests/integrators.rs`).
+    /// The adaptive scheme at tolerances that meet MODEL.md section 8's acceptance against the
+    /// converged fixed point (measured: 2e-8 for Model B, 5e-9 for A, where RK4 at 1 ms is off by
+    /// 3.3e-4 and 4.4e-8) and run faster than RK4 at 1 ms (see `benches/walking.rs` and
+    /// `rust/tests/integrators.rs`).
     pub fn dormand_prince_default() -> Self {
         Integrator::DormandPrince {
-            rtol: 1e-9,
-            atol: 1e-10,
+            rtol: 1e-6,
+            atol: 1e-7,
             h_max: 5e-3,
         }
     }

@@ -47,7 +47,15 @@ fn dormand_prince_gives_the_same_fall_steps_on_rough_terrain() {
         let a = run_episodes(&fine, &xi, 0.03, 11, 16, 300).unwrap();
         let b = run_episodes(&dp, &xi, 0.03, 11, 16, 300).unwrap();
         let same = a.iter().zip(&b).filter(|(x, y)| x.steps == y.steps).count();
-        eprintln!("{model:?}: {same}/16 episodes fall at the same step");
+        let rk4 = run_episodes(&walker_dt(model, 1e-3), &xi, 0.03, 11, 16, 300).unwrap();
+        let same_rk4 = a
+            .iter()
+            .zip(&rk4)
+            .filter(|(x, y)| x.steps == y.steps)
+            .count();
+        eprintln!(
+            "{model:?}: DP {same}/16, RK4 1 ms {same_rk4}/16 episodes fall at the reference step"
+        );
         assert_eq!(same, 16);
     }
 }
