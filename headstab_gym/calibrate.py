@@ -169,9 +169,7 @@ def main(argv: list[str] | None = None) -> None:
                 f"| {row['pd_mfpt']:.2f} | {row['ratio']:.3f} |"
             )
     if args.what in ("pd-hold", "all"):
-        print(
-            "| dt = control_dt (s) | max |alpha, gamma, beta difference| over the first 0.5 s (rad) |"
-        )
+        print("| dt = control_dt (s) | max |alpha, gamma, beta diff.| in the first 0.5 s (rad) |")
         print("|---|---|")
         for dt in (0.001, 0.0005, 0.00025, 0.000125):
             print(f"| {dt:.5f} | {pd_hold_difference(dt):.3e} |")

@@ -382,6 +382,7 @@ impl BatchEnv {
         }
         let cfg = &self.cfg;
         let xi = &self.cycle_xi;
+        #[allow(clippy::type_complexity)]
         let work = |((slot, a), (o, fo)): ((&mut EnvSlot, &[f64; 2]), (&mut [f32], &mut [f32]))| {
             step_slot(cfg, xi, slot, *a, o, fo)
         };
