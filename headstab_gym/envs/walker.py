@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -65,7 +64,7 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Action Space
 
     ``Box(-1, 1, (2,), float32)``: ``(tau_n, tau_h)`` divided by the torque limits
-    ``TORQUE_LIMITS = (10, 10)`` N m (actions outside [-1, 1] are clipped; NaN, inf or a wrong
+    ``TORQUE_LIMITS = (50, 50)`` N m (actions outside [-1, 1] are clipped; NaN, inf or a wrong
     shape raise ``ValueError``). What the action does depends on ``neck_control``:
 
     - ``"torque"`` (default): the scaled action replaces the neck and head torques.
@@ -73,11 +72,12 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``"pd"``: the paper's Model B; the action is ignored.
     - ``"rigid"``: the paper's Model A (rigid neck); the action is ignored.
 
-    The limits were chosen by measuring the PD baseline (``python -m headstab_gym.calibrate
-    torque-limits``): over 200 rough-terrain episodes (sigma = 0.03 rad, up to 100 steps, every
-    1 ms sample) the PD's largest |tau_n| was 3.9 N m and |tau_h| 3.0 N m (99.9th percentiles 2.6
-    and 1.5 N m), so 10 N m represents the PD without clipping with a 2.5x margin for learned
-    policies.
+    The limits come from measuring the PD baseline (``python -m headstab_gym.calibrate
+    torque-limits``): over 200 rough-terrain episodes (sigma = 0.03 rad, up to 100 steps, 3.86
+    million 1 ms samples) the built-in PD's largest |tau_n| was 30.7 N m and |tau_h| 18.7 N m,
+    reached in the first millisecond after heel strikes, when the impact makes gamma' jump to
+    about -20 rad/s (99.9th percentiles: 7.1 and 3.7 N m). The same law held over 1 ms steps in
+    ``"torque"`` mode peaks at 36.5 and 37.6 N m. 50 N m represents both without clipping.
 
     ## Observation Space
 
@@ -134,10 +134,24 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
 
     - ``neck_control``: ``"torque"``, ``"residual"``, ``"pd"`` or ``"rigid"`` (see above).
     - ``terrain_sigma``: standard deviation (rad) of the slope drawn at every heel strike.
-    - ``control_dt``: control period (s); the physics keeps ``params.dt``. The default 10 ms is
-      the longest period at which ``PDHeadStabilization`` in ``"torque"`` mode keeps at least 90%
-      of the built-in PD's mean first-passage time (``python -m headstab_gym.calibrate
-      control-dt``, see ``docs/python.md`` for the table).
+    - ``control_dt``: control period (s); the physics keeps ``params.dt``. Default 10 ms, by
+      ``python -m headstab_gym.calibrate control-dt`` (1024 episodes on sigma = 0.03 rad, the
+      same terrain streams for every row; MFPT = mean walking steps before the fall):
+
+      | control_dt | MFPT, PDHeadStabilization in "torque" mode | / built-in PD (33.87) |
+      |---|---|---|
+      | 1 ms | 29.71 +- 0.84 | 0.877 |
+      | 2 ms | 29.11 +- 0.82 | 0.860 |
+      | 5 ms | 27.78 +- 0.77 | 0.820 |
+      | 10 ms | 29.05 +- 0.78 | 0.858 |
+      | 20 ms | 20.46 +- 0.58 | 0.604 |
+      | 50 ms | 18.46 +- 0.46 | 0.545 |
+
+      No period reaches the 90% target, not even 1 ms: holding the PD torque over each physics
+      step already costs about 12% of the MFPT, because the stiff, lightly damped head-neck mode
+      is excited at every heel strike. The ratio is flat (within one standard error) up to
+      10 ms and collapses at 20 ms, so 10 ms is the longest period that keeps the held PD's
+      1 ms performance (98% of it).
     - ``max_walking_steps``: truncate after that many walking steps.
     - ``params``: a ``WalkerParams`` (or dict) replacing the paper's values.
     - ``observe_next_slope``: append the next stance's slope to the observation.
@@ -275,8 +289,3 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
-
-
-def episode_seconds(max_episode_steps: int, control_dt: float = DEFAULT_CONTROL_DT) -> float:
-    """Simulated seconds of an episode of ``max_episode_steps`` env steps."""
-    return math.ceil(max_episode_steps) * control_dt
