@@ -8,6 +8,7 @@
 
 use crate::control::{generalized_forces, joint_torques, JointTorques, NeckControl};
 use crate::error::{HeadstabError, Result};
+use crate::fastmath::sin_cos;
 use crate::model::{Model, ALPHA, BETA, GAMMA, LP, NQ, PHI, THETA};
 use crate::params::WalkerParams;
 
@@ -23,12 +24,12 @@ pub struct MassBias {
 /// M(q) and h(q, q') in Model B coordinates, closed form.
 #[inline]
 pub fn mass_and_bias(q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> MassBias {
-    let (sp, cp) = q[PHI].sin_cos();
+    let (sp, cp) = sin_cos(q[PHI]);
     let psi = q[THETA] - q[PHI];
-    let (ss, cs) = psi.sin_cos();
-    let (sa, ca) = q[ALPHA].sin_cos();
-    let (sg, cg) = q[GAMMA].sin_cos();
-    let (sb, cb) = q[BETA].sin_cos();
+    let (ss, cs) = sin_cos(psi);
+    let (sa, ca) = sin_cos(q[ALPHA]);
+    let (sg, cg) = sin_cos(q[GAMMA]);
+    let (sb, cb) = sin_cos(q[BETA]);
     let lp = q[LP];
     let (ll, lt, ln, lh) = (p.l_l, p.l_t, p.l_n, p.l_h);
     let (m0, m1, m2, m3, m4) = (p.m_l, p.m_l, p.m_t, p.m_n, p.m_h);

@@ -24,6 +24,7 @@ pub mod control;
 pub mod dynamics;
 pub mod error;
 pub mod events;
+pub mod fastmath;
 pub mod integrate;
 pub mod limit_cycle;
 pub mod model;

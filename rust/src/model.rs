@@ -17,6 +17,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::fastmath::sin_cos;
 use crate::params::WalkerParams;
 
 /// Number of generalized coordinates of the stored state (Model B layout).
@@ -113,11 +114,11 @@ pub struct Skeleton {
 
 /// Joint and mass positions for configuration `q`.
 pub fn skeleton(q: &[f64; NQ], p: &WalkerParams) -> Skeleton {
-    let (sp, cp) = q[PHI].sin_cos();
-    let (ss, cs) = (q[THETA] - q[PHI]).sin_cos();
-    let (sa, ca) = q[ALPHA].sin_cos();
-    let (sg, cg) = q[GAMMA].sin_cos();
-    let (sb, cb) = q[BETA].sin_cos();
+    let (sp, cp) = sin_cos(q[PHI]);
+    let (ss, cs) = sin_cos(q[THETA] - q[PHI]);
+    let (sa, ca) = sin_cos(q[ALPHA]);
+    let (sg, cg) = sin_cos(q[GAMMA]);
+    let (sb, cb) = sin_cos(q[BETA]);
     let lp = q[LP];
     let hip = [lp * sp, lp * cp];
     let swing_toe = [hip[0] + p.l_p0 * ss, hip[1] - p.l_p0 * cs];
@@ -151,11 +152,11 @@ pub fn masses(p: &WalkerParams) -> [f64; N_MASSES] {
 /// reference against which the closed-form mass matrix of [`crate::dynamics`] is tested, and what
 /// the heel-strike map uses to carry the point-mass velocities across the leg exchange.
 pub fn mass_jacobians(q: &[f64; NQ], p: &WalkerParams) -> [[V2; NQ]; N_MASSES] {
-    let (sp, cp) = q[PHI].sin_cos();
-    let (ss, cs) = (q[THETA] - q[PHI]).sin_cos();
-    let (sa, ca) = q[ALPHA].sin_cos();
-    let (sg, cg) = q[GAMMA].sin_cos();
-    let (sb, cb) = q[BETA].sin_cos();
+    let (sp, cp) = sin_cos(q[PHI]);
+    let (ss, cs) = sin_cos(q[THETA] - q[PHI]);
+    let (sa, ca) = sin_cos(q[ALPHA]);
+    let (sg, cg) = sin_cos(q[GAMMA]);
+    let (sb, cb) = sin_cos(q[BETA]);
     let lp = q[LP];
     let e_phi = [sp, cp];
     let t_phi = [cp, -sp]; // d e(phi) / d phi
@@ -251,15 +252,15 @@ pub fn gravitational_energy(q: &[f64; NQ], p: &WalkerParams) -> f64 {
 /// slope `slope` (rad, uphill > 0): `n . r`, `n = (-sin s, cos s)`.
 #[inline]
 pub fn height_above_ground(r: V2, slope: f64) -> f64 {
-    let (s, c) = slope.sin_cos();
+    let (s, c) = sin_cos(slope);
     -s * r[0] + c * r[1]
 }
 
 /// Height (m) of the swing toe above the stance ground line, the heel-strike guard function.
 #[inline]
 pub fn swing_toe_height(q: &[f64; NQ], slope: f64, p: &WalkerParams) -> f64 {
-    let (sp, cp) = q[PHI].sin_cos();
-    let (ss, cs) = (q[THETA] - q[PHI]).sin_cos();
+    let (sp, cp) = sin_cos(q[PHI]);
+    let (ss, cs) = sin_cos(q[THETA] - q[PHI]);
     let x = q[LP] * sp + p.l_p0 * ss;
     let y = q[LP] * cp - p.l_p0 * cs;
     height_above_ground([x, y], slope)
@@ -277,8 +278,8 @@ pub fn phi_at_heel_strike(theta: f64, lp: f64, slope: f64, p: &WalkerParams) -> 
         q[PHI] = phi;
         let f = swing_toe_height(&q, slope, p);
         // d/dphi of the toe position: lp t_phi - l_p0 t_s
-        let (sp, cp) = phi.sin_cos();
-        let (ss, cs) = (theta - phi).sin_cos();
+        let (sp, cp) = sin_cos(phi);
+        let (ss, cs) = sin_cos(theta - phi);
         let dx = lp * cp - p.l_p0 * cs;
         let dy = -lp * sp - p.l_p0 * ss;
         let df = height_above_ground([dx, dy], slope);
