@@ -27,6 +27,7 @@ pub mod events;
 pub mod fastmath;
 pub mod integrate;
 pub mod limit_cycle;
+pub mod mfpt;
 pub mod model;
 pub mod params;
 pub mod rollout;

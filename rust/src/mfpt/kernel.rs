@@ -1,0 +1,260 @@
+//! The limit kernel: an ellipsoid `(xi - m)^T C (xi - m) < d0` around the limit cycle on chosen
+//! section components, `C` the Moore-Penrose pseudo-inverse of a covariance from a documented,
+//! reproducible source.
+//!
+//! Covariance sources:
+//! - [`Kernel::lyapunov`]: the stationary covariance of the linearised step-to-step map under
+//!   slope noise of std `sigma_k`. The Markov state is `z = (xi_free - xi_l_free, eta)`: the map
+//!   depends on the slope eta of the step just walked (it fixes the stance angle at the heel
+//!   strike), so `z' = A z + B s` with `A = [[J, c], [0, 0]]`, `B = [b; 1]`, `J` the limit
+//!   cycle's Jacobian on the free components, `c = dS/d eta` and `b = dS/ds` by central
+//!   differences (step 1e-5 rad) of `Walker::step_map`. `Sigma = A Sigma A^T + B B^T sigma_k^2`
+//!   is solved by Smith's doubling. Linear in `sigma_k^2`: with `d0` fixed, the kernel is the
+//!   ellipsoid `d_sigma < q = d0 (sigma_k / sigma)^2` in the stationary-covariance units of the
+//!   actual texture `sigma`, which is what [`walker_kernel`] parametrises (`d0 = 1000` as in
+//!   MODEL.md, `sigma_k = sigma sqrt(q / 1000)`).
+//! - [`Kernel::from_samples`]: the sample covariance of given states (for example pre-impact
+//!   states under small slope noise from a fixed seed), as in the paper.
+
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{HeadstabError, Result};
+use crate::limit_cycle::LimitCycle;
+use crate::walker::{free_components, Walker, NXI, XI_ETA};
+
+/// The default kernel size in stationary Mahalanobis units (see [`walker_kernel`]).
+pub const DEFAULT_Q: f64 = 4.0;
+
+/// An ellipsoidal neighbourhood of the limit cycle on the section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Kernel {
+    /// Section components used (paper order indices).
+    pub indices: Vec<usize>,
+    /// Centre on those components.
+    pub mean: Vec<f64>,
+    /// Pseudo-inverse of the covariance (row-major, `indices.len()` square).
+    pub c: Vec<Vec<f64>>,
+    /// Threshold: inside when the distance is `< d0`.
+    pub d0: f64,
+    /// Where the covariance came from.
+    pub source: String,
+}
+
+fn pinv(m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    let svd = m.clone().svd(true, true);
+    let smax = svd.singular_values.max();
+    svd.pseudo_inverse(smax * 1e-12)
+        .map_err(|e| HeadstabError::arg("covariance", e.to_string()))
+}
+
+impl Kernel {
+    /// A kernel from a covariance `cov` (square, on `indices`), centre `mean`, threshold `d0`.
+    pub fn new(
+        indices: Vec<usize>,
+        mean: Vec<f64>,
+        cov: &[Vec<f64>],
+        d0: f64,
+        source: impl Into<String>,
+    ) -> Result<Self> {
+        let n = indices.len();
+        if n == 0 || indices.iter().any(|&i| i >= NXI) {
+            return Err(HeadstabError::arg(
+                "indices",
+                "need 1..12 section indices < 12",
+            ));
+        }
+        if mean.len() != n || cov.len() != n || cov.iter().any(|r| r.len() != n) {
+            return Err(HeadstabError::arg("cov", "shape must match indices"));
+        }
+        if !(d0.is_finite() && d0 > 0.0) {
+            return Err(HeadstabError::arg(
+                "d0",
+                format!("must be finite and > 0, got {d0}"),
+            ));
+        }
+        if cov
+            .iter()
+            .flatten()
+            .chain(mean.iter())
+            .any(|v| !v.is_finite())
+        {
+            return Err(HeadstabError::arg("cov", "must be finite"));
+        }
+        let m = DMatrix::from_fn(n, n, |i, j| cov[i][j]);
+        if m.amax() == 0.0 {
+            return Err(HeadstabError::arg("cov", "covariance is zero"));
+        }
+        let p = pinv(&m)?;
+        let c = (0..n)
+            .map(|i| (0..n).map(|j| p[(i, j)]).collect())
+            .collect();
+        Ok(Kernel {
+            indices,
+            mean,
+            c,
+            d0,
+            source: source.into(),
+        })
+    }
+
+    /// Squared Mahalanobis distance of the section state `xi` from the centre.
+    pub fn distance(&self, xi: &[f64; NXI]) -> f64 {
+        let n = self.indices.len();
+        let mut z = [0.0; NXI];
+        for k in 0..n {
+            z[k] = xi[self.indices[k]] - self.mean[k];
+        }
+        let mut d = 0.0;
+        for i in 0..n {
+            let mut row = 0.0;
+            for j in 0..n {
+                row += self.c[i][j] * z[j];
+            }
+            d += z[i] * row;
+        }
+        d
+    }
+
+    /// Whether `xi` is inside the kernel.
+    pub fn contains(&self, xi: &[f64; NXI]) -> bool {
+        self.distance(xi) < self.d0
+    }
+
+    /// Kernel from the sample covariance of `samples` (pre-impact states) on `indices`.
+    pub fn from_samples(
+        samples: &[[f64; NXI]],
+        indices: Vec<usize>,
+        d0: f64,
+        source: impl Into<String>,
+    ) -> Result<Self> {
+        if samples.len() < 2 {
+            return Err(HeadstabError::arg("samples", "need at least 2 states"));
+        }
+        let n = indices.len();
+        let ns = samples.len() as f64;
+        let mean: Vec<f64> = indices
+            .iter()
+            .map(|&i| samples.iter().map(|s| s[i]).sum::<f64>() / ns)
+            .collect();
+        let mut cov = vec![vec![0.0; n]; n];
+        for s in samples {
+            for a in 0..n {
+                for b in 0..n {
+                    cov[a][b] += (s[indices[a]] - mean[a]) * (s[indices[b]] - mean[b]) / (ns - 1.0);
+                }
+            }
+        }
+        Kernel::new(indices, mean, &cov, d0, source)
+    }
+
+    /// Kernel from the stationary covariance of the linearised step-to-step map of `walker`
+    /// around `cycle` under slope noise of std `sigma_k` (module docs), threshold `d0`.
+    pub fn lyapunov(walker: &Walker, cycle: &LimitCycle, sigma_k: f64, d0: f64) -> Result<Self> {
+        if !(sigma_k.is_finite() && sigma_k > 0.0) {
+            return Err(HeadstabError::arg(
+                "sigma_k",
+                format!("must be > 0, got {sigma_k}"),
+            ));
+        }
+        let unit = linearized_covariance(walker, cycle)?;
+        let mut indices: Vec<usize> = free_components(walker.model()).to_vec();
+        indices.push(XI_ETA);
+        let mean: Vec<f64> = indices.iter().map(|&i| cycle.xi[i]).collect();
+        let s2 = sigma_k * sigma_k;
+        let cov: Vec<Vec<f64>> = unit
+            .iter()
+            .map(|r| r.iter().map(|v| v * s2).collect())
+            .collect();
+        Kernel::new(
+            indices,
+            mean,
+            &cov,
+            d0,
+            format!(
+                "lyapunov: stationary covariance of the linearised step map (J from limit_cycle, \
+                 b = dS/ds, c = dS/deta by central differences h = 1e-5) under slope noise \
+                 sigma_k = {sigma_k:.6e}, d0 = {d0}"
+            ),
+        )
+    }
+}
+
+/// The default walker kernel at texture `sigma`: [`Kernel::lyapunov`] with `d0 = 1000`
+/// (MODEL.md) and `sigma_k = sigma * sqrt(q / 1000)`, i.e. the ellipsoid of squared
+/// Mahalanobis radius `q` in the linearised stationary covariance at `sigma`.
+pub fn walker_kernel(walker: &Walker, cycle: &LimitCycle, sigma: f64, q: f64) -> Result<Kernel> {
+    super::check_sigma(sigma)?;
+    if sigma == 0.0 {
+        return Err(HeadstabError::arg("sigma", "the kernel needs sigma > 0"));
+    }
+    if !(q.is_finite() && q > 0.0) {
+        return Err(HeadstabError::arg(
+            "q",
+            format!("must be finite and > 0, got {q}"),
+        ));
+    }
+    let mut k = Kernel::lyapunov(walker, cycle, sigma * (q / 1000.0).sqrt(), 1000.0)?;
+    k.source = format!("{} (q = {q} at sigma = {sigma})", k.source);
+    Ok(k)
+}
+
+/// Stationary covariance at unit slope noise of `z = (xi_free, eta)` (module docs), row-major.
+pub fn linearized_covariance(walker: &Walker, cycle: &LimitCycle) -> Result<Vec<Vec<f64>>> {
+    let free = free_components(walker.model());
+    let m = free.len();
+    if cycle.jacobian.len() != m || cycle.jacobian.iter().any(|r| r.len() != m) {
+        return Err(HeadstabError::arg(
+            "cycle",
+            "jacobian shape does not match the model",
+        ));
+    }
+    let h = 1e-5;
+    let eval = |xi: &[f64; NXI], s: f64| -> Result<[f64; NXI]> {
+        let (res, out) = walker.step_map(xi, s)?;
+        if res.fall.is_some() {
+            return Err(HeadstabError::StepMap(
+                "fell during a finite difference".into(),
+            ));
+        }
+        Ok(out)
+    };
+    let xl = cycle.xi;
+    let (sp, sm) = (eval(&xl, h)?, eval(&xl, -h)?);
+    let mut xe_p = xl;
+    xe_p[XI_ETA] += h;
+    let mut xe_m = xl;
+    xe_m[XI_ETA] -= h;
+    let (ep, em) = (eval(&xe_p, 0.0)?, eval(&xe_m, 0.0)?);
+    let n = m + 1;
+    let mut a = DMatrix::<f64>::zeros(n, n);
+    let mut b = DMatrix::<f64>::zeros(n, 1);
+    for (r, &i) in free.iter().enumerate() {
+        for c in 0..m {
+            a[(r, c)] = cycle.jacobian[r][c];
+        }
+        a[(r, m)] = (ep[i] - em[i]) / (2.0 * h);
+        b[(r, 0)] = (sp[i] - sm[i]) / (2.0 * h);
+    }
+    b[(m, 0)] = 1.0;
+    // Smith's doubling: Sigma = sum_k A^k Q A^kT.
+    let mut sig = &b * b.transpose();
+    let mut ak = a.clone();
+    for _ in 0..60 {
+        let next = &sig + &ak * &sig * ak.transpose();
+        let change = (&next - &sig).amax();
+        sig = next;
+        ak = &ak * &ak;
+        if change <= 1e-15 * sig.amax() || ak.amax() < 1e-300 {
+            break;
+        }
+    }
+    if ak.amax() > 1e-6 {
+        return Err(HeadstabError::NoFixedPoint(
+            "linearised step map is not contracting: no stationary covariance".into(),
+        ));
+    }
+    Ok((0..n)
+        .map(|i| (0..n).map(|j| sig[(i, j)]).collect())
+        .collect())
+}

@@ -1,0 +1,127 @@
+//! Mean first passage time (MFPT): the mean number of walking steps before a fall, starting on
+//! the limit cycle, on rough terrain of texture sigma (MODEL.md section 9).
+//!
+//! Three estimators, generic over a [`StepProcess`] (the exact [`WalkerProcess`], synthetic
+//! chains, later learned controllers), parallel with rayon and deterministic by seed whatever
+//! the thread count (every random number comes from a [`Stream`] derived from the seed and
+//! indices; results are reduced in index order):
+//!
+//! - [`direct`]: episodes until a fall or a cap. Without censoring: the sample mean with a
+//!   normal 95 % interval. With censored episodes: the geometric (constant hazard) MLE
+//!   `MFPT = S / f` (`S` total observed steps, `f` falls) with the chi-square interval
+//!   `[2S / chi2(2f+2, .975), 2S / chi2(2f, .025)]`; censored episodes are never dropped.
+//! - [`renewal`]: the paper's limit-kernel estimator with its typos fixed (MODEL.md section 9):
+//!   excursions from xi_l end at a fall or a return into the kernel; `MFPT = r n_l + n_f`, which
+//!   equals the ratio `mean(L) / mean(F)` of excursion lengths to falls, whose 95 % interval is
+//!   the delta method. The kernel ([`Kernel`]) is an ellipsoid whose covariance comes from a
+//!   documented source: the stationary covariance of the linearised step-to-step map under slope
+//!   noise ([`Kernel::lyapunov`]) or the sample covariance of given states
+//!   ([`Kernel::from_samples`]).
+//! - [`rare`]: renewal + adaptive multilevel splitting (AMS) of the per-excursion fall
+//!   probability `p_f`, with the kernel's Mahalanobis distance as the score; its cost grows like
+//!   `log(1 / p_f)`, not like the MFPT.
+
+pub mod direct;
+pub mod kernel;
+pub mod process;
+pub mod rare;
+pub mod renewal;
+pub mod stats;
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{HeadstabError, Result};
+use crate::events::FallReason;
+
+pub use direct::{direct, DirectOptions};
+pub use kernel::{walker_kernel, Kernel};
+pub use process::{Ar1Process, GeometricProcess, StepOutcome, StepProcess, Stream, WalkerProcess};
+pub use rare::{rare_event, RareOptions};
+pub use renewal::{renewal, RenewalOptions};
+
+/// One MFPT estimate (serializable; the same shape for every method).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MfptResult {
+    /// "direct", "renewal" or "rare_ams".
+    pub method: String,
+    /// Estimated MFPT (walking steps); infinite when nothing fell.
+    pub estimate: f64,
+    /// 95 % confidence interval (lo, hi).
+    pub ci95: (f64, f64),
+    /// Episodes (direct), excursions (renewal) or initial particles over all repetitions (rare).
+    pub episodes: u64,
+    /// Falls observed (rare: fallen particles in the final populations).
+    pub falls: u64,
+    /// Episodes or excursions stopped by the step cap.
+    pub censored: u64,
+    /// Walking steps actually simulated (all branches included).
+    pub total_steps: u64,
+    /// Wall-clock time (s).
+    pub wall_time_s: f64,
+    /// Run seed.
+    pub seed: u64,
+    /// Slope texture (rad).
+    pub sigma: f64,
+    /// Falls by [`FallReason::name`] (every reason listed, zeros included).
+    pub fall_reasons: BTreeMap<String, u64>,
+    /// Method-specific numbers (p_f, n_l, n_f, levels, ...), by name.
+    pub diagnostics: BTreeMap<String, f64>,
+    /// Where the kernel's covariance came from (renewal and rare), and other notes.
+    pub notes: Vec<String>,
+}
+
+impl MfptResult {
+    /// Relative half-width of the interval, (hi - lo) / (2 estimate).
+    pub fn relative_ci(&self) -> f64 {
+        (self.ci95.1 - self.ci95.0) / (2.0 * self.estimate)
+    }
+
+    /// Equal in everything but the wall time (the determinism check).
+    pub fn same_as(&self, other: &MfptResult) -> bool {
+        let mut a = self.clone();
+        a.wall_time_s = other.wall_time_s;
+        a == *other
+    }
+
+    /// Whether `value` lies in the 95 % interval.
+    pub fn covers(&self, value: f64) -> bool {
+        self.ci95.0 <= value && value <= self.ci95.1
+    }
+}
+
+/// Fall-reason table with every reason at zero.
+pub(crate) fn empty_reasons() -> BTreeMap<String, u64> {
+    FallReason::ALL
+        .iter()
+        .map(|r| (r.name().to_string(), 0))
+        .collect()
+}
+
+pub(crate) fn check_count(name: &str, n: u64, min: u64) -> Result<()> {
+    if n < min {
+        return Err(HeadstabError::arg(
+            name,
+            format!("must be >= {min}, got {n}"),
+        ));
+    }
+    Ok(())
+}
+
+pub(crate) fn check_sigma(sigma: f64) -> Result<()> {
+    if !sigma.is_finite() || sigma < 0.0 {
+        return Err(HeadstabError::arg(
+            "sigma",
+            format!("slope std must be finite and >= 0, got {sigma}"),
+        ));
+    }
+    Ok(())
+}
+
+pub(crate) fn check_xi(xi: &[f64]) -> Result<()> {
+    if xi.iter().any(|v| !v.is_finite()) {
+        return Err(HeadstabError::arg("xi_start", "start state must be finite"));
+    }
+    Ok(())
+}

@@ -1,0 +1,320 @@
+//! Step processes: what the estimators simulate, one walking step at a time.
+//!
+//! A [`StepProcess`] is a Markov chain on "the state just after a heel strike": it advances by one
+//! walking step (to the next pre-impact section state, applying the heel strike and drawing the
+//! next slope), or falls. Its randomness comes from a [`Stream`], a pure function of the run seed
+//! and indices, so an estimator's result never depends on the thread count. Splitting clones a
+//! process and [`StepProcess::reseed`]s the clone, so the branch shares the past and draws a fresh
+//! future.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::error::{HeadstabError, Result};
+use crate::events::{Fall, FallReason};
+use crate::terrain::RoughTerrain;
+use crate::walker::{Walker, WalkerState, NXI};
+
+/// A random stream: ChaCha8 key `seed`, stream number `index` (as [`RoughTerrain::new`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Stream {
+    /// ChaCha8 key (seeded with `seed_from_u64`).
+    pub seed: u64,
+    /// ChaCha8 stream number.
+    pub index: u64,
+}
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Stream {
+    /// Episode `index` of a run seeded `seed`: the stream of
+    /// [`crate::rollout::run_episode`] for the same `(seed, index)`.
+    pub fn episode(seed: u64, index: u64) -> Self {
+        Stream { seed, index }
+    }
+
+    /// A stream derived from `seed` and a path of indices (method tag, repetition, iteration,
+    /// branch, ...) by SplitMix64 hashing: distinct paths give independent streams.
+    pub fn derive(seed: u64, path: &[u64]) -> Self {
+        let mut h = splitmix(seed ^ 0x6D66_7074_6865_6164); // "mfpthead"
+        for &p in path {
+            h = splitmix(h ^ splitmix(p.wrapping_add(0x5851_F42D_4C95_7F2D)));
+        }
+        Stream {
+            seed: h,
+            index: splitmix(h ^ 0xA076_1D64_78BD_642F) >> 1,
+        }
+    }
+
+    /// A ChaCha8 generator on this stream.
+    pub fn rng(&self) -> ChaCha8Rng {
+        let mut r = ChaCha8Rng::seed_from_u64(self.seed);
+        r.set_stream(self.index);
+        r
+    }
+}
+
+/// Result of one walking step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StepOutcome {
+    /// A heel strike was reached: the pre-impact section state (paper order).
+    Step([f64; NXI]),
+    /// The walker fell during the step.
+    Fall(Fall),
+}
+
+/// A walking process the MFPT estimators can simulate, branch and re-seed.
+///
+/// Contract: after [`reset`](StepProcess::reset) the process is just after a heel strike from the
+/// pre-impact state `xi` (the first slope drawn from the stream), with `steps() == 0` and
+/// `section() == xi`; each [`step`](StepProcess::step) that returns `Step(xi)` counts one heel
+/// strike and leaves `section() == xi`. A learned controller (with internal state such as a
+/// control phase) implements this trait by carrying that state in `Self`.
+pub trait StepProcess: Clone + Send + Sync {
+    /// Start an episode from the pre-impact state `xi` on the random stream `stream`.
+    fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()>;
+    /// Advance one walking step (to the next heel strike, whose slope is drawn), or fall.
+    fn step(&mut self) -> Result<StepOutcome>;
+    /// The last pre-impact section state (the start state right after `reset`).
+    fn section(&self) -> [f64; NXI];
+    /// Replace the random stream of future draws (splitting branches).
+    fn reseed(&mut self, stream: Stream);
+    /// Heel strikes since `reset`.
+    fn steps(&self) -> u64;
+    /// Slope texture (rad) of the terrain.
+    fn sigma(&self) -> f64;
+}
+
+fn check_sigma(sigma: f64) -> Result<()> {
+    if !sigma.is_finite() || sigma < 0.0 {
+        return Err(HeadstabError::arg(
+            "sigma",
+            format!("slope std must be finite and >= 0, got {sigma}"),
+        ));
+    }
+    Ok(())
+}
+
+/// The exact walker (any model, parameters and built-in [`crate::NeckControl`]) on
+/// [`RoughTerrain`] of texture `sigma`.
+#[derive(Debug, Clone)]
+pub struct WalkerProcess<'w> {
+    walker: &'w Walker,
+    sigma: f64,
+    terrain: RoughTerrain,
+    state: Option<WalkerState>,
+    xi: [f64; NXI],
+}
+
+impl<'w> WalkerProcess<'w> {
+    /// A process for `walker` on terrain of texture `sigma` (validated: finite, >= 0).
+    pub fn new(walker: &'w Walker, sigma: f64) -> Result<Self> {
+        check_sigma(sigma)?;
+        Ok(WalkerProcess {
+            walker,
+            sigma,
+            terrain: RoughTerrain::new(sigma, 0, 0),
+            state: None,
+            xi: [0.0; NXI],
+        })
+    }
+
+    /// The walker.
+    pub fn walker(&self) -> &'w Walker {
+        self.walker
+    }
+
+    /// The full state (after `reset`).
+    pub fn state(&self) -> Option<&WalkerState> {
+        self.state.as_ref()
+    }
+}
+
+impl StepProcess for WalkerProcess<'_> {
+    fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
+        self.terrain = RoughTerrain::new(self.sigma, stream.seed, stream.index);
+        let first = crate::terrain::SlopeSource::next_slope(&mut self.terrain);
+        self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
+        self.xi = *xi;
+        Ok(())
+    }
+
+    fn step(&mut self) -> Result<StepOutcome> {
+        let st = self
+            .state
+            .as_mut()
+            .ok_or_else(|| HeadstabError::arg("process", "step() before reset()"))?;
+        match self.walker.walk_step(st, &mut self.terrain, None)? {
+            Ok(rec) => {
+                self.xi = rec.xi;
+                Ok(StepOutcome::Step(rec.xi))
+            }
+            Err(f) => Ok(StepOutcome::Fall(f)),
+        }
+    }
+
+    fn section(&self) -> [f64; NXI] {
+        self.xi
+    }
+
+    fn reseed(&mut self, stream: Stream) {
+        self.terrain = RoughTerrain::new(self.sigma, stream.seed, stream.index);
+    }
+
+    fn steps(&self) -> u64 {
+        self.state.as_ref().map_or(0, |s| s.steps)
+    }
+
+    fn sigma(&self) -> f64 {
+        self.sigma
+    }
+}
+
+/// Synthetic chain with a constant fall probability `p` per step: MFPT = (1 - p) / p exactly
+/// (heel strikes before the fall; a fall before the first one scores 0). For tests.
+#[derive(Debug, Clone)]
+pub struct GeometricProcess {
+    p: f64,
+    rng: ChaCha8Rng,
+    steps: u64,
+}
+
+impl GeometricProcess {
+    /// Fall probability `p` in (0, 1].
+    pub fn new(p: f64) -> Result<Self> {
+        if !(p > 0.0 && p <= 1.0) {
+            return Err(HeadstabError::arg(
+                "p",
+                format!("must be in (0, 1], got {p}"),
+            ));
+        }
+        Ok(GeometricProcess {
+            p,
+            rng: Stream::episode(0, 0).rng(),
+            steps: 0,
+        })
+    }
+
+    /// The exact MFPT, (1 - p) / p.
+    pub fn exact_mfpt(&self) -> f64 {
+        (1.0 - self.p) / self.p
+    }
+}
+
+impl StepProcess for GeometricProcess {
+    fn reset(&mut self, _xi: &[f64; NXI], stream: Stream) -> Result<()> {
+        self.rng = stream.rng();
+        self.steps = 0;
+        Ok(())
+    }
+    fn step(&mut self) -> Result<StepOutcome> {
+        if self.rng.random::<f64>() < self.p {
+            Ok(StepOutcome::Fall(Fall {
+                reason: FallReason::Toppled,
+                forward: false,
+                step_time: 0.0,
+            }))
+        } else {
+            self.steps += 1;
+            Ok(StepOutcome::Step([0.0; NXI]))
+        }
+    }
+    fn section(&self) -> [f64; NXI] {
+        [0.0; NXI]
+    }
+    fn reseed(&mut self, stream: Stream) {
+        self.rng = stream.rng();
+    }
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+    fn sigma(&self) -> f64 {
+        0.0
+    }
+}
+
+/// Synthetic metastable chain `x' = a x + sigma z` (z standard normal), falling when
+/// `|x'| > limit`; the section is `[x, 0, ...]`. Its MFPT grows like exp(limit^2 / (2 var)), so
+/// it exercises the rare-event estimator cheaply. Stationary variance sigma^2 / (1 - a^2).
+#[derive(Debug, Clone)]
+pub struct Ar1Process {
+    a: f64,
+    sigma: f64,
+    limit: f64,
+    x: f64,
+    rng: ChaCha8Rng,
+    steps: u64,
+}
+
+impl Ar1Process {
+    /// `|a| < 1`, `sigma >= 0`, `limit > 0`.
+    pub fn new(a: f64, sigma: f64, limit: f64) -> Result<Self> {
+        check_sigma(sigma)?;
+        if !(a.is_finite() && a.abs() < 1.0) {
+            return Err(HeadstabError::arg("a", "need |a| < 1"));
+        }
+        if !(limit.is_finite() && limit > 0.0) {
+            return Err(HeadstabError::arg("limit", "need a finite limit > 0"));
+        }
+        Ok(Ar1Process {
+            a,
+            sigma,
+            limit,
+            x: 0.0,
+            rng: Stream::episode(0, 0).rng(),
+            steps: 0,
+        })
+    }
+
+    /// Stationary variance of the unkilled chain.
+    pub fn stationary_variance(&self) -> f64 {
+        self.sigma * self.sigma / (1.0 - self.a * self.a)
+    }
+}
+
+impl StepProcess for Ar1Process {
+    fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
+        self.rng = stream.rng();
+        self.x = xi[0];
+        self.steps = 0;
+        Ok(())
+    }
+    fn step(&mut self) -> Result<StepOutcome> {
+        let z: f64 = StandardNormal.sample(&mut self.rng);
+        let x = self.a * self.x + self.sigma * z;
+        if x.abs() > self.limit {
+            return Ok(StepOutcome::Fall(Fall {
+                reason: if x > 0.0 {
+                    FallReason::Toppled
+                } else {
+                    FallReason::BodyContact
+                },
+                forward: x > 0.0,
+                step_time: 0.0,
+            }));
+        }
+        self.x = x;
+        self.steps += 1;
+        Ok(StepOutcome::Step(self.section()))
+    }
+    fn section(&self) -> [f64; NXI] {
+        let mut s = [0.0; NXI];
+        s[0] = self.x;
+        s
+    }
+    fn reseed(&mut self, stream: Stream) {
+        self.rng = stream.rng();
+    }
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+    fn sigma(&self) -> f64 {
+        self.sigma
+    }
+}

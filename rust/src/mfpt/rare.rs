@@ -1,0 +1,344 @@
+//! Rare-event MFPT: renewal + adaptive multilevel splitting (AMS) of the per-excursion fall
+//! probability.
+//!
+//! Excursions are those of [`super::renewal`] (from xi_l to a return into the kernel or a fall).
+//! The score of a state is its kernel distance (squared Mahalanobis distance from xi_l in the
+//! linearised stationary covariance), a fall scores +infinity, and an excursion's level is the
+//! maximum score along it. One AMS run (Cerou-Guyader, last-particle variant with ties):
+//! `N` excursions; repeat: `z` = the smallest level; kill every particle whose level is `<= z`
+//! (`K` of them); the factor `1 - K/N` multiplies the estimate; each killed particle is replaced
+//! by a copy of a uniformly chosen survivor up to its first state scoring `> z`, re-seeded there
+//! and continued to its end; stop when every particle fell (or at `max_iter`, or on extinction).
+//! `p_hat = prod(1 - K_j / N) * (fallen / N)` is an unbiased estimate of `p_f` whatever the
+//! score. `R` independent runs (in parallel) give the mean and its standard error.
+//!
+//! `MFPT = r n_l + n_f` with `r = (1 - p_f) / p_f`, `n_l` the mean length of the returning
+//! excursions among the `R N` initial (plain Monte Carlo) excursions, and `n_f` the mean length
+//! of the fallen particles of the final populations. The 95 % interval is log-normal with the
+//! delta-method relative error (p_f from the spread of the runs, Student t with R - 1 d.o.f.).
+//! The cost per run grows like `N log(1 / p_f)` branch simulations, not like the MFPT. The
+//! renewal approximation (restart at xi_l at each return) is a bias shared with [`super::renewal`].
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use rand::Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
+use super::stats::{mean_var, t975, Z975};
+use super::{
+    check_count, check_sigma, check_xi, empty_reasons, Kernel, MfptResult, StepProcess, Stream,
+};
+use crate::error::Result;
+use crate::walker::NXI;
+
+const TAG_INIT: u64 = 0x616D_7369;
+const TAG_BRANCH: u64 = 0x616D_7362;
+const TAG_SELECT: u64 = 0x616D_7373;
+
+/// Options of [`rare_event`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RareOptions {
+    /// Particles per AMS run (>= 2).
+    pub particles: u64,
+    /// Independent AMS runs (>= 2, for the interval).
+    pub runs: u64,
+    /// Iteration cap per run (>= 1).
+    pub max_iter: u64,
+    /// Step cap per excursion (>= 1).
+    pub max_excursion_steps: u64,
+    /// Run seed.
+    pub seed: u64,
+    /// A return needs a previous exit from the kernel (see [`super::renewal`]).
+    pub require_exit: bool,
+}
+
+impl Default for RareOptions {
+    fn default() -> Self {
+        RareOptions {
+            particles: 100,
+            runs: 8,
+            max_iter: 1_000_000,
+            max_excursion_steps: 100_000,
+            seed: 0,
+            require_exit: true,
+        }
+    }
+}
+
+struct Particle<P> {
+    /// Running-maximum records: (score, process just after that heel strike).
+    records: Vec<(f64, P)>,
+    ex: Excursion,
+}
+
+/// Result of one AMS run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AmsRun {
+    /// Estimate of p_f.
+    pub p_f: f64,
+    /// Iterations (levels).
+    pub iterations: u64,
+    /// Walking steps simulated.
+    pub steps: u64,
+    /// Initial excursions that returned, and their total length.
+    pub init_returns: u64,
+    /// Total steps of the returning initial excursions.
+    pub init_return_steps: u64,
+    /// Steps of each fallen particle of the final population.
+    pub fallen_steps: Vec<u64>,
+    /// Fall reasons of the final population.
+    pub reasons: BTreeMap<String, u64>,
+    /// Censored excursions met (initial and branches).
+    pub censored: u64,
+    /// Whether the run stopped at max_iter.
+    pub hit_max_iter: bool,
+}
+
+fn simulate<P: StepProcess>(
+    mut p: P,
+    mut records: Vec<(f64, P)>,
+    kernel: &Kernel,
+    opts: &RareOptions,
+) -> Result<(Particle<P>, u64)> {
+    let start = p.steps();
+    let (rmax, _) = records
+        .last()
+        .map_or((f64::NEG_INFINITY, ()), |r| (r.0, ()));
+    let left = rmax >= kernel.d0;
+    let ex = continue_excursion(
+        &mut p,
+        kernel,
+        left,
+        rmax,
+        opts.require_exit,
+        opts.max_excursion_steps,
+        |d, q| records.push((d, q.clone())),
+    )?;
+    let sim = ex.steps - start;
+    Ok((Particle { records, ex }, sim))
+}
+
+/// One AMS run `run` (a pure function of `(seed, run)`).
+pub fn ams_run<P: StepProcess>(
+    proto: &P,
+    xi_l: &[f64; NXI],
+    kernel: &Kernel,
+    opts: &RareOptions,
+    run: u64,
+) -> Result<AmsRun> {
+    let n = opts.particles as usize;
+    let mut steps = 0u64;
+    let mut censored = 0u64;
+    let init: Vec<(Particle<P>, u64)> = (0..opts.particles)
+        .into_par_iter()
+        .map(|j| {
+            let mut p = proto.clone();
+            p.reset(xi_l, Stream::derive(opts.seed, &[TAG_INIT, run, j]))?;
+            let d = kernel.distance(xi_l);
+            simulate(p.clone(), vec![(d, p)], kernel, opts)
+        })
+        .collect::<Result<_>>()?;
+    let mut parts = Vec::with_capacity(n);
+    let (mut init_returns, mut init_return_steps) = (0, 0);
+    for (pt, s) in init {
+        steps += s;
+        match pt.ex.end {
+            ExcursionEnd::Return => {
+                init_returns += 1;
+                init_return_steps += pt.ex.steps;
+            }
+            ExcursionEnd::Censored => censored += 1,
+            ExcursionEnd::Fall(_) => {}
+        }
+        parts.push(pt);
+    }
+    let mut sel = Stream::derive(opts.seed, &[TAG_SELECT, run]).rng();
+    let mut log_prod = 0.0f64;
+    let mut iter = 0u64;
+    let mut extinct = false;
+    let mut hit_max_iter = false;
+    loop {
+        let z = parts
+            .iter()
+            .map(|p| p.ex.max_distance)
+            .fold(f64::INFINITY, f64::min);
+        if z == f64::INFINITY {
+            break;
+        }
+        if iter >= opts.max_iter {
+            hit_max_iter = true;
+            break;
+        }
+        let killed: Vec<usize> = (0..n).filter(|&i| parts[i].ex.max_distance <= z).collect();
+        let survivors: Vec<usize> = (0..n).filter(|&i| parts[i].ex.max_distance > z).collect();
+        if survivors.is_empty() {
+            extinct = true;
+            break;
+        }
+        log_prod += (1.0 - killed.len() as f64 / n as f64).ln();
+        for (k, &j) in killed.iter().enumerate() {
+            let s = survivors[sel.random_range(0..survivors.len())];
+            let src = &parts[s].records;
+            let idx = src
+                .iter()
+                .position(|r| r.0 > z)
+                .expect("a survivor has a record above the level");
+            let records: Vec<(f64, P)> = src[..=idx].to_vec();
+            let mut p = records[idx].1.clone();
+            p.reseed(Stream::derive(
+                opts.seed,
+                &[TAG_BRANCH, run, iter, k as u64],
+            ));
+            let (pt, sim) = simulate(p, records, kernel, opts)?;
+            steps += sim;
+            if pt.ex.end == ExcursionEnd::Censored {
+                censored += 1;
+            }
+            parts[j] = pt;
+        }
+        iter += 1;
+    }
+    let mut reasons = empty_reasons();
+    let mut fallen_steps = Vec::new();
+    for p in &parts {
+        if let ExcursionEnd::Fall(f) = p.ex.end {
+            fallen_steps.push(p.ex.steps);
+            *reasons.entry(f.reason.name().to_string()).or_default() += 1;
+        }
+    }
+    let p_f = if extinct {
+        0.0
+    } else {
+        log_prod.exp() * fallen_steps.len() as f64 / n as f64
+    };
+    Ok(AmsRun {
+        p_f,
+        iterations: iter,
+        steps,
+        init_returns,
+        init_return_steps,
+        fallen_steps,
+        reasons,
+        censored,
+        hit_max_iter,
+    })
+}
+
+/// Rare-event MFPT estimate (module docs) of `proto` from `xi_l` with kernel `kernel`.
+pub fn rare_event<P: StepProcess>(
+    proto: &P,
+    xi_l: &[f64; NXI],
+    kernel: &Kernel,
+    opts: &RareOptions,
+) -> Result<MfptResult> {
+    check_sigma(proto.sigma())?;
+    check_xi(xi_l)?;
+    check_count("particles", opts.particles, 2)?;
+    check_count("runs", opts.runs, 2)?;
+    check_count("max_iter", opts.max_iter, 1)?;
+    check_count("max_excursion_steps", opts.max_excursion_steps, 1)?;
+    let t0 = Instant::now();
+    let runs: Vec<AmsRun> = (0..opts.runs)
+        .into_par_iter()
+        .map(|r| ams_run(proto, xi_l, kernel, opts, r))
+        .collect::<Result<_>>()?;
+    Ok(combine(
+        &runs,
+        kernel,
+        opts,
+        proto.sigma(),
+        t0.elapsed().as_secs_f64(),
+    ))
+}
+
+fn combine(
+    runs: &[AmsRun],
+    kernel: &Kernel,
+    opts: &RareOptions,
+    sigma: f64,
+    wall: f64,
+) -> MfptResult {
+    let ps: Vec<f64> = runs.iter().map(|r| r.p_f).collect();
+    let (p, var_p) = mean_var(&ps);
+    let nr = runs.len() as f64;
+    let se_p = (var_p / nr).sqrt();
+    let returns: u64 = runs.iter().map(|r| r.init_returns).sum();
+    let ret_steps: u64 = runs.iter().map(|r| r.init_return_steps).sum();
+    let n_l = ret_steps as f64 / returns.max(1) as f64;
+    let fallen: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| r.fallen_steps.iter().map(|&s| s as f64))
+        .collect();
+    let (n_f, var_f) = mean_var(&fallen);
+    let n_f = if fallen.is_empty() { 0.0 } else { n_f };
+    let se_f = if fallen.len() > 1 {
+        (var_f / fallen.len() as f64).sqrt()
+    } else {
+        0.0
+    };
+    // Returning initial lengths: approximate their s.e. by the geometric-like sd ~ mean.
+    let se_nl = n_l / (returns.max(1) as f64).sqrt();
+    let mut reasons = empty_reasons();
+    for r in runs {
+        for (k, v) in &r.reasons {
+            *reasons.entry(k.clone()).or_default() += v;
+        }
+    }
+    let r_ret = (1.0 - p) / p;
+    let estimate = r_ret * n_l + n_f;
+    let tq = t975(runs.len() - 1);
+    // Log-normal interval; the p_f part uses Student t with R - 1 d.o.f.
+    let rel_p = r_ret * n_l * se_p / (p * (1.0 - p)) / estimate * (tq / Z975);
+    let rel_rest = ((r_ret * se_nl).powi(2) + se_f * se_f).sqrt() / estimate;
+    let rel = (rel_p * rel_p + rel_rest * rel_rest).sqrt();
+    let ci = if p > 0.0 {
+        (
+            estimate * (-Z975 * rel).exp(),
+            estimate * (Z975 * rel).exp(),
+        )
+    } else {
+        (0.0, f64::INFINITY)
+    };
+    let mut diag = BTreeMap::new();
+    diag.insert("p_f".into(), p);
+    diag.insert("p_f_se".into(), se_p);
+    diag.insert("p_f_rel_se".into(), se_p / p);
+    diag.insert("r".into(), r_ret);
+    diag.insert("n_l".into(), n_l);
+    diag.insert("n_f".into(), n_f);
+    diag.insert("particles".into(), opts.particles as f64);
+    diag.insert("runs".into(), nr);
+    diag.insert(
+        "levels_mean".into(),
+        runs.iter().map(|r| r.iterations as f64).sum::<f64>() / nr,
+    );
+    diag.insert(
+        "runs_hit_max_iter".into(),
+        runs.iter().filter(|r| r.hit_max_iter).count() as f64,
+    );
+    diag.insert("d0".into(), kernel.d0);
+    let total_steps: u64 = runs.iter().map(|r| r.steps).sum();
+    MfptResult {
+        method: "rare_ams".into(),
+        estimate,
+        ci95: ci,
+        episodes: opts.particles * opts.runs,
+        falls: fallen.len() as u64,
+        censored: runs.iter().map(|r| r.censored).sum(),
+        total_steps,
+        wall_time_s: wall,
+        seed: opts.seed,
+        sigma,
+        fall_reasons: reasons,
+        diagnostics: diag,
+        notes: vec![
+            format!("kernel: {}", kernel.source),
+            "score: kernel distance; AMS last-particle with ties; p_f from R independent runs"
+                .into(),
+            "MFPT = r n_l + n_f; 95% CI log-normal, delta method".into(),
+        ],
+    }
+}

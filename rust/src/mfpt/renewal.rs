@@ -1,0 +1,284 @@
+//! The paper's renewal (limit-kernel) estimator, index typos fixed (MODEL.md section 9).
+//!
+//! Each excursion starts at xi_l on its own stream and ends at a fall, at a return into the
+//! kernel, or at a step cap (censored, counted as exposure without a fall). A return is the
+//! first heel strike inside the kernel after the excursion has been outside it at least once
+//! (`require_exit`, the default; with the paper's tiny kernel the first step always leaves), or
+//! simply the first heel strike inside (`require_exit = false`, the paper's literal test).
+//!
+//! `p_f = falls / excursions`, `r = (1 - p_f) / p_f`, `n_l` = mean steps of returning
+//! excursions, `n_f` = mean steps of falling ones, `MFPT = r n_l + n_f`. That equals the ratio
+//! `mean(L) / mean(F)` of excursion lengths `L` to fall indicators `F`; its interval is the
+//! delta method on the log of the ratio. The renewal approximation (each return restarts exactly
+//! at xi_l) is itself a bias, which shrinks with the kernel; measure it against [`super::direct`].
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::stats::{chi2_quantile, Z975};
+use super::{
+    check_count, check_sigma, check_xi, empty_reasons, Kernel, MfptResult, StepOutcome,
+    StepProcess, Stream,
+};
+use crate::error::Result;
+use crate::events::Fall;
+use crate::walker::NXI;
+
+pub(crate) const TAG_RENEWAL: u64 = 0x7265_6E65;
+
+/// Options of [`renewal`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RenewalOptions {
+    /// Excursions (>= 1).
+    pub excursions: u64,
+    /// Step cap per excursion (>= 1).
+    pub max_excursion_steps: u64,
+    /// Run seed: excursion `i` uses `Stream::derive(seed, [TAG_RENEWAL, i])`.
+    pub seed: u64,
+    /// A return needs a previous exit from the kernel (module docs).
+    pub require_exit: bool,
+}
+
+impl Default for RenewalOptions {
+    fn default() -> Self {
+        RenewalOptions {
+            excursions: 2000,
+            max_excursion_steps: 100_000,
+            seed: 0,
+            require_exit: true,
+        }
+    }
+}
+
+/// How an excursion ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ExcursionEnd {
+    /// Back inside the kernel.
+    Return,
+    /// Fell.
+    Fall(Fall),
+    /// Hit the step cap.
+    Censored,
+}
+
+/// One excursion: heel strikes (the return one included; before the fall for a fall).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Excursion {
+    /// Heel strikes.
+    pub steps: u64,
+    /// How it ended.
+    pub end: ExcursionEnd,
+    /// Largest kernel distance reached (infinite for a fall).
+    pub max_distance: f64,
+}
+
+/// Continue an excursion of `p` (already reset or branched) until return, fall or cap.
+/// `on_record(distance, process)` sees every new running maximum of the distance.
+pub(crate) fn continue_excursion<P: StepProcess>(
+    p: &mut P,
+    kernel: &Kernel,
+    mut left: bool,
+    mut running_max: f64,
+    require_exit: bool,
+    max_steps: u64,
+    mut on_record: impl FnMut(f64, &P),
+) -> Result<Excursion> {
+    loop {
+        if p.steps() >= max_steps {
+            return Ok(Excursion {
+                steps: p.steps(),
+                end: ExcursionEnd::Censored,
+                max_distance: running_max,
+            });
+        }
+        match p.step()? {
+            StepOutcome::Fall(f) => {
+                return Ok(Excursion {
+                    steps: p.steps(),
+                    end: ExcursionEnd::Fall(f),
+                    max_distance: f64::INFINITY,
+                })
+            }
+            StepOutcome::Step(xi) => {
+                let d = kernel.distance(&xi);
+                if d < kernel.d0 && (left || !require_exit) {
+                    return Ok(Excursion {
+                        steps: p.steps(),
+                        end: ExcursionEnd::Return,
+                        max_distance: running_max,
+                    });
+                }
+                if d >= kernel.d0 {
+                    left = true;
+                }
+                if d > running_max {
+                    running_max = d;
+                    on_record(d, p);
+                }
+            }
+        }
+    }
+}
+
+/// One excursion of `proto` from `xi_l` on `stream`.
+pub fn run_excursion<P: StepProcess>(
+    proto: &P,
+    xi_l: &[f64; NXI],
+    kernel: &Kernel,
+    stream: Stream,
+    require_exit: bool,
+    max_steps: u64,
+) -> Result<Excursion> {
+    let mut p = proto.clone();
+    p.reset(xi_l, stream)?;
+    let d = kernel.distance(xi_l);
+    continue_excursion(
+        &mut p,
+        kernel,
+        d >= kernel.d0,
+        d,
+        require_exit,
+        max_steps,
+        |_, _| {},
+    )
+}
+
+/// Summary numbers of a set of excursions.
+pub(crate) struct ExcursionStats {
+    pub n: u64,
+    pub falls: u64,
+    pub returns: u64,
+    pub censored: u64,
+    pub steps: u64,
+    pub n_l: f64,
+    pub n_l_se: f64,
+    pub n_f: f64,
+    pub reasons: BTreeMap<String, u64>,
+}
+
+pub(crate) fn excursion_stats(ex: &[Excursion]) -> ExcursionStats {
+    let mut s = ExcursionStats {
+        n: ex.len() as u64,
+        falls: 0,
+        returns: 0,
+        censored: 0,
+        steps: 0,
+        n_l: f64::NAN,
+        n_l_se: f64::NAN,
+        n_f: f64::NAN,
+        reasons: empty_reasons(),
+    };
+    let mut ret = Vec::new();
+    let mut fall_steps = 0u64;
+    for e in ex {
+        s.steps += e.steps;
+        match e.end {
+            ExcursionEnd::Return => {
+                s.returns += 1;
+                ret.push(e.steps as f64);
+            }
+            ExcursionEnd::Fall(f) => {
+                s.falls += 1;
+                fall_steps += e.steps;
+                *s.reasons.entry(f.reason.name().to_string()).or_default() += 1;
+            }
+            ExcursionEnd::Censored => s.censored += 1,
+        }
+    }
+    if !ret.is_empty() {
+        let (m, v) = super::stats::mean_var(&ret);
+        s.n_l = m;
+        s.n_l_se = (v / ret.len() as f64).sqrt();
+    }
+    if s.falls > 0 {
+        s.n_f = fall_steps as f64 / s.falls as f64;
+    }
+    s
+}
+
+/// Renewal MFPT estimate of `proto` from the limit cycle state `xi_l` with limit kernel `kernel`.
+pub fn renewal<P: StepProcess>(
+    proto: &P,
+    xi_l: &[f64; NXI],
+    kernel: &Kernel,
+    opts: &RenewalOptions,
+) -> Result<MfptResult> {
+    check_sigma(proto.sigma())?;
+    check_xi(xi_l)?;
+    check_count("excursions", opts.excursions, 1)?;
+    check_count("max_excursion_steps", opts.max_excursion_steps, 1)?;
+    let t0 = Instant::now();
+    let ex: Vec<Excursion> = (0..opts.excursions)
+        .into_par_iter()
+        .map(|i| {
+            run_excursion(
+                proto,
+                xi_l,
+                kernel,
+                Stream::derive(opts.seed, &[TAG_RENEWAL, i]),
+                opts.require_exit,
+                opts.max_excursion_steps,
+            )
+        })
+        .collect::<Result<_>>()?;
+    let s = excursion_stats(&ex);
+    let n = s.n as f64;
+    let lbar = s.steps as f64 / n;
+    let fbar = s.falls as f64 / n;
+    let (estimate, ci) = if s.falls == 0 {
+        // p_f < chi2(2, .975) / (2 n) at 95 %: MFPT > mean(L) / that.
+        (
+            f64::INFINITY,
+            (lbar * 2.0 * n / chi2_quantile(2.0, 0.975), f64::INFINITY),
+        )
+    } else {
+        let r = lbar / fbar;
+        let mut acc = 0.0;
+        for e in &ex {
+            let f = matches!(e.end, ExcursionEnd::Fall(_)) as u8 as f64;
+            let u = e.steps as f64 - r * f;
+            acc += u * u;
+        }
+        let var_r = acc / (n - 1.0).max(1.0) / n / (fbar * fbar);
+        let rel = var_r.sqrt() / r;
+        (r, (r * (-Z975 * rel).exp(), r * (Z975 * rel).exp()))
+    };
+    let p_f = fbar;
+    let mut diag = BTreeMap::new();
+    diag.insert("p_f".into(), p_f);
+    diag.insert("r".into(), (1.0 - p_f) / p_f);
+    diag.insert("n_l".into(), s.n_l);
+    diag.insert("n_f".into(), s.n_f);
+    diag.insert("returns".into(), s.returns as f64);
+    diag.insert("mean_excursion_steps".into(), lbar);
+    diag.insert("d0".into(), kernel.d0);
+    Ok(MfptResult {
+        method: "renewal".into(),
+        estimate,
+        ci95: ci,
+        episodes: s.n,
+        falls: s.falls,
+        censored: s.censored,
+        total_steps: s.steps,
+        wall_time_s: t0.elapsed().as_secs_f64(),
+        seed: opts.seed,
+        sigma: proto.sigma(),
+        fall_reasons: s.reasons,
+        diagnostics: diag,
+        notes: vec![
+            format!("kernel: {}", kernel.source),
+            format!(
+                "return rule: {}",
+                if opts.require_exit {
+                    "first heel strike inside the kernel after an exit"
+                } else {
+                    "first heel strike inside the kernel"
+                }
+            ),
+            "MFPT = r n_l + n_f = mean(L)/mean(F); 95% CI: delta method on log".into(),
+        ],
+    })
+}
