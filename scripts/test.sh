@@ -7,6 +7,7 @@ python3 -m pip install --quiet --upgrade pip
 python3 -m pip install --quiet -e ".[test]"
 cargo fmt --all --check
 cargo clippy --all-targets -p headstab -- -D warnings
+cargo clippy -p headstab --features python -- -D warnings
 cargo test --release -p headstab
 python3 -m ruff check headstab_gym tests benchmarks
 python3 -m ruff format --check headstab_gym tests benchmarks

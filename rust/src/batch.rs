@@ -124,7 +124,7 @@ impl EnvConfig {
             max_walking_steps: None,
             max_episode_steps: None,
             observe_next_slope: false,
-            torque_limits: [10.0, 10.0],
+            torque_limits: [50.0, 50.0],
             step_reward: 1.0,
             ctrl_cost_weight: 0.1,
             reset_noise_scale: 0.0,

@@ -4,9 +4,11 @@
 //! to about 1 ulp for |x| < 1e5 (tested against the platform's libm on dense grids), falling back
 //! to `f64::sin_cos` beyond. It is also bit-identical on every platform, which libm is not.
 
+#![allow(clippy::excessive_precision)] // fdlibm's coefficients, quoted digit for digit
+
 const PIO2_1: f64 = 1.570_796_326_734_125_614_17e+00; // first 33 bits of pi/2
 const PIO2_1T: f64 = 6.077_100_506_506_192_249_32e-11; // pi/2 - PIO2_1
-const INV_PIO2: f64 = 6.366_197_723_675_813_824_33e-01;
+const INV_PIO2: f64 = std::f64::consts::FRAC_2_PI;
 
 const S1: f64 = -1.666_666_666_666_663_243_48e-01;
 const S2: f64 = 8.333_333_333_322_489_461_24e-03;
@@ -47,7 +49,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     if x.abs() <= std::f64::consts::FRAC_PI_4 {
         return (kernel_sin(x), kernel_cos(x));
     }
-    if !(x.abs() < 1e5) {
+    if x.is_nan() || x.abs() >= 1e5 {
         return x.sin_cos();
     }
     let n = (x * INV_PIO2).round();
@@ -77,17 +79,7 @@ mod tests {
         }
         assert!(worst < 4.5e-16, "worst abs error {worst:e}");
         // small arguments are exact to the last bits, and signs and edge cases behave
-        for x in [
-            0.0,
-            -0.0,
-            1e-300,
-            1e-8,
-            -1e-8,
-            0.785,
-            0.786,
-            3.14159,
-            1e5 + 0.3,
-        ] {
+        for x in [0.0, -0.0, 1e-300, 1e-8, -1e-8, 0.785, 0.786, 3.1, 1e5 + 0.3] {
             let (s, c) = sin_cos(x);
             let (s0, c0) = f64::sin_cos(x);
             assert!(

@@ -64,7 +64,8 @@ fn drift_with(model: Model, dt: f64, p: WalkerParams) -> f64 {
 #[test]
 fn energy_drift_is_fourth_order_and_small() {
     // Model A: exactly the configuration and bounds.
-    for model in [Model::A] {
+    {
+        let model = Model::A;
         let d1 = drift(model, 1e-3);
         let d2 = drift(model, 5e-4);
         let d3 = drift(model, 2.5e-4);

@@ -5,8 +5,8 @@ mod common;
 
 use common::{cycle, dist, walker_dt};
 use headstab::events::{apply_toe_off_impulse, leg_exchange};
-use headstab::limit_cycle::{find_limit_cycle, paper_table, random_start_average, NewtonOptions};
-use headstab::model::{mass_velocities, LP};
+use headstab::limit_cycle::{paper_table, random_start_average};
+use headstab::model::LP;
 use headstab::{Model, NeckControl, Walker, WalkerParams};
 
 #[test]
@@ -75,12 +75,10 @@ fn post_impact_leg_velocity_on_the_cycle() {
         let c = cycle(&w);
         let mut st = w.state_from_section(&c.xi).unwrap();
         let p = w.params().clone();
-        let v_before = mass_velocities(&st.q, &st.qd, &p);
         apply_toe_off_impulse(model, &st.q, &mut st.qd, &p);
         assert!((st.qd[LP] - p.v_ref).abs() < 1e-12);
         let (_q, qd, _) = leg_exchange(model, &st.q, &st.qd, &p);
         lpd.push(qd[LP]);
-        let _ = v_before;
     }
     eprintln!("l_p'+: A {:.4} B {:.4}", lpd[0], lpd[1]);
     assert!(lpd[0] < -0.1, "Model A l_p'+ = {}", lpd[0]);

@@ -13,7 +13,9 @@ fn power_integrates_to_the_energy_change_within_each_step() {
         let c = cycle(&w);
         let mut st = w.start_after_heel_strike(&c.xi, 0.0).unwrap();
         let mut rec = Trajectory::new(1);
-        let out = w.walk(&mut st, &mut RoughTerrain::flat(), 3, Some(&mut rec)).unwrap();
+        let out = w
+            .walk(&mut st, &mut RoughTerrain::flat(), 3, Some(&mut rec))
+            .unwrap();
         assert_eq!(out.steps.len(), 3);
         assert!(rec.len() > 1000);
         // the steps' samples, split at the heel strikes (the step counter changes)
