@@ -30,6 +30,7 @@ pub mod limit_cycle;
 pub mod mfpt;
 pub mod model;
 pub mod params;
+pub mod policy;
 pub mod rollout;
 pub mod terrain;
 pub mod walker;
