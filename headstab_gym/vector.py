@@ -32,6 +32,25 @@ from headstab_gym.envs.walker import (
 )
 
 _FALLS = np.array([*FALL_REASONS, None], dtype=object)  # index -1 -> None
+_FAST_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))
+
+
+def _fast_actions(actions: Any, shape: tuple[int, int]) -> Any:
+    """``actions`` as the core takes them, validated.
+
+    The common case (a float32/float64 ndarray of the right shape) goes to the core untouched: it
+    reads the array in place and raises ``InvalidArgumentError`` (a ``ValueError``) on NaN/inf.
+    Anything else goes through :func:`check_action`.
+    """
+    if type(actions) is np.ndarray and actions.shape == shape and actions.dtype in _FAST_DTYPES:
+        return actions
+    return check_action(actions, shape)
+
+
+def _readonly_ones(n: int) -> np.ndarray:
+    m = np.ones(n, dtype=bool)
+    m.flags.writeable = False
+    return m
 
 
 def _seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:
@@ -76,7 +95,13 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     ignored, reward 0, ``terminated = truncated = False``).
 
     ``infos`` holds arrays ``walking_steps``, ``slope``, ``neck_torques`` (num_envs, 2) and
-    ``fall_reason`` (object array, masked by ``_fall_reason``), Gymnasium's vector convention.
+    ``fall_reason`` (object array, masked by ``_fall_reason``, present only on steps where some
+    sub-env fell), Gymnasium's vector convention. The masks of the always-present keys are one
+    shared read-only all-True array.
+
+    ``step`` hands a float32/float64 action array of shape ``(num_envs, 2)`` to the core as is
+    (read in place, NaN/inf rejected there with ``InvalidArgumentError``, a ``ValueError``); any
+    other input is converted and checked in Python first.
     """
 
     metadata: dict[str, Any] = {
@@ -135,6 +160,8 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.render_mode = render_mode
         self.render_size = render_size
         self._seeded = False
+        self._action_shape = (self.num_envs, 2)
+        self._all = _readonly_ones(self.num_envs)  # the info masks of always-present keys
 
     @property
     def core(self) -> BatchEnv:
@@ -161,21 +188,21 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        a = check_action(actions, (self.num_envs, 2))
+        a = _fast_actions(actions, self._action_shape)
         obs, reward, terminated, truncated, steps, slope, torques, fall, _reset, _final = (
             self._core.step(a)
         )
-        fell = fall >= 0
-        ones = np.ones(self.num_envs, dtype=bool)
+        mask = self._all
         infos: dict[str, Any] = {
             "walking_steps": steps,
-            "_walking_steps": ones,
+            "_walking_steps": mask,
             "slope": slope,
-            "_slope": ones,
+            "_slope": mask,
             "neck_torques": torques,
-            "_neck_torques": ones,
+            "_neck_torques": mask,
         }
-        if fell.any():
+        if fall.max() >= 0:
+            fell = fall >= 0
             infos["fall_reason"] = _FALLS[fall]
             infos["_fall_reason"] = fell
         return obs, reward, terminated, truncated, infos
@@ -261,7 +288,7 @@ def _sb3_class() -> type:
             return obs
 
         def step_async(self, actions: np.ndarray) -> None:
-            self._actions = check_action(actions, (self.num_envs, 2))
+            self._actions = _fast_actions(actions, (self.num_envs, 2))
 
         def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
             assert self._actions is not None, "step_async must be called first"
@@ -272,25 +299,22 @@ def _sb3_class() -> type:
             dones = term | trunc
             self._episode_returns += reward
             self._episode_lengths += 1
-            infos: list[dict[str, Any]] = []
-            for i in range(self.num_envs):
-                info: dict[str, Any] = {
-                    "walking_steps": int(steps[i]),
-                    "slope": float(slope[i]),
-                    "neck_torques": torques[i],
+            infos: list[dict[str, Any]] = [
+                {"walking_steps": w, "slope": s, "neck_torques": t}
+                for w, s, t in zip(steps.tolist(), slope.tolist(), torques, strict=True)
+            ]
+            for i in np.flatnonzero(dones).tolist():
+                info = infos[i]
+                info["terminal_observation"] = final[i]
+                info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+                info["episode"] = {
+                    "r": float(self._episode_returns[i]),
+                    "l": int(self._episode_lengths[i]),
                 }
-                if dones[i]:
-                    info["terminal_observation"] = final[i]
-                    info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-                    info["episode"] = {
-                        "r": float(self._episode_returns[i]),
-                        "l": int(self._episode_lengths[i]),
-                    }
-                    self._episode_returns[i] = 0.0
-                    self._episode_lengths[i] = 0
-                    if fall[i] >= 0:
-                        info["fall_reason"] = FALL_REASONS[int(fall[i])]
-                infos.append(info)
+                self._episode_returns[i] = 0.0
+                self._episode_lengths[i] = 0
+                if fall[i] >= 0:
+                    info["fall_reason"] = FALL_REASONS[int(fall[i])]
             return obs, reward.astype(np.float32), dones, infos
 
         def close(self) -> None:

@@ -88,3 +88,73 @@ def test_sb3_vec_env_matches_single_env():
         obs, *_ = venv.step(np.full((2, 2), 0.1, np.float32))
         o, *_ = e.step(np.full(2, 0.1, np.float32))
     np.testing.assert_array_equal(obs[1], o)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_vector_fast_action_path_rejects_non_finite(dtype):
+    from headstab_gym._core import InvalidArgumentError
+
+    venv = HeadStabVectorEnv(num_envs=3)
+    venv.reset(seed=0)
+    for bad in (np.nan, np.inf, -np.inf):
+        a = np.zeros((3, 2), dtype=dtype)
+        a[2, 1] = bad
+        with pytest.raises(InvalidArgumentError):
+            venv.step(a)
+    with pytest.raises(ValueError):
+        venv.step(np.zeros(2, dtype=dtype))  # (2,) is not (num_envs, 2), even via the core
+    one = HeadStabVectorEnv(num_envs=1)
+    one.reset(seed=0)
+    with pytest.raises(ValueError):
+        one.step(np.zeros(2, dtype=dtype))
+
+
+def test_vector_action_layouts_and_dtypes_agree():
+    """float64, float32, lists, ints, non-contiguous and Fortran-ordered actions step alike."""
+    n = 4
+    rng = np.random.default_rng(1)
+    acts = [rng.uniform(-1, 1, (n, 2)).astype(np.float32) for _ in range(30)]
+    layouts = {
+        "f32": lambda a: a,
+        "f64": lambda a: a.astype(np.float64),
+        "list": lambda a: a.astype(np.float64).tolist(),
+        "fortran": lambda a: np.asfortranarray(a.astype(np.float64)),
+        "strided": lambda a: np.repeat(a.astype(np.float64), 2, axis=1)[:, ::2],
+        "reversed": lambda a: a[::-1].copy()[::-1],
+    }
+    runs = {}
+    for name, f in layouts.items():
+        venv = HeadStabVectorEnv(num_envs=n, **KW)
+        out = [venv.reset(seed=5)[0]]
+        for a in acts:
+            out.append(venv.step(f(a))[0])
+        runs[name] = np.stack(out)
+    for name, r in runs.items():
+        np.testing.assert_array_equal(r, runs["f32"], err_msg=name)
+    ints = HeadStabVectorEnv(num_envs=n, **KW)
+    ints.reset(seed=5)
+    ref = HeadStabVectorEnv(num_envs=n, **KW)
+    ref.reset(seed=5)
+    z = np.zeros((n, 2), dtype=np.int64)
+    np.testing.assert_array_equal(ints.step(z)[0], ref.step(z.astype(np.float32))[0])
+
+
+def test_vector_infos_masks_and_fall_reason():
+    n = 3
+    venv = HeadStabVectorEnv(num_envs=n, neck_control="torque", terrain_sigma=0.05)
+    venv.reset(seed=0)
+    saw_fall = False
+    for _ in range(400):  # full neck and head torque: the upper body is thrown and it falls
+        _, _, te, _, info = venv.step(np.full((n, 2), 1.0, np.float32))
+        for k in ("walking_steps", "slope", "neck_torques"):
+            assert info[k].shape[0] == n and info[f"_{k}"].all()
+        assert not info["_slope"].flags.writeable
+        if te.any():
+            saw_fall = True
+            assert "fall_reason" in info
+            np.testing.assert_array_equal(info["_fall_reason"], te)
+            assert all(isinstance(r, str) for r in info["fall_reason"][te])
+            assert all(r is None for r in info["fall_reason"][~te])
+        else:
+            assert "fall_reason" not in info
+    assert saw_fall

@@ -9,7 +9,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{
     AllowTypeChange, Complex64, IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayLike1,
-    PyArrayLikeDyn, PyUntypedArrayMethods,
+    PyArrayLikeDyn, PyArrayMethods, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyException, PyValueError};
 use pyo3::prelude::*;
@@ -940,7 +940,58 @@ fn fall_code(r: Option<FallReason>) -> i8 {
     }
 }
 
+fn actions_shape_err(py: Python<'_>, n: usize, shape: &[usize]) -> PyErr {
+    let want = if n == 1 {
+        "(2,)".to_string()
+    } else {
+        format!("({n}, 2)")
+    };
+    arg_err(
+        py,
+        "action",
+        format!("expected shape {want}, got {shape:?}"),
+    )
+}
+
+/// Copy `n` pairs out of an array view, checking finiteness on the way.
+fn actions_from_view<T: Copy + Into<f64>>(
+    py: Python<'_>,
+    v: numpy::ndarray::ArrayViewD<'_, T>,
+    n: usize,
+) -> PyResult<Vec<[f64; 2]>> {
+    let ok = match v.shape() {
+        [2] => n == 1,
+        [m, 2] => *m == n,
+        _ => false,
+    };
+    if !ok {
+        return Err(actions_shape_err(py, n, v.shape()));
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut it = v.iter().map(|&x| x.into());
+    let mut finite = true;
+    while let (Some(a), Some(b)) = (it.next(), it.next()) {
+        finite &= f64::is_finite(a) & f64::is_finite(b);
+        out.push([a, b]);
+    }
+    if !finite {
+        return Err(arg_err(py, "action", "must be finite (got NaN or inf)"));
+    }
+    Ok(out)
+}
+
 fn actions_arg(py: Python<'_>, a: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<[f64; 2]>> {
+    // fast paths: float64 / float32 arrays are read in place (no conversion, no temporary)
+    if let Ok(arr) = a.cast::<PyArrayDyn<f64>>() {
+        if let Ok(r) = arr.try_readonly() {
+            return actions_from_view(py, r.as_array(), n);
+        }
+    }
+    if let Ok(arr) = a.cast::<PyArrayDyn<f32>>() {
+        if let Ok(r) = arr.try_readonly() {
+            return actions_from_view(py, r.as_array(), n);
+        }
+    }
     let arr = PyArrayLikeDyn::<f64, AllowTypeChange>::extract(a.as_borrowed()).map_err(|_| {
         arg_err(
             py,
@@ -948,30 +999,7 @@ fn actions_arg(py: Python<'_>, a: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<[
             format!("must be an array of numbers, got {a}"),
         )
     })?;
-    let shape = arr.shape().to_vec();
-    let ok = match shape.as_slice() {
-        [2] => n == 1,
-        [m, 2] => *m == n,
-        _ => false,
-    };
-    if !ok {
-        let want = if n == 1 {
-            "(2,)".to_string()
-        } else {
-            format!("({n}, 2)")
-        };
-        return Err(arg_err(
-            py,
-            "action",
-            format!("expected shape {want}, got {shape:?}"),
-        ));
-    }
-    let v = arr.as_array();
-    let flat: Vec<f64> = v.iter().copied().collect();
-    if flat.iter().any(|x| !x.is_finite()) {
-        return Err(arg_err(py, "action", "must be finite (got NaN or inf)"));
-    }
-    Ok(flat.chunks(2).map(|c| [c[0], c[1]]).collect())
+    actions_from_view(py, arr.as_array(), n)
 }
 
 #[pymethods]
