@@ -6,13 +6,13 @@
 //! cargo run --release --example mfpt -- table --model B --sigmas 0.005,0.01,0.02 --method rare
 //! cargo run --release --example mfpt -- speedup --model A --sigma 0.01 --episodes 2000
 //! ```
-//! Options: --method direct|renewal|rare, --episodes N (direct episodes / renewal excursions),
+//! Options: --method direct|renewal|rare|is (rare = AMS, is = importance sampling), --pilot N, --episodes N (direct episodes / renewal excursions),
 //! --max-steps N, --seed S, --threads T, --q Q (kernel size, stationary Mahalanobis units),
 //! --particles N, --runs R, --paper-return (return test without a prior exit).
 
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::{
-    direct, kernel::DEFAULT_Q, rare_event, renewal, walker_kernel, DirectOptions, MfptResult,
+    direct, rare_is, IsOptions, kernel::{DEFAULT_Q, DEFAULT_RANK_TOL}, rare_event, renewal, walker_kernel, DirectOptions, MfptResult,
     RareOptions, RenewalOptions, WalkerProcess,
 };
 use headstab::{Model, Walker};
@@ -31,6 +31,8 @@ struct Args {
     particles: u64,
     runs: u64,
     require_exit: bool,
+    rank_tol: f64,
+    pilot: u64,
 }
 
 fn die(msg: &str) -> ! {
@@ -56,6 +58,8 @@ fn parse() -> Args {
         particles: 100,
         runs: 8,
         require_exit: true,
+        rank_tol: DEFAULT_RANK_TOL,
+        pilot: 1000,
     };
     let mut i = 1;
     while i < v.len() {
@@ -73,6 +77,8 @@ fn parse() -> Args {
             "--seed" => a.seed = num(&val) as u64,
             "--threads" => a.threads = num(&val) as usize,
             "--q" => a.q = num(&val),
+            "--rank-tol" => a.rank_tol = num(&val),
+            "--pilot" => a.pilot = num(&val) as u64,
             "--particles" => a.particles = num(&val) as u64,
             "--runs" => a.runs = num(&val) as u64,
             "--paper-return" => {
@@ -102,7 +108,7 @@ fn estimate(a: &Args, walker: &Walker, xi: &[f64; 12], sigma: f64) -> MfptResult
         ),
         "renewal" => {
             let k =
-                walker_kernel(walker, &cycle, sigma, a.q).unwrap_or_else(|e| die(&e.to_string()));
+                walker_kernel(walker, &cycle, sigma, a.q, a.rank_tol).unwrap_or_else(|e| die(&e.to_string()));
             renewal(
                 &proc_,
                 xi,
@@ -117,7 +123,7 @@ fn estimate(a: &Args, walker: &Walker, xi: &[f64; 12], sigma: f64) -> MfptResult
         }
         "rare" => {
             let k =
-                walker_kernel(walker, &cycle, sigma, a.q).unwrap_or_else(|e| die(&e.to_string()));
+                walker_kernel(walker, &cycle, sigma, a.q, a.rank_tol).unwrap_or_else(|e| die(&e.to_string()));
             rare_event(
                 &proc_,
                 xi,
@@ -125,6 +131,23 @@ fn estimate(a: &Args, walker: &Walker, xi: &[f64; 12], sigma: f64) -> MfptResult
                 &RareOptions {
                     particles: a.particles,
                     runs: a.runs,
+                    max_excursion_steps: a.max_steps,
+                    seed: a.seed,
+                    require_exit: a.require_exit,
+                    ..Default::default()
+                },
+            )
+        }
+        "is" => {
+            let k = walker_kernel(walker, &cycle, sigma, a.q, a.rank_tol)
+                .unwrap_or_else(|e| die(&e.to_string()));
+            rare_is(
+                &proc_,
+                xi,
+                &k,
+                &IsOptions {
+                    pilot: a.pilot,
+                    excursions: a.episodes,
                     max_excursion_steps: a.max_steps,
                     seed: a.seed,
                     require_exit: a.require_exit,
@@ -177,6 +200,26 @@ fn main() {
                     "estimate": r1.estimate,
                 })
             );
+        }
+        "trace" => {
+            // Kernel distance (stationary Mahalanobis units at sigma) along one direct episode.
+            use headstab::mfpt::{StepOutcome, StepProcess, Stream};
+            let s = a.sigmas[0];
+            let k = walker_kernel(&walker, &cycle, s, 1.0, a.rank_tol).unwrap_or_else(|e| die(&e.to_string()));
+            let mut p = WalkerProcess::new(&walker, s).unwrap();
+            p.reset(&xi, Stream::episode(a.seed, 0)).unwrap();
+            let mut ds = Vec::new();
+            let mut xis = Vec::new();
+            while (p.steps() as u64) < a.max_steps {
+                match p.step().unwrap() {
+                    StepOutcome::Step(x) => {
+                        ds.push(k.distance(&x) / k.d0);
+                        xis.push(x.to_vec());
+                    }
+                    StepOutcome::Fall(_) => break,
+                }
+            }
+            println!("{}", json!({"d": ds, "xi": xis, "xi_l": xi.to_vec(), "floquet": cycle.floquet_moduli}));
         }
         c => die(&format!("unknown command {c:?}")),
     }

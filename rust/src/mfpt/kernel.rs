@@ -25,6 +25,8 @@ use crate::walker::{free_components, Walker, NXI, XI_ETA};
 
 /// The default kernel size in stationary Mahalanobis units (see [`walker_kernel`]).
 pub const DEFAULT_Q: f64 = 4.0;
+/// Default relative eigenvalue cut of the whitened covariance (see [`Kernel::new`]).
+pub const DEFAULT_RANK_TOL: f64 = 1e-3;
 
 /// An ellipsoidal neighbourhood of the limit cycle on the section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,20 +43,18 @@ pub struct Kernel {
     pub source: String,
 }
 
-fn pinv(m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-    let svd = m.clone().svd(true, true);
-    let smax = svd.singular_values.max();
-    svd.pseudo_inverse(smax * 1e-12)
-        .map_err(|e| HeadstabError::arg("covariance", e.to_string()))
-}
 
 impl Kernel {
-    /// A kernel from a covariance `cov` (square, on `indices`), centre `mean`, threshold `d0`.
+    /// A kernel from a covariance `cov` (square, on `indices`), centre `mean`, threshold `d0`:
+    /// `C` is the pseudo-inverse of `cov` after whitening by the component std, keeping the
+    /// eigen-directions of the correlation matrix above `rank_tol` times the largest
+    /// (`rank_tol = 0`: the plain Moore-Penrose pseudo-inverse, cut at 1e-12).
     pub fn new(
         indices: Vec<usize>,
         mean: Vec<f64>,
         cov: &[Vec<f64>],
         d0: f64,
+        rank_tol: f64,
         source: impl Into<String>,
     ) -> Result<Self> {
         let n = indices.len();
@@ -85,16 +85,36 @@ impl Kernel {
         if m.amax() == 0.0 {
             return Err(HeadstabError::arg("cov", "covariance is zero"));
         }
-        let p = pinv(&m)?;
-        let c = (0..n)
-            .map(|i| (0..n).map(|j| p[(i, j)]).collect())
-            .collect();
+        if !(rank_tol.is_finite() && (0.0..1.0).contains(&rank_tol)) {
+            return Err(HeadstabError::arg("rank_tol", "must be in [0, 1)"));
+        }
+        // Whiten by the component std, then keep the correlation eigen-directions above
+        // rank_tol * the largest: the distance ignores nearly-degenerate directions, where the
+        // linearised covariance is far smaller than the nonlinear spread of the states.
+        let sd: Vec<f64> = (0..n).map(|i| m[(i, i)].max(0.0).sqrt()).collect();
+        let inv_sd: Vec<f64> = sd.iter().map(|&s| if s > 0.0 { 1.0 / s } else { 0.0 }).collect();
+        let r = DMatrix::from_fn(n, n, |i, j| m[(i, j)] * inv_sd[i] * inv_sd[j]);
+        let eig = r.symmetric_eigen();
+        let lmax = eig.eigenvalues.max();
+        let mut p = DMatrix::<f64>::zeros(n, n);
+        let mut rank = 0;
+        for k in 0..n {
+            let l = eig.eigenvalues[k];
+            if l > rank_tol.max(1e-12) * lmax {
+                rank += 1;
+                let v = eig.eigenvectors.column(k);
+                p += (v * v.transpose()) / l;
+            }
+        }
+        let p = DMatrix::from_fn(n, n, |i, j| p[(i, j)] * inv_sd[i] * inv_sd[j]);
+        let c = (0..n).map(|i| (0..n).map(|j| p[(i, j)]).collect()).collect();
+        let source = format!("{} [rank {rank} of {n}, rank_tol {rank_tol:e}]", source.into());
         Ok(Kernel {
             indices,
             mean,
             c,
             d0,
-            source: source.into(),
+            source,
         })
     }
 
@@ -145,12 +165,18 @@ impl Kernel {
                 }
             }
         }
-        Kernel::new(indices, mean, &cov, d0, source)
+        Kernel::new(indices, mean, &cov, d0, 0.0, source)
     }
 
     /// Kernel from the stationary covariance of the linearised step-to-step map of `walker`
     /// around `cycle` under slope noise of std `sigma_k` (module docs), threshold `d0`.
-    pub fn lyapunov(walker: &Walker, cycle: &LimitCycle, sigma_k: f64, d0: f64) -> Result<Self> {
+    pub fn lyapunov(
+        walker: &Walker,
+        cycle: &LimitCycle,
+        sigma_k: f64,
+        d0: f64,
+        rank_tol: f64,
+    ) -> Result<Self> {
         if !(sigma_k.is_finite() && sigma_k > 0.0) {
             return Err(HeadstabError::arg(
                 "sigma_k",
@@ -171,6 +197,7 @@ impl Kernel {
             mean,
             &cov,
             d0,
+            rank_tol,
             format!(
                 "lyapunov: stationary covariance of the linearised step map (J from limit_cycle, \
                  b = dS/ds, c = dS/deta by central differences h = 1e-5) under slope noise \
@@ -183,7 +210,13 @@ impl Kernel {
 /// The default walker kernel at texture `sigma`: [`Kernel::lyapunov`] with `d0 = 1000`
 /// (MODEL.md) and `sigma_k = sigma * sqrt(q / 1000)`, i.e. the ellipsoid of squared
 /// Mahalanobis radius `q` in the linearised stationary covariance at `sigma`.
-pub fn walker_kernel(walker: &Walker, cycle: &LimitCycle, sigma: f64, q: f64) -> Result<Kernel> {
+pub fn walker_kernel(
+    walker: &Walker,
+    cycle: &LimitCycle,
+    sigma: f64,
+    q: f64,
+    rank_tol: f64,
+) -> Result<Kernel> {
     super::check_sigma(sigma)?;
     if sigma == 0.0 {
         return Err(HeadstabError::arg("sigma", "the kernel needs sigma > 0"));
@@ -194,7 +227,7 @@ pub fn walker_kernel(walker: &Walker, cycle: &LimitCycle, sigma: f64, q: f64) ->
             format!("must be finite and > 0, got {q}"),
         ));
     }
-    let mut k = Kernel::lyapunov(walker, cycle, sigma * (q / 1000.0).sqrt(), 1000.0)?;
+    let mut k = Kernel::lyapunov(walker, cycle, sigma * (q / 1000.0).sqrt(), 1000.0, rank_tol)?;
     k.source = format!("{} (q = {q} at sigma = {sigma})", k.source);
     Ok(k)
 }

@@ -20,8 +20,11 @@
 //! - [`rare`]: renewal + adaptive multilevel splitting (AMS) of the per-excursion fall
 //!   probability `p_f`, with the kernel's Mahalanobis distance as the score; its cost grows like
 //!   `log(1 / p_f)`, not like the MFPT.
+//! - [`importance`]: renewal + importance sampling of the slopes (cross-entropy Gaussian tilt of
+//!   every draw) for `p_f`; the estimator that measures Model B at small sigma.
 
 pub mod direct;
+pub mod importance;
 pub mod kernel;
 pub mod process;
 pub mod rare;
@@ -37,7 +40,11 @@ use crate::events::FallReason;
 
 pub use direct::{direct, DirectOptions};
 pub use kernel::{walker_kernel, Kernel};
-pub use process::{Ar1Process, GeometricProcess, StepOutcome, StepProcess, Stream, WalkerProcess};
+pub use importance::{rare_is, IsOptions};
+pub use process::{
+    Ar1Process, GeometricProcess, NoiseStats, StepOutcome, StepProcess, Stream, Tilt, TiltedNormal,
+    WalkerProcess,
+};
 pub use rare::{rare_event, RareOptions};
 pub use renewal::{renewal, RenewalOptions};
 

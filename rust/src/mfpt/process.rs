@@ -13,10 +13,9 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{HeadstabError, Result};
 use crate::events::{Fall, FallReason};
-use crate::terrain::RoughTerrain;
 use crate::walker::{Walker, WalkerState, NXI};
 
-/// A random stream: ChaCha8 key `seed`, stream number `index` (as [`RoughTerrain::new`]).
+/// A random stream: ChaCha8 key `seed`, stream number `index` (as [`crate::RoughTerrain::new`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Stream {
     /// ChaCha8 key (seeded with `seed_from_u64`).
@@ -69,6 +68,101 @@ pub enum StepOutcome {
     Fall(Fall),
 }
 
+/// Gaussian change of measure of the standardised noise: each draw `e ~ N(mean, scale^2)` instead
+/// of `N(0, 1)` (the slope is `sigma e`). The identity is `mean = 0, scale = 1`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Tilt {
+    /// Mean of the standardised draw.
+    pub mean: f64,
+    /// Std of the standardised draw (> 0).
+    pub scale: f64,
+}
+
+impl Tilt {
+    /// No change of measure.
+    pub const IDENTITY: Tilt = Tilt {
+        mean: 0.0,
+        scale: 1.0,
+    };
+
+    fn check(&self) -> Result<()> {
+        if !(self.mean.is_finite() && self.scale.is_finite() && self.scale > 0.0) {
+            return Err(HeadstabError::arg("tilt", "mean finite and scale > 0 required"));
+        }
+        Ok(())
+    }
+}
+
+/// Sufficient statistics of the standardised draws since `reset` (for cross-entropy updates).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct NoiseStats {
+    /// Draws.
+    pub n: u64,
+    /// Sum of the draws.
+    pub sum: f64,
+    /// Sum of their squares.
+    pub sum2: f64,
+}
+
+/// A tilted standard-normal source: draws `e` under `tilt`, accumulating the log likelihood
+/// ratio `log N(e; 0, 1) - log N(e; mean, scale^2)` and the [`NoiseStats`]. Untilted it draws
+/// exactly what [`crate::RoughTerrain`] draws on the same stream.
+#[derive(Debug, Clone)]
+pub struct TiltedNormal {
+    rng: ChaCha8Rng,
+    tilt: Tilt,
+    /// Accumulated log likelihood ratio.
+    pub log_w: f64,
+    /// Draw statistics.
+    pub stats: NoiseStats,
+}
+
+impl TiltedNormal {
+    /// A source on `stream` under `tilt`.
+    pub fn new(stream: Stream, tilt: Tilt) -> Self {
+        TiltedNormal {
+            rng: stream.rng(),
+            tilt,
+            log_w: 0.0,
+            stats: NoiseStats::default(),
+        }
+    }
+
+    /// One standardised draw.
+    pub fn draw(&mut self) -> f64 {
+        let z: f64 = StandardNormal.sample(&mut self.rng);
+        let t = self.tilt;
+        if t == Tilt::IDENTITY {
+            self.stats.n += 1;
+            self.stats.sum += z;
+            self.stats.sum2 += z * z;
+            return z;
+        }
+        let e = t.mean + t.scale * z;
+        self.log_w += -0.5 * e * e + 0.5 * z * z + t.scale.ln();
+        self.stats.n += 1;
+        self.stats.sum += e;
+        self.stats.sum2 += e * e;
+        e
+    }
+
+    /// Replace the stream, keeping the tilt, weight and statistics.
+    pub fn reseed(&mut self, stream: Stream) {
+        self.rng = stream.rng();
+    }
+}
+
+struct Slopes<'a> {
+    src: &'a mut TiltedNormal,
+    sigma: f64,
+}
+
+impl crate::terrain::SlopeSource for Slopes<'_> {
+    fn next_slope(&mut self) -> f64 {
+        self.sigma * self.src.draw()
+    }
+}
+
 /// A walking process the MFPT estimators can simulate, branch and re-seed.
 ///
 /// Contract: after [`reset`](StepProcess::reset) the process is just after a heel strike from the
@@ -89,6 +183,18 @@ pub trait StepProcess: Clone + Send + Sync {
     fn steps(&self) -> u64;
     /// Slope texture (rad) of the terrain.
     fn sigma(&self) -> f64;
+    /// Draw the noise under `tilt` from now on (importance sampling); kept across `reset`.
+    fn set_tilt(&mut self, _tilt: Tilt) -> Result<()> {
+        Err(HeadstabError::arg("tilt", "this process does not support importance sampling"))
+    }
+    /// Log likelihood ratio (nominal / tilted) of the draws since `reset`.
+    fn log_weight(&self) -> f64 {
+        0.0
+    }
+    /// Statistics of the standardised draws since `reset`.
+    fn noise_stats(&self) -> NoiseStats {
+        NoiseStats::default()
+    }
 }
 
 fn check_sigma(sigma: f64) -> Result<()> {
@@ -102,12 +208,14 @@ fn check_sigma(sigma: f64) -> Result<()> {
 }
 
 /// The exact walker (any model, parameters and built-in [`crate::NeckControl`]) on
-/// [`RoughTerrain`] of texture `sigma`.
+/// rough terrain of texture `sigma` (slopes drawn exactly as [`crate::RoughTerrain`] draws them
+/// on the same stream, optionally tilted for importance sampling).
 #[derive(Debug, Clone)]
 pub struct WalkerProcess<'w> {
     walker: &'w Walker,
     sigma: f64,
-    terrain: RoughTerrain,
+    noise: TiltedNormal,
+    tilt: Tilt,
     state: Option<WalkerState>,
     xi: [f64; NXI],
 }
@@ -119,7 +227,8 @@ impl<'w> WalkerProcess<'w> {
         Ok(WalkerProcess {
             walker,
             sigma,
-            terrain: RoughTerrain::new(sigma, 0, 0),
+            noise: TiltedNormal::new(Stream::episode(0, 0), Tilt::IDENTITY),
+            tilt: Tilt::IDENTITY,
             state: None,
             xi: [0.0; NXI],
         })
@@ -138,8 +247,8 @@ impl<'w> WalkerProcess<'w> {
 
 impl StepProcess for WalkerProcess<'_> {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
-        self.terrain = RoughTerrain::new(self.sigma, stream.seed, stream.index);
-        let first = crate::terrain::SlopeSource::next_slope(&mut self.terrain);
+        self.noise = TiltedNormal::new(stream, self.tilt);
+        let first = self.sigma * self.noise.draw();
         self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
         self.xi = *xi;
         Ok(())
@@ -150,7 +259,11 @@ impl StepProcess for WalkerProcess<'_> {
             .state
             .as_mut()
             .ok_or_else(|| HeadstabError::arg("process", "step() before reset()"))?;
-        match self.walker.walk_step(st, &mut self.terrain, None)? {
+        let mut slopes = Slopes {
+            src: &mut self.noise,
+            sigma: self.sigma,
+        };
+        match self.walker.walk_step(st, &mut slopes, None)? {
             Ok(rec) => {
                 self.xi = rec.xi;
                 Ok(StepOutcome::Step(rec.xi))
@@ -164,7 +277,7 @@ impl StepProcess for WalkerProcess<'_> {
     }
 
     fn reseed(&mut self, stream: Stream) {
-        self.terrain = RoughTerrain::new(self.sigma, stream.seed, stream.index);
+        self.noise.reseed(stream);
     }
 
     fn steps(&self) -> u64 {
@@ -173,6 +286,21 @@ impl StepProcess for WalkerProcess<'_> {
 
     fn sigma(&self) -> f64 {
         self.sigma
+    }
+
+    fn set_tilt(&mut self, tilt: Tilt) -> Result<()> {
+        tilt.check()?;
+        self.tilt = tilt;
+        self.noise.tilt = tilt;
+        Ok(())
+    }
+
+    fn log_weight(&self) -> f64 {
+        self.noise.log_w
+    }
+
+    fn noise_stats(&self) -> NoiseStats {
+        self.noise.stats
     }
 }
 
@@ -248,7 +376,8 @@ pub struct Ar1Process {
     sigma: f64,
     limit: f64,
     x: f64,
-    rng: ChaCha8Rng,
+    noise: TiltedNormal,
+    tilt: Tilt,
     steps: u64,
 }
 
@@ -267,7 +396,8 @@ impl Ar1Process {
             sigma,
             limit,
             x: 0.0,
-            rng: Stream::episode(0, 0).rng(),
+            noise: TiltedNormal::new(Stream::episode(0, 0), Tilt::IDENTITY),
+            tilt: Tilt::IDENTITY,
             steps: 0,
         })
     }
@@ -280,13 +410,13 @@ impl Ar1Process {
 
 impl StepProcess for Ar1Process {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
-        self.rng = stream.rng();
+        self.noise = TiltedNormal::new(stream, self.tilt);
         self.x = xi[0];
         self.steps = 0;
         Ok(())
     }
     fn step(&mut self) -> Result<StepOutcome> {
-        let z: f64 = StandardNormal.sample(&mut self.rng);
+        let z = self.noise.draw();
         let x = self.a * self.x + self.sigma * z;
         if x.abs() > self.limit {
             return Ok(StepOutcome::Fall(Fall {
@@ -309,12 +439,24 @@ impl StepProcess for Ar1Process {
         s
     }
     fn reseed(&mut self, stream: Stream) {
-        self.rng = stream.rng();
+        self.noise.reseed(stream);
     }
     fn steps(&self) -> u64 {
         self.steps
     }
     fn sigma(&self) -> f64 {
         self.sigma
+    }
+    fn set_tilt(&mut self, tilt: Tilt) -> Result<()> {
+        tilt.check()?;
+        self.tilt = tilt;
+        self.noise.tilt = tilt;
+        Ok(())
+    }
+    fn log_weight(&self) -> f64 {
+        self.noise.log_w
+    }
+    fn noise_stats(&self) -> NoiseStats {
+        self.noise.stats
     }
 }

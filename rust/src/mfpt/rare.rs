@@ -68,6 +68,7 @@ impl Default for RareOptions {
     }
 }
 
+#[derive(Clone)]
 struct Particle<P> {
     /// Running-maximum records: (score, process just after that heel strike).
     records: Vec<(f64, P)>,
@@ -182,21 +183,21 @@ pub fn ams_run<P: StepProcess>(
         for (k, &j) in killed.iter().enumerate() {
             let s = survivors[sel.random_range(0..survivors.len())];
             let src = &parts[s].records;
-            let idx = src
-                .iter()
-                .position(|r| r.0 > z)
-                .expect("a survivor has a record above the level");
-            let records: Vec<(f64, P)> = src[..=idx].to_vec();
-            let mut p = records[idx].1.clone();
-            p.reseed(Stream::derive(
-                opts.seed,
-                &[TAG_BRANCH, run, iter, k as u64],
-            ));
-            let (pt, sim) = simulate(p, records, kernel, opts)?;
-            steps += sim;
-            if pt.ex.end == ExcursionEnd::Censored {
-                censored += 1;
-            }
+            let pt = match src.iter().position(|r| r.0 > z) {
+                Some(idx) => {
+                    let records: Vec<(f64, P)> = src[..=idx].to_vec();
+                    let mut p = records[idx].1.clone();
+                    p.reseed(Stream::derive(opts.seed, &[TAG_BRANCH, run, iter, k as u64]));
+                    let (pt, sim) = simulate(p, records, kernel, opts)?;
+                    steps += sim;
+                    if pt.ex.end == ExcursionEnd::Censored {
+                        censored += 1;
+                    }
+                    pt
+                }
+                // The survivor first exceeds z by falling: its copy has reached the target.
+                None => parts[s].clone(),
+            };
             parts[j] = pt;
         }
         iter += 1;

@@ -1,0 +1,275 @@
+//! Rare-event MFPT by importance sampling of the slopes: renewal + cross-entropy tilted
+//! excursions.
+//!
+//! The per-excursion fall probability `p_f` (excursions of [`super::renewal`]) is estimated under
+//! a Gaussian change of measure of the standardised slope draws, `e ~ N(m, t^2)` instead of
+//! `N(0, 1)` at every draw of the excursion (the first slope included), each excursion weighted
+//! by its likelihood ratio `W`. The tilt `(m, t)` is chosen on pilot excursions (iteration `k`
+//! on streams `(seed, TAG_CE, k, i)`), starting untilted: while fewer than `max(10, rho pilot)`
+//! pilot excursions fall, the scale is inflated by 1.3 (sigma continuation); then
+//! `ce_updates` cross-entropy updates set `(m, t)` to the likelihood-weighted mean and std of
+//! the draws of the falling pilot excursions (the projection of the zero-variance density).
+//! The final excursions (streams `(seed, TAG_IS, i)`) use that tilt: `p_hat = mean(W F)` is
+//! unbiased whatever the tilt, with the sample standard error. `n_l` comes from the untilted
+//! first pilot iteration, `n_f = sum(W F L) / sum(W F)`. `MFPT = r n_l + n_f`; 95 % interval
+//! log-normal, delta method. Falls from the limit cycle are sudden (a few steps, driven by a few
+//! large slopes), which is the regime where a per-step tilt works; the relative error grows
+//! slowly with `1 / p_f` instead of like it.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
+use super::stats::{mean_var, Z975};
+use super::{
+    check_count, check_sigma, check_xi, empty_reasons, Kernel, MfptResult, NoiseStats,
+    StepProcess, Stream, Tilt,
+};
+use crate::error::{HeadstabError, Result};
+use crate::walker::NXI;
+
+const TAG_CE: u64 = 0x6365_6365;
+const TAG_IS: u64 = 0x6973_6973;
+/// Scale factor of the inflation phase.
+const INFLATE: f64 = 1.3;
+
+/// Options of [`rare_is`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IsOptions {
+    /// Pilot excursions per cross-entropy iteration (>= 10).
+    pub pilot: u64,
+    /// Maximum cross-entropy iterations (>= 1).
+    pub ce_iters: u64,
+    /// Elite fraction rho in (0, 1): the inflation phase ends when `max(10, rho pilot)` falls.
+    pub elite: f64,
+    /// Cross-entropy updates on falls before the final run (>= 1).
+    pub ce_updates: u64,
+    /// Final (estimation) excursions (>= 2).
+    pub excursions: u64,
+    /// Step cap per excursion (>= 1).
+    pub max_excursion_steps: u64,
+    /// Run seed.
+    pub seed: u64,
+    /// A return needs a previous exit from the kernel (see [`super::renewal`]).
+    pub require_exit: bool,
+}
+
+impl Default for IsOptions {
+    fn default() -> Self {
+        IsOptions {
+            pilot: 1000,
+            ce_iters: 20,
+            elite: 0.05,
+            ce_updates: 2,
+            excursions: 10_000,
+            max_excursion_steps: 100_000,
+            seed: 0,
+            require_exit: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct WeightedExcursion {
+    ex: Excursion,
+    log_w: f64,
+    stats: NoiseStats,
+}
+
+fn weighted_excursion<P: StepProcess>(
+    proto: &P,
+    xi_l: &[f64; NXI],
+    kernel: &Kernel,
+    stream: Stream,
+    opts: &IsOptions,
+) -> Result<WeightedExcursion> {
+    let mut p = proto.clone();
+    p.reset(xi_l, stream)?;
+    let d = kernel.distance(xi_l);
+    let ex = continue_excursion(
+        &mut p,
+        kernel,
+        d >= kernel.d0,
+        d,
+        opts.require_exit,
+        opts.max_excursion_steps,
+        |_, _| {},
+    )?;
+    Ok(WeightedExcursion {
+        ex,
+        log_w: p.log_weight(),
+        stats: p.noise_stats(),
+    })
+}
+
+fn batch<P: StepProcess>(
+    proto: &P,
+    xi_l: &[f64; NXI],
+    kernel: &Kernel,
+    opts: &IsOptions,
+    n: u64,
+    path: impl Fn(u64) -> Vec<u64> + Sync,
+) -> Result<Vec<WeightedExcursion>> {
+    (0..n)
+        .into_par_iter()
+        .map(|i| weighted_excursion(proto, xi_l, kernel, Stream::derive(opts.seed, &path(i)), opts))
+        .collect()
+}
+
+fn is_fall(w: &WeightedExcursion) -> bool {
+    matches!(w.ex.end, ExcursionEnd::Fall(_))
+}
+
+/// Rare-event MFPT estimate by cross-entropy importance sampling (module docs). `proto` must
+/// support [`StepProcess::set_tilt`] (the walker and AR(1) processes do).
+pub fn rare_is<P: StepProcess>(
+    proto: &P,
+    xi_l: &[f64; NXI],
+    kernel: &Kernel,
+    opts: &IsOptions,
+) -> Result<MfptResult> {
+    check_sigma(proto.sigma())?;
+    check_xi(xi_l)?;
+    check_count("pilot", opts.pilot, 10)?;
+    check_count("ce_iters", opts.ce_iters, 1)?;
+    check_count("ce_updates", opts.ce_updates, 1)?;
+    check_count("excursions", opts.excursions, 2)?;
+    check_count("max_excursion_steps", opts.max_excursion_steps, 1)?;
+    if !(opts.elite > 0.0 && opts.elite < 1.0) {
+        return Err(HeadstabError::arg("elite", format!("must be in (0, 1), got {}", opts.elite)));
+    }
+    let t0 = Instant::now();
+    let mut total_steps = 0u64;
+    let mut censored = 0u64;
+    let mut tilt = Tilt::IDENTITY;
+    let mut proc_ = proto.clone();
+    proc_.set_tilt(tilt)?;
+    let mut n_l = f64::NAN;
+    let mut se_nl = 0.0;
+    let mut ce_done = 0u64;
+    let mut last_fall_frac = 0.0;
+    let mut ce_phase = 0u64;
+    for k in 0..opts.ce_iters {
+        let pilot = batch(&proc_, xi_l, kernel, opts, opts.pilot, |i| vec![TAG_CE, k, i])?;
+        ce_done += 1;
+        for w in &pilot {
+            total_steps += w.ex.steps;
+            censored += (w.ex.end == ExcursionEnd::Censored) as u64;
+        }
+        if k == 0 {
+            let ret: Vec<f64> = pilot
+                .iter()
+                .filter(|w| w.ex.end == ExcursionEnd::Return)
+                .map(|w| w.ex.steps as f64)
+                .collect();
+            let (m, v) = mean_var(&ret);
+            n_l = m;
+            se_nl = (v / ret.len().max(1) as f64).sqrt();
+        }
+        let falls = pilot.iter().filter(|w| is_fall(w)).count();
+        last_fall_frac = falls as f64 / pilot.len() as f64;
+        let min_falls = ((opts.elite * opts.pilot as f64) as usize).max(10);
+        if falls < min_falls {
+            // Inflation phase: widen the slope draws (sigma continuation) until falls are common.
+            tilt.scale *= INFLATE;
+            proc_.set_tilt(tilt)?;
+            continue;
+        }
+        // Cross-entropy phase: the elite are the falls.
+        let elite: Vec<&WeightedExcursion> = pilot.iter().filter(|w| is_fall(w)).collect();
+        let lw_max = elite.iter().map(|w| w.log_w).fold(f64::NEG_INFINITY, f64::max);
+        let (mut sn, mut s1, mut s2) = (0.0, 0.0, 0.0);
+        for w in &elite {
+            let ww = (w.log_w - lw_max).exp();
+            sn += ww * w.stats.n as f64;
+            s1 += ww * w.stats.sum;
+            s2 += ww * w.stats.sum2;
+        }
+        if sn > 0.0 {
+            let m = s1 / sn;
+            let var = (s2 / sn - m * m).max(1e-4);
+            tilt = Tilt {
+                mean: m,
+                scale: var.sqrt(),
+            };
+            proc_.set_tilt(tilt)?;
+        }
+        ce_phase += 1;
+        if ce_phase >= opts.ce_updates {
+            break;
+        }
+    }
+    let fin = batch(&proc_, xi_l, kernel, opts, opts.excursions, |i| vec![TAG_IS, i])?;
+    let mut reasons = empty_reasons();
+    let mut wf = Vec::with_capacity(fin.len());
+    let (mut swf, mut swfl) = (0.0, 0.0);
+    let mut falls = 0u64;
+    for w in &fin {
+        total_steps += w.ex.steps;
+        censored += (w.ex.end == ExcursionEnd::Censored) as u64;
+        let f = if let ExcursionEnd::Fall(fl) = w.ex.end {
+            falls += 1;
+            *reasons.entry(fl.reason.name().to_string()).or_default() += 1;
+            w.log_w.exp()
+        } else {
+            0.0
+        };
+        swf += f;
+        swfl += f * w.ex.steps as f64;
+        wf.push(f);
+    }
+    let (p, var) = mean_var(&wf);
+    let se_p = (var / wf.len() as f64).sqrt();
+    let n_f = if swf > 0.0 { swfl / swf } else { 0.0 };
+    let ess = if swf > 0.0 {
+        swf * swf / wf.iter().map(|x| x * x).sum::<f64>()
+    } else {
+        0.0
+    };
+    let r = (1.0 - p) / p;
+    let estimate = r * n_l + n_f;
+    let rel = ((r * n_l * se_p / (p * (1.0 - p))).powi(2) + (r * se_nl).powi(2)).sqrt() / estimate;
+    let ci = if p > 0.0 {
+        (estimate * (-Z975 * rel).exp(), estimate * (Z975 * rel).exp())
+    } else {
+        (0.0, f64::INFINITY)
+    };
+    let mut diag = BTreeMap::new();
+    diag.insert("p_f".into(), p);
+    diag.insert("p_f_se".into(), se_p);
+    diag.insert("p_f_rel_se".into(), se_p / p);
+    diag.insert("r".into(), r);
+    diag.insert("n_l".into(), n_l);
+    diag.insert("n_f".into(), n_f);
+    diag.insert("tilt_mean".into(), tilt.mean);
+    diag.insert("tilt_scale".into(), tilt.scale);
+    diag.insert("ce_iterations".into(), ce_done as f64);
+    diag.insert("pilot_fall_fraction_last".into(), last_fall_frac);
+    diag.insert("fall_fraction_tilted".into(), falls as f64 / fin.len() as f64);
+    diag.insert("ess_falls".into(), ess);
+    diag.insert("d0".into(), kernel.d0);
+    Ok(MfptResult {
+        method: "rare_is".into(),
+        estimate,
+        ci95: ci,
+        episodes: opts.pilot * ce_done + opts.excursions,
+        falls,
+        censored,
+        total_steps,
+        wall_time_s: t0.elapsed().as_secs_f64(),
+        seed: opts.seed,
+        sigma: proto.sigma(),
+        fall_reasons: reasons,
+        diagnostics: diag,
+        notes: vec![
+            format!("kernel: {}", kernel.source),
+            "p_f by importance sampling of the standardised slopes, tilt by cross-entropy; \
+             falls counted under the tilted measure"
+                .into(),
+            "MFPT = r n_l + n_f; 95% CI log-normal, delta method".into(),
+        ],
+    })
+}
