@@ -33,6 +33,7 @@ struct Args {
     require_exit: bool,
     rank_tol: f64,
     pilot: u64,
+    ce_updates: u64,
 }
 
 fn die(msg: &str) -> ! {
@@ -60,6 +61,7 @@ fn parse() -> Args {
         require_exit: true,
         rank_tol: DEFAULT_RANK_TOL,
         pilot: 1000,
+        ce_updates: IsOptions::default().ce_updates,
     };
     let mut i = 1;
     while i < v.len() {
@@ -79,6 +81,7 @@ fn parse() -> Args {
             "--q" => a.q = num(&val),
             "--rank-tol" => a.rank_tol = num(&val),
             "--pilot" => a.pilot = num(&val) as u64,
+            "--ce-updates" => a.ce_updates = num(&val) as u64,
             "--particles" => a.particles = num(&val) as u64,
             "--runs" => a.runs = num(&val) as u64,
             "--paper-return" => {
@@ -147,6 +150,7 @@ fn estimate(a: &Args, walker: &Walker, xi: &[f64; 12], sigma: f64) -> MfptResult
                 &k,
                 &IsOptions {
                     pilot: a.pilot,
+                    ce_updates: a.ce_updates,
                     excursions: a.episodes,
                     max_excursion_steps: a.max_steps,
                     seed: a.seed,

@@ -25,8 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
 use super::stats::{mean_var, Z975};
 use super::{
-    check_count, check_sigma, check_xi, empty_reasons, Kernel, MfptResult, NoiseStats,
-    StepProcess, Stream, Tilt,
+    check_count, check_sigma, check_xi, empty_reasons, Kernel, Kick, MfptResult, StepProcess, Stream, Tilt,
 };
 use crate::error::{HeadstabError, Result};
 use crate::walker::NXI;
@@ -72,11 +71,11 @@ impl Default for IsOptions {
     }
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct WeightedExcursion {
     ex: Excursion,
     log_w: f64,
-    stats: NoiseStats,
+    draws: Vec<f64>,
 }
 
 fn weighted_excursion<P: StepProcess>(
@@ -101,7 +100,7 @@ fn weighted_excursion<P: StepProcess>(
     Ok(WeightedExcursion {
         ex,
         log_w: p.log_weight(),
-        stats: p.noise_stats(),
+        draws: p.noise_draws().to_vec(),
     })
 }
 
@@ -117,6 +116,77 @@ fn batch<P: StepProcess>(
         .into_par_iter()
         .map(|i| weighted_excursion(proto, xi_l, kernel, Stream::derive(opts.seed, &path(i)), opts))
         .collect()
+}
+
+/// Cross-entropy fit (weighted EM) of a defensive mixture `base N(0,1) + kick+ + kick-` to the
+/// draws of the falling excursions, weighted by their likelihood ratios.
+fn fit_mixture(elite: &[&WeightedExcursion], start: Option<Tilt>) -> Tilt {
+    let lw_max = elite.iter().map(|w| w.log_w).fold(f64::NEG_INFINITY, f64::max);
+    let wts: Vec<f64> = elite.iter().map(|w| (w.log_w - lw_max).exp()).collect();
+    let mean_n = elite.iter().map(|w| w.draws.len() as f64).sum::<f64>() / elite.len() as f64;
+    let mut t = start.unwrap_or_else(|| {
+        let a = (1.0 / mean_n.max(1.0)).min(0.5);
+        Tilt {
+            base: 1.0 - a,
+            kicks: [
+                Kick { weight: a / 2.0, mean: 3.0, scale: 1.0 },
+                Kick { weight: a / 2.0, mean: -3.0, scale: 1.0 },
+            ],
+        }
+    });
+    for _ in 0..50 {
+        let mut acc = [[0.0f64; 3]; 3]; // per component: sum r, sum r e, sum r e^2
+        let mut total = 0.0;
+        for (w, ex) in wts.iter().zip(elite) {
+            for &e in &ex.draws {
+                let mut l = [f64::NEG_INFINITY; 3];
+                if t.base > 0.0 {
+                    l[0] = t.base.ln() - 0.5 * e * e;
+                }
+                for c in 0..2 {
+                    let k = t.kicks[c];
+                    if k.weight > 0.0 {
+                        let u = (e - k.mean) / k.scale;
+                        l[c + 1] = k.weight.ln() - 0.5 * u * u - k.scale.ln();
+                    }
+                }
+                let m = l.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+                let z: f64 = l.iter().map(|x| (x - m).exp()).sum();
+                for c in 0..3 {
+                    let r = w * (l[c] - m).exp() / z;
+                    acc[c][0] += r;
+                    acc[c][1] += r * e;
+                    acc[c][2] += r * e * e;
+                }
+                total += w;
+            }
+        }
+        if total <= 0.0 {
+            break;
+        }
+        let mut next = t;
+        next.base = (acc[0][0] / total).clamp(0.5, 0.999);
+        let rest = 1.0 - next.base;
+        let kick_mass = acc[1][0] + acc[2][0];
+        for c in 0..2 {
+            let r = acc[c + 1][0];
+            if r > 1e-300 {
+                let m = acc[c + 1][1] / r;
+                next.kicks[c] = Kick {
+                    weight: rest * r / kick_mass,
+                    mean: m,
+                    scale: (acc[c + 1][2] / r - m * m).max(0.09).sqrt(),
+                };
+            } else {
+                next.kicks[c].weight = 0.0;
+            }
+        }
+        let wsum = next.base + next.kicks[0].weight + next.kicks[1].weight;
+        next.kicks[0].weight += 1.0 - wsum;
+        next.kicks[0].weight = next.kicks[0].weight.max(0.0);
+        t = next;
+    }
+    t
 }
 
 fn is_fall(w: &WeightedExcursion) -> bool {
@@ -152,6 +222,7 @@ pub fn rare_is<P: StepProcess>(
     let mut ce_done = 0u64;
     let mut last_fall_frac = 0.0;
     let mut ce_phase = 0u64;
+    let mut inflation = 1.0f64;
     for k in 0..opts.ce_iters {
         let pilot = batch(&proc_, xi_l, kernel, opts, opts.pilot, |i| vec![TAG_CE, k, i])?;
         ce_done += 1;
@@ -174,29 +245,15 @@ pub fn rare_is<P: StepProcess>(
         let min_falls = ((opts.elite * opts.pilot as f64) as usize).max(10);
         if falls < min_falls {
             // Inflation phase: widen the slope draws (sigma continuation) until falls are common.
-            tilt.scale *= INFLATE;
+            inflation *= INFLATE;
+            tilt = Tilt::gaussian(0.0, inflation);
             proc_.set_tilt(tilt)?;
             continue;
         }
-        // Cross-entropy phase: the elite are the falls.
+        // Cross-entropy phase: the elite are the falls; fit the defensive mixture by EM.
         let elite: Vec<&WeightedExcursion> = pilot.iter().filter(|w| is_fall(w)).collect();
-        let lw_max = elite.iter().map(|w| w.log_w).fold(f64::NEG_INFINITY, f64::max);
-        let (mut sn, mut s1, mut s2) = (0.0, 0.0, 0.0);
-        for w in &elite {
-            let ww = (w.log_w - lw_max).exp();
-            sn += ww * w.stats.n as f64;
-            s1 += ww * w.stats.sum;
-            s2 += ww * w.stats.sum2;
-        }
-        if sn > 0.0 {
-            let m = s1 / sn;
-            let var = (s2 / sn - m * m).max(1e-4);
-            tilt = Tilt {
-                mean: m,
-                scale: var.sqrt(),
-            };
-            proc_.set_tilt(tilt)?;
-        }
+        tilt = fit_mixture(&elite, if ce_phase == 0 { None } else { Some(tilt) });
+        proc_.set_tilt(tilt)?;
         ce_phase += 1;
         if ce_phase >= opts.ce_updates {
             break;
@@ -244,8 +301,12 @@ pub fn rare_is<P: StepProcess>(
     diag.insert("r".into(), r);
     diag.insert("n_l".into(), n_l);
     diag.insert("n_f".into(), n_f);
-    diag.insert("tilt_mean".into(), tilt.mean);
-    diag.insert("tilt_scale".into(), tilt.scale);
+    diag.insert("tilt_base".into(), tilt.base);
+    for (c, k) in tilt.kicks.iter().enumerate() {
+        diag.insert(format!("tilt_kick{c}_weight"), k.weight);
+        diag.insert(format!("tilt_kick{c}_mean"), k.mean);
+        diag.insert(format!("tilt_kick{c}_scale"), k.scale);
+    }
     diag.insert("ce_iterations".into(), ce_done as f64);
     diag.insert("pilot_fall_fraction_last".into(), last_fall_frac);
     diag.insert("fall_fraction_tilted".into(), falls as f64 / fin.len() as f64);

@@ -42,7 +42,7 @@ pub use direct::{direct, DirectOptions};
 pub use kernel::{walker_kernel, Kernel};
 pub use importance::{rare_is, IsOptions};
 pub use process::{
-    Ar1Process, GeometricProcess, NoiseStats, StepOutcome, StepProcess, Stream, Tilt, TiltedNormal,
+    Ar1Process, GeometricProcess, Kick, NoiseStats, StepOutcome, StepProcess, Stream, Tilt, TiltedNormal,
     WalkerProcess,
 };
 pub use rare::{rare_event, RareOptions};

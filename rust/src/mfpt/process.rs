@@ -68,28 +68,89 @@ pub enum StepOutcome {
     Fall(Fall),
 }
 
-/// Gaussian change of measure of the standardised noise: each draw `e ~ N(mean, scale^2)` instead
-/// of `N(0, 1)` (the slope is `sigma e`). The identity is `mean = 0, scale = 1`.
+/// One Gaussian component of a [`Tilt`] (standardised units).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Tilt {
-    /// Mean of the standardised draw.
+pub struct Kick {
+    /// Mixture weight.
+    pub weight: f64,
+    /// Mean.
     pub mean: f64,
-    /// Std of the standardised draw (> 0).
+    /// Std (> 0).
     pub scale: f64,
 }
+
+/// Change of measure of the standardised noise: each draw `e` (the slope is `sigma e`) comes from
+/// the mixture `base N(0, 1) + sum_c kicks[c].weight N(kicks[c].mean, kicks[c].scale^2)` instead
+/// of `N(0, 1)`. With `base > 0` the likelihood ratio of a draw is at most `1 / base` (a
+/// defensive mixture). The identity is `base = 1`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Tilt {
+    /// Weight of the nominal N(0, 1).
+    pub base: f64,
+    /// The other components.
+    pub kicks: [Kick; 2],
+}
+
+const NO_KICK: Kick = Kick {
+    weight: 0.0,
+    mean: 0.0,
+    scale: 1.0,
+};
 
 impl Tilt {
     /// No change of measure.
     pub const IDENTITY: Tilt = Tilt {
-        mean: 0.0,
-        scale: 1.0,
+        base: 1.0,
+        kicks: [NO_KICK, NO_KICK],
     };
 
+    /// Every draw from `N(mean, scale^2)`.
+    pub fn gaussian(mean: f64, scale: f64) -> Tilt {
+        Tilt {
+            base: 0.0,
+            kicks: [
+                Kick {
+                    weight: 1.0,
+                    mean,
+                    scale,
+                },
+                NO_KICK,
+            ],
+        }
+    }
+
     fn check(&self) -> Result<()> {
-        if !(self.mean.is_finite() && self.scale.is_finite() && self.scale > 0.0) {
-            return Err(HeadstabError::arg("tilt", "mean finite and scale > 0 required"));
+        let w = self.base + self.kicks.iter().map(|k| k.weight).sum::<f64>();
+        let ok = self.base >= 0.0
+            && (w - 1.0).abs() < 1e-9
+            && self.kicks.iter().all(|k| {
+                k.weight >= 0.0 && k.mean.is_finite() && k.scale.is_finite() && k.scale > 0.0
+            });
+        if !ok {
+            return Err(HeadstabError::arg(
+                "tilt",
+                "weights >= 0 summing to 1, finite means, scales > 0 required",
+            ));
         }
         Ok(())
+    }
+
+    /// `log N(e; 0, 1) - log q(e)` (the log likelihood ratio of one draw).
+    pub fn log_ratio(&self, e: f64) -> f64 {
+        let l0 = -0.5 * e * e;
+        let mut terms = [f64::NEG_INFINITY; 3];
+        if self.base > 0.0 {
+            terms[0] = self.base.ln() + l0;
+        }
+        for (c, k) in self.kicks.iter().enumerate() {
+            if k.weight > 0.0 {
+                let u = (e - k.mean) / k.scale;
+                terms[c + 1] = k.weight.ln() - 0.5 * u * u - k.scale.ln();
+            }
+        }
+        let m = terms.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let lq = m + terms.iter().map(|t| (t - m).exp()).sum::<f64>().ln();
+        l0 - lq
     }
 }
 
@@ -115,6 +176,10 @@ pub struct TiltedNormal {
     pub log_w: f64,
     /// Draw statistics.
     pub stats: NoiseStats,
+    /// Whether the draws are recorded (set by `set_tilt`).
+    pub record: bool,
+    /// The draws since the start (when recorded).
+    pub draws: Vec<f64>,
 }
 
 impl TiltedNormal {
@@ -125,6 +190,8 @@ impl TiltedNormal {
             tilt,
             log_w: 0.0,
             stats: NoiseStats::default(),
+            record: tilt != Tilt::IDENTITY,
+            draws: Vec::new(),
         }
     }
 
@@ -132,17 +199,26 @@ impl TiltedNormal {
     pub fn draw(&mut self) -> f64 {
         let z: f64 = StandardNormal.sample(&mut self.rng);
         let t = self.tilt;
-        if t == Tilt::IDENTITY {
-            self.stats.n += 1;
-            self.stats.sum += z;
-            self.stats.sum2 += z * z;
-            return z;
-        }
-        let e = t.mean + t.scale * z;
-        self.log_w += -0.5 * e * e + 0.5 * z * z + t.scale.ln();
+        let e = if t == Tilt::IDENTITY {
+            z
+        } else {
+            let u: f64 = self.rng.random();
+            let e = if u < t.base {
+                z
+            } else if u < t.base + t.kicks[0].weight {
+                t.kicks[0].mean + t.kicks[0].scale * z
+            } else {
+                t.kicks[1].mean + t.kicks[1].scale * z
+            };
+            self.log_w += t.log_ratio(e);
+            e
+        };
         self.stats.n += 1;
         self.stats.sum += e;
         self.stats.sum2 += e * e;
+        if self.record {
+            self.draws.push(e);
+        }
         e
     }
 
@@ -194,6 +270,10 @@ pub trait StepProcess: Clone + Send + Sync {
     /// Statistics of the standardised draws since `reset`.
     fn noise_stats(&self) -> NoiseStats {
         NoiseStats::default()
+    }
+    /// The standardised draws since `reset` (recorded once a tilt was set).
+    fn noise_draws(&self) -> &[f64] {
+        &[]
     }
 }
 
@@ -247,7 +327,9 @@ impl<'w> WalkerProcess<'w> {
 
 impl StepProcess for WalkerProcess<'_> {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
+        let record = self.noise.record;
         self.noise = TiltedNormal::new(stream, self.tilt);
+        self.noise.record = record;
         let first = self.sigma * self.noise.draw();
         self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
         self.xi = *xi;
@@ -292,6 +374,7 @@ impl StepProcess for WalkerProcess<'_> {
         tilt.check()?;
         self.tilt = tilt;
         self.noise.tilt = tilt;
+        self.noise.record = true;
         Ok(())
     }
 
@@ -301,6 +384,9 @@ impl StepProcess for WalkerProcess<'_> {
 
     fn noise_stats(&self) -> NoiseStats {
         self.noise.stats
+    }
+    fn noise_draws(&self) -> &[f64] {
+        &self.noise.draws
     }
 }
 
@@ -410,7 +496,9 @@ impl Ar1Process {
 
 impl StepProcess for Ar1Process {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
+        let record = self.noise.record;
         self.noise = TiltedNormal::new(stream, self.tilt);
+        self.noise.record = record;
         self.x = xi[0];
         self.steps = 0;
         Ok(())
@@ -451,6 +539,7 @@ impl StepProcess for Ar1Process {
         tilt.check()?;
         self.tilt = tilt;
         self.noise.tilt = tilt;
+        self.noise.record = true;
         Ok(())
     }
     fn log_weight(&self) -> f64 {
@@ -458,5 +547,8 @@ impl StepProcess for Ar1Process {
     }
     fn noise_stats(&self) -> NoiseStats {
         self.noise.stats
+    }
+    fn noise_draws(&self) -> &[f64] {
+        &self.noise.draws
     }
 }
