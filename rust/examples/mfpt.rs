@@ -12,8 +12,10 @@
 
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::{
-    direct, rare_is, IsOptions, kernel::{DEFAULT_Q, DEFAULT_RANK_TOL}, rare_event, renewal, walker_kernel, DirectOptions, MfptResult,
-    RareOptions, RenewalOptions, WalkerProcess,
+    direct,
+    kernel::{DEFAULT_Q, DEFAULT_RANK_TOL},
+    rare_event, rare_is, renewal, walker_kernel, DirectOptions, IsOptions, MfptResult, RareOptions,
+    RenewalOptions, WalkerProcess,
 };
 use headstab::{Model, Walker};
 use serde_json::json;
@@ -110,8 +112,8 @@ fn estimate(a: &Args, walker: &Walker, xi: &[f64; 12], sigma: f64) -> MfptResult
             },
         ),
         "renewal" => {
-            let k =
-                walker_kernel(walker, &cycle, sigma, a.q, a.rank_tol).unwrap_or_else(|e| die(&e.to_string()));
+            let k = walker_kernel(walker, &cycle, sigma, a.q, a.rank_tol)
+                .unwrap_or_else(|e| die(&e.to_string()));
             renewal(
                 &proc_,
                 xi,
@@ -125,8 +127,8 @@ fn estimate(a: &Args, walker: &Walker, xi: &[f64; 12], sigma: f64) -> MfptResult
             )
         }
         "rare" => {
-            let k =
-                walker_kernel(walker, &cycle, sigma, a.q, a.rank_tol).unwrap_or_else(|e| die(&e.to_string()));
+            let k = walker_kernel(walker, &cycle, sigma, a.q, a.rank_tol)
+                .unwrap_or_else(|e| die(&e.to_string()));
             rare_event(
                 &proc_,
                 xi,
@@ -209,7 +211,8 @@ fn main() {
             // Kernel distance (stationary Mahalanobis units at sigma) along one direct episode.
             use headstab::mfpt::{StepOutcome, StepProcess, Stream};
             let s = a.sigmas[0];
-            let k = walker_kernel(&walker, &cycle, s, 1.0, a.rank_tol).unwrap_or_else(|e| die(&e.to_string()));
+            let k = walker_kernel(&walker, &cycle, s, 1.0, a.rank_tol)
+                .unwrap_or_else(|e| die(&e.to_string()));
             let mut p = WalkerProcess::new(&walker, s).unwrap();
             p.reset(&xi, Stream::episode(a.seed, 0)).unwrap();
             let mut ds = Vec::new();
@@ -223,7 +226,10 @@ fn main() {
                     StepOutcome::Fall(_) => break,
                 }
             }
-            println!("{}", json!({"d": ds, "xi": xis, "xi_l": xi.to_vec(), "floquet": cycle.floquet_moduli}));
+            println!(
+                "{}",
+                json!({"d": ds, "xi": xis, "xi_l": xi.to_vec(), "floquet": cycle.floquet_moduli})
+            );
         }
         c => die(&format!("unknown command {c:?}")),
     }

@@ -25,7 +25,8 @@ use serde::{Deserialize, Serialize};
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
 use super::stats::{mean_var, Z975};
 use super::{
-    check_count, check_sigma, check_xi, empty_reasons, Kernel, Kick, MfptResult, StepProcess, Stream, Tilt,
+    check_count, check_sigma, check_xi, empty_reasons, Kernel, Kick, MfptResult, StepProcess,
+    Stream, Tilt,
 };
 use crate::error::{HeadstabError, Result};
 use crate::walker::NXI;
@@ -114,14 +115,25 @@ fn batch<P: StepProcess>(
 ) -> Result<Vec<WeightedExcursion>> {
     (0..n)
         .into_par_iter()
-        .map(|i| weighted_excursion(proto, xi_l, kernel, Stream::derive(opts.seed, &path(i)), opts))
+        .map(|i| {
+            weighted_excursion(
+                proto,
+                xi_l,
+                kernel,
+                Stream::derive(opts.seed, &path(i)),
+                opts,
+            )
+        })
         .collect()
 }
 
 /// Cross-entropy fit (weighted EM) of a defensive mixture `base N(0,1) + kick+ + kick-` to the
 /// draws of the falling excursions, weighted by their likelihood ratios.
 fn fit_mixture(elite: &[&WeightedExcursion], start: Option<Tilt>) -> Tilt {
-    let lw_max = elite.iter().map(|w| w.log_w).fold(f64::NEG_INFINITY, f64::max);
+    let lw_max = elite
+        .iter()
+        .map(|w| w.log_w)
+        .fold(f64::NEG_INFINITY, f64::max);
     let wts: Vec<f64> = elite.iter().map(|w| (w.log_w - lw_max).exp()).collect();
     let mean_n = elite.iter().map(|w| w.draws.len() as f64).sum::<f64>() / elite.len() as f64;
     let mut t = start.unwrap_or_else(|| {
@@ -129,8 +141,16 @@ fn fit_mixture(elite: &[&WeightedExcursion], start: Option<Tilt>) -> Tilt {
         Tilt {
             base: 1.0 - a,
             kicks: [
-                Kick { weight: a / 2.0, mean: 3.0, scale: 1.0 },
-                Kick { weight: a / 2.0, mean: -3.0, scale: 1.0 },
+                Kick {
+                    weight: a / 2.0,
+                    mean: 3.0,
+                    scale: 1.0,
+                },
+                Kick {
+                    weight: a / 2.0,
+                    mean: -3.0,
+                    scale: 1.0,
+                },
             ],
         }
     });
@@ -209,7 +229,10 @@ pub fn rare_is<P: StepProcess>(
     check_count("excursions", opts.excursions, 2)?;
     check_count("max_excursion_steps", opts.max_excursion_steps, 1)?;
     if !(opts.elite > 0.0 && opts.elite < 1.0) {
-        return Err(HeadstabError::arg("elite", format!("must be in (0, 1), got {}", opts.elite)));
+        return Err(HeadstabError::arg(
+            "elite",
+            format!("must be in (0, 1), got {}", opts.elite),
+        ));
     }
     let t0 = Instant::now();
     let mut total_steps = 0u64;
@@ -224,7 +247,9 @@ pub fn rare_is<P: StepProcess>(
     let mut ce_phase = 0u64;
     let mut inflation = 1.0f64;
     for k in 0..opts.ce_iters {
-        let pilot = batch(&proc_, xi_l, kernel, opts, opts.pilot, |i| vec![TAG_CE, k, i])?;
+        let pilot = batch(&proc_, xi_l, kernel, opts, opts.pilot, |i| {
+            vec![TAG_CE, k, i]
+        })?;
         ce_done += 1;
         for w in &pilot {
             total_steps += w.ex.steps;
@@ -259,7 +284,9 @@ pub fn rare_is<P: StepProcess>(
             break;
         }
     }
-    let fin = batch(&proc_, xi_l, kernel, opts, opts.excursions, |i| vec![TAG_IS, i])?;
+    let fin = batch(&proc_, xi_l, kernel, opts, opts.excursions, |i| {
+        vec![TAG_IS, i]
+    })?;
     let mut reasons = empty_reasons();
     let mut wf = Vec::with_capacity(fin.len());
     let (mut swf, mut swfl) = (0.0, 0.0);
@@ -290,7 +317,10 @@ pub fn rare_is<P: StepProcess>(
     let estimate = r * n_l + n_f;
     let rel = ((r * n_l * se_p / (p * (1.0 - p))).powi(2) + (r * se_nl).powi(2)).sqrt() / estimate;
     let ci = if p > 0.0 {
-        (estimate * (-Z975 * rel).exp(), estimate * (Z975 * rel).exp())
+        (
+            estimate * (-Z975 * rel).exp(),
+            estimate * (Z975 * rel).exp(),
+        )
     } else {
         (0.0, f64::INFINITY)
     };
@@ -309,7 +339,10 @@ pub fn rare_is<P: StepProcess>(
     }
     diag.insert("ce_iterations".into(), ce_done as f64);
     diag.insert("pilot_fall_fraction_last".into(), last_fall_frac);
-    diag.insert("fall_fraction_tilted".into(), falls as f64 / fin.len() as f64);
+    diag.insert(
+        "fall_fraction_tilted".into(),
+        falls as f64 / fin.len() as f64,
+    );
     diag.insert("ess_falls".into(), ess);
     diag.insert("d0".into(), kernel.d0);
     Ok(MfptResult {

@@ -43,7 +43,6 @@ pub struct Kernel {
     pub source: String,
 }
 
-
 impl Kernel {
     /// A kernel from a covariance `cov` (square, on `indices`), centre `mean`, threshold `d0`:
     /// `C` is the pseudo-inverse of `cov` after whitening by the component std, keeping the
@@ -92,7 +91,10 @@ impl Kernel {
         // rank_tol * the largest: the distance ignores nearly-degenerate directions, where the
         // linearised covariance is far smaller than the nonlinear spread of the states.
         let sd: Vec<f64> = (0..n).map(|i| m[(i, i)].max(0.0).sqrt()).collect();
-        let inv_sd: Vec<f64> = sd.iter().map(|&s| if s > 0.0 { 1.0 / s } else { 0.0 }).collect();
+        let inv_sd: Vec<f64> = sd
+            .iter()
+            .map(|&s| if s > 0.0 { 1.0 / s } else { 0.0 })
+            .collect();
         let r = DMatrix::from_fn(n, n, |i, j| m[(i, j)] * inv_sd[i] * inv_sd[j]);
         let eig = r.symmetric_eigen();
         let lmax = eig.eigenvalues.max();
@@ -107,8 +109,13 @@ impl Kernel {
             }
         }
         let p = DMatrix::from_fn(n, n, |i, j| p[(i, j)] * inv_sd[i] * inv_sd[j]);
-        let c = (0..n).map(|i| (0..n).map(|j| p[(i, j)]).collect()).collect();
-        let source = format!("{} [rank {rank} of {n}, rank_tol {rank_tol:e}]", source.into());
+        let c = (0..n)
+            .map(|i| (0..n).map(|j| p[(i, j)]).collect())
+            .collect();
+        let source = format!(
+            "{} [rank {rank} of {n}, rank_tol {rank_tol:e}]",
+            source.into()
+        );
         Ok(Kernel {
             indices,
             mean,

@@ -39,11 +39,11 @@ use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 
 pub use direct::{direct, DirectOptions};
-pub use kernel::{walker_kernel, Kernel};
 pub use importance::{rare_is, IsOptions};
+pub use kernel::{walker_kernel, Kernel};
 pub use process::{
-    Ar1Process, GeometricProcess, Kick, NoiseStats, StepOutcome, StepProcess, Stream, Tilt, TiltedNormal,
-    WalkerProcess,
+    Ar1Process, GeometricProcess, Kick, NoiseStats, StepOutcome, StepProcess, Stream, Tilt,
+    TiltedNormal, WalkerProcess,
 };
 pub use rare::{rare_event, RareOptions};
 pub use renewal::{renewal, RenewalOptions};

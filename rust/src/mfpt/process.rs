@@ -261,7 +261,10 @@ pub trait StepProcess: Clone + Send + Sync {
     fn sigma(&self) -> f64;
     /// Draw the noise under `tilt` from now on (importance sampling); kept across `reset`.
     fn set_tilt(&mut self, _tilt: Tilt) -> Result<()> {
-        Err(HeadstabError::arg("tilt", "this process does not support importance sampling"))
+        Err(HeadstabError::arg(
+            "tilt",
+            "this process does not support importance sampling",
+        ))
     }
     /// Log likelihood ratio (nominal / tilted) of the draws since `reset`.
     fn log_weight(&self) -> f64 {

@@ -187,7 +187,10 @@ pub fn ams_run<P: StepProcess>(
                 Some(idx) => {
                     let records: Vec<(f64, P)> = src[..=idx].to_vec();
                     let mut p = records[idx].1.clone();
-                    p.reseed(Stream::derive(opts.seed, &[TAG_BRANCH, run, iter, k as u64]));
+                    p.reseed(Stream::derive(
+                        opts.seed,
+                        &[TAG_BRANCH, run, iter, k as u64],
+                    ));
                     let (pt, sim) = simulate(p, records, kernel, opts)?;
                     steps += sim;
                     if pt.ex.end == ExcursionEnd::Censored {

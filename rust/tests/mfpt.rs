@@ -1,0 +1,470 @@
+//! MFPT estimators: coverage on synthetic chains with known answers, agreement between
+//! estimators, determinism across thread counts, input validation.
+//!
+//! Long validations on the walkers are `#[ignore]`d (run with `-- --ignored`); the
+//! `mfpt` example prints the full tables.
+
+use headstab::limit_cycle::paper_limit_cycle;
+use headstab::mfpt::{
+    direct, kernel::DEFAULT_RANK_TOL, rare_event, rare_is, renewal, walker_kernel, Ar1Process,
+    DirectOptions, GeometricProcess, IsOptions, Kernel, MfptResult, RareOptions, RenewalOptions,
+    StepProcess, Tilt, WalkerProcess,
+};
+use headstab::{HeadstabError, Model, Walker};
+
+const XI0: [f64; 12] = [0.0; 12];
+
+fn pool(n: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .unwrap()
+}
+
+fn overlap(a: &MfptResult, b: &MfptResult) -> bool {
+    a.ci95.0 <= b.ci95.1 && b.ci95.0 <= a.ci95.1
+}
+
+fn assert_arg<T: std::fmt::Debug>(r: headstab::Result<T>, name: &str) {
+    match r {
+        Err(HeadstabError::InvalidArgument { name: n, .. }) => assert_eq!(n, name),
+        other => panic!("expected InvalidArgument({name}), got {other:?}"),
+    }
+}
+
+#[test]
+fn direct_ci_covers_geometric_mfpt() {
+    // Constant fall probability 0.05: MFPT = 19 exactly.
+    let g = GeometricProcess::new(0.05).unwrap();
+    let exact = g.exact_mfpt();
+    let reps = 200;
+    let mut covered = 0;
+    for seed in 0..reps {
+        let r = direct(
+            &g,
+            &XI0,
+            &DirectOptions {
+                episodes: 200,
+                max_steps: 1_000_000,
+                seed,
+            },
+        )
+        .unwrap();
+        assert_eq!(r.censored, 0);
+        assert_eq!(r.falls, 200);
+        covered += r.covers(exact) as u32;
+    }
+    let frac = covered as f64 / reps as f64;
+    eprintln!("uncensored coverage {frac}");
+    assert!(frac >= 0.90, "coverage {frac}");
+}
+
+#[test]
+fn censored_mle_ci_covers_geometric_mfpt() {
+    // Cap at 20 steps with MFPT 49: most episodes are censored, never dropped.
+    let g = GeometricProcess::new(0.02).unwrap();
+    let exact = g.exact_mfpt();
+    let reps = 200;
+    let mut covered = 0;
+    let mut mean_est = 0.0;
+    for seed in 0..reps {
+        let r = direct(
+            &g,
+            &XI0,
+            &DirectOptions {
+                episodes: 300,
+                max_steps: 20,
+                seed: 1000 + seed,
+            },
+        )
+        .unwrap();
+        assert!(r.censored > 100);
+        assert_eq!(r.episodes, 300);
+        assert_eq!(r.falls + r.censored, 300);
+        covered += r.covers(exact) as u32;
+        mean_est += r.estimate / reps as f64;
+    }
+    let frac = covered as f64 / reps as f64;
+    eprintln!("censored coverage {frac}, mean estimate {mean_est} (exact {exact})");
+    assert!(frac >= 0.90, "coverage {frac}");
+    assert!((mean_est / exact - 1.0).abs() < 0.05);
+}
+
+fn ar1() -> (Ar1Process, Kernel) {
+    // x' = 0.5 x + z, fall when |x'| > 3.5: MFPT ~ 4e2 steps.
+    let p = Ar1Process::new(0.5, 1.0, 3.5).unwrap();
+    let var = p.stationary_variance();
+    // Kernel |x| < 0.3 sd.
+    let k = Kernel::new(
+        vec![0],
+        vec![0.0],
+        &[vec![var]],
+        0.09,
+        0.0,
+        "AR(1) variance",
+    )
+    .unwrap();
+    (p, k)
+}
+
+#[test]
+fn ar1_renewal_rare_and_is_agree_with_direct() {
+    let (p, k) = ar1();
+    let d = direct(
+        &p,
+        &XI0,
+        &DirectOptions {
+            episodes: 20_000,
+            max_steps: 10_000_000,
+            seed: 1,
+        },
+    )
+    .unwrap();
+    let rn = renewal(
+        &p,
+        &XI0,
+        &k,
+        &RenewalOptions {
+            excursions: 50_000,
+            seed: 2,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let am = rare_event(
+        &p,
+        &XI0,
+        &k,
+        &RareOptions {
+            particles: 200,
+            runs: 16,
+            seed: 3,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let is = rare_is(
+        &p,
+        &XI0,
+        &k,
+        &IsOptions {
+            pilot: 2000,
+            excursions: 20_000,
+            seed: 4,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    for r in [&d, &rn, &am, &is] {
+        eprintln!(
+            "{:>9} {:9.2} [{:9.2}, {:9.2}] steps {}",
+            r.method, r.estimate, r.ci95.0, r.ci95.1, r.total_steps
+        );
+    }
+    assert!(d.relative_ci() < 0.05);
+    assert!(overlap(&d, &rn), "renewal {rn:?}");
+    assert!(overlap(&d, &am), "ams {am:?}");
+    assert!(overlap(&d, &is), "is {is:?}");
+    // The rare-event estimators simulate far fewer steps than direct MC.
+    assert!(am.total_steps < d.total_steps / 4);
+    assert!(is.total_steps < d.total_steps / 4);
+}
+
+#[test]
+fn deterministic_across_thread_counts() {
+    let (p, k) = ar1();
+    let run = |threads: usize| {
+        pool(threads).install(|| {
+            let d = direct(
+                &p,
+                &XI0,
+                &DirectOptions {
+                    episodes: 500,
+                    max_steps: 1000,
+                    seed: 9,
+                },
+            );
+            let rn = renewal(
+                &p,
+                &XI0,
+                &k,
+                &RenewalOptions {
+                    excursions: 500,
+                    seed: 9,
+                    ..Default::default()
+                },
+            );
+            let am = rare_event(
+                &p,
+                &XI0,
+                &k,
+                &RareOptions {
+                    particles: 30,
+                    runs: 4,
+                    seed: 9,
+                    ..Default::default()
+                },
+            );
+            let is = rare_is(
+                &p,
+                &XI0,
+                &k,
+                &IsOptions {
+                    pilot: 200,
+                    excursions: 500,
+                    seed: 9,
+                    ..Default::default()
+                },
+            );
+            [d.unwrap(), rn.unwrap(), am.unwrap(), is.unwrap()]
+        })
+    };
+    let (a, b) = (run(1), run(2));
+    for (x, y) in a.iter().zip(&b) {
+        assert!(x.same_as(y), "{x:?} vs {y:?}");
+    }
+    // The walker: short direct run on Model A.
+    let w = Walker::paper(Model::A);
+    let cycle = paper_limit_cycle(&w).unwrap();
+    let wp = WalkerProcess::new(&w, 0.03).unwrap();
+    let opts = DirectOptions {
+        episodes: 24,
+        max_steps: 200,
+        seed: 5,
+    };
+    let r1 = pool(1).install(|| direct(&wp, &cycle.xi, &opts).unwrap());
+    let r2 = pool(2).install(|| direct(&wp, &cycle.xi, &opts).unwrap());
+    assert!(r1.same_as(&r2));
+    // Episode i is the rollout module's episode i.
+    let eps = headstab::rollout::run_episodes(&w, &cycle.xi, 0.03, 5, 24, 200).unwrap();
+    assert_eq!(r1.total_steps, eps.iter().map(|e| e.steps).sum::<u64>());
+}
+
+#[test]
+fn walker_model_a_estimators_agree() {
+    // Model A at sigma = 0.01 (MFPT ~ 50 steps): direct, renewal and importance sampling.
+    let w = Walker::paper(Model::A);
+    let cycle = paper_limit_cycle(&w).unwrap();
+    let sigma = 0.01;
+    let p = WalkerProcess::new(&w, sigma).unwrap();
+    let k = walker_kernel(&w, &cycle, sigma, 4.0, DEFAULT_RANK_TOL).unwrap();
+    assert!(k.source.contains("lyapunov"));
+    let d = direct(
+        &p,
+        &cycle.xi,
+        &DirectOptions {
+            episodes: 300,
+            max_steps: 100_000,
+            seed: 11,
+        },
+    )
+    .unwrap();
+    let rn = renewal(
+        &p,
+        &cycle.xi,
+        &k,
+        &RenewalOptions {
+            excursions: 300,
+            seed: 12,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let is = rare_is(
+        &p,
+        &cycle.xi,
+        &k,
+        &IsOptions {
+            pilot: 100,
+            excursions: 300,
+            seed: 13,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    for r in [&d, &rn, &is] {
+        eprintln!(
+            "{:>9} {:7.2} [{:7.2}, {:7.2}] steps {} {:.1}s",
+            r.method, r.estimate, r.ci95.0, r.ci95.1, r.total_steps, r.wall_time_s
+        );
+        assert_eq!(r.fall_reasons.len(), 3);
+        assert_eq!(r.fall_reasons.values().sum::<u64>(), r.falls);
+    }
+    assert!(overlap(&d, &rn));
+    assert!(overlap(&d, &is));
+}
+
+#[test]
+fn bad_inputs_are_invalid_arguments() {
+    let w = Walker::paper(Model::A);
+    assert_arg(WalkerProcess::new(&w, f64::NAN), "sigma");
+    assert_arg(WalkerProcess::new(&w, -0.01), "sigma");
+    assert_arg(Ar1Process::new(0.5, f64::INFINITY, 1.0), "sigma");
+    assert_arg(GeometricProcess::new(0.0), "p");
+    let (p, k) = ar1();
+    assert_arg(
+        direct(
+            &p,
+            &XI0,
+            &DirectOptions {
+                episodes: 0,
+                max_steps: 10,
+                seed: 0,
+            },
+        ),
+        "episodes",
+    );
+    assert_arg(
+        direct(
+            &p,
+            &XI0,
+            &DirectOptions {
+                episodes: 5,
+                max_steps: 0,
+                seed: 0,
+            },
+        ),
+        "max_steps",
+    );
+    let mut bad = XI0;
+    bad[2] = f64::NAN;
+    assert_arg(direct(&p, &bad, &DirectOptions::default()), "xi_start");
+    assert_arg(
+        renewal(
+            &p,
+            &XI0,
+            &k,
+            &RenewalOptions {
+                excursions: 0,
+                ..Default::default()
+            },
+        ),
+        "excursions",
+    );
+    assert_arg(
+        rare_event(
+            &p,
+            &XI0,
+            &k,
+            &RareOptions {
+                particles: 1,
+                ..Default::default()
+            },
+        ),
+        "particles",
+    );
+    assert_arg(
+        rare_event(
+            &p,
+            &XI0,
+            &k,
+            &RareOptions {
+                runs: 1,
+                ..Default::default()
+            },
+        ),
+        "runs",
+    );
+    assert_arg(
+        rare_is(
+            &p,
+            &XI0,
+            &k,
+            &IsOptions {
+                elite: 1.5,
+                ..Default::default()
+            },
+        ),
+        "elite",
+    );
+    assert_arg(
+        rare_is(
+            &p,
+            &XI0,
+            &k,
+            &IsOptions {
+                excursions: 0,
+                ..Default::default()
+            },
+        ),
+        "excursions",
+    );
+    assert_arg(
+        rare_is(
+            &GeometricProcess::new(0.1).unwrap(),
+            &XI0,
+            &k,
+            &IsOptions::default(),
+        ),
+        "tilt",
+    );
+    assert_arg(
+        Kernel::new(vec![0], vec![0.0], &[vec![1.0]], 0.0, 0.0, "x"),
+        "d0",
+    );
+    assert_arg(
+        Kernel::new(vec![0, 1], vec![0.0], &[vec![1.0]], 1.0, 0.0, "x"),
+        "cov",
+    );
+    assert_arg(
+        Kernel::new(vec![0], vec![0.0], &[vec![f64::NAN]], 1.0, 0.0, "x"),
+        "cov",
+    );
+    let cycle = paper_limit_cycle(&w).unwrap();
+    assert_arg(walker_kernel(&w, &cycle, 0.0, 4.0, 1e-3), "sigma");
+    assert_arg(walker_kernel(&w, &cycle, 0.01, -1.0, 1e-3), "q");
+    assert_arg(walker_kernel(&w, &cycle, f64::NAN, 4.0, 1e-3), "sigma");
+    let mut wp = WalkerProcess::new(&w, 0.01).unwrap();
+    assert_arg(wp.set_tilt(Tilt::gaussian(0.0, -1.0)), "tilt");
+}
+
+#[test]
+#[ignore = "long: Model B at sigma = 0.02 (MFPT ~ 450), all estimators vs direct"]
+fn walker_model_b_validation() {
+    let w = Walker::paper(Model::B);
+    let cycle = paper_limit_cycle(&w).unwrap();
+    let sigma = 0.02;
+    let p = WalkerProcess::new(&w, sigma).unwrap();
+    let k = walker_kernel(&w, &cycle, sigma, 4.0, DEFAULT_RANK_TOL).unwrap();
+    let d = direct(
+        &p,
+        &cycle.xi,
+        &DirectOptions {
+            episodes: 400,
+            max_steps: 1_000_000,
+            seed: 21,
+        },
+    )
+    .unwrap();
+    let is = rare_is(
+        &p,
+        &cycle.xi,
+        &k,
+        &IsOptions {
+            pilot: 500,
+            excursions: 2000,
+            seed: 22,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let rn = renewal(
+        &p,
+        &cycle.xi,
+        &k,
+        &RenewalOptions {
+            excursions: 1000,
+            seed: 23,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    for r in [&d, &rn, &is] {
+        eprintln!(
+            "{:>9} {:7.2} [{:7.2}, {:7.2}] steps {} {:.1}s",
+            r.method, r.estimate, r.ci95.0, r.ci95.1, r.total_steps, r.wall_time_s
+        );
+    }
+    assert!(overlap(&d, &is));
+    assert!(overlap(&d, &rn));
+}
