@@ -1170,32 +1170,43 @@ impl PyBatchEnv {
     ) -> PyResult<Bound<'py, PyTuple>> {
         let acts = actions_arg(py, actions, self.n)?;
         let (n, d) = (self.n, self.d);
+        // numpy-owned outputs (no Rust-owned base object per array); the observation buffers
+        // are written in place with the GIL released
+        let obs = PyArray2::<f32>::zeros(py, [n, d], false);
+        let fo = PyArray2::<f32>::zeros(py, [n, d], false);
         let inner = &mut self.inner;
-        let (obs, fo, outs) = guarded(py, move || {
-            let mut obs = vec![0.0f32; n * d];
-            let mut fo = vec![0.0f32; n * d];
-            let outs = inner.step(&acts, &mut obs, &mut fo)?;
-            Ok((obs, fo, outs))
-        })?;
-        let shape = |v: Vec<f32>| {
-            Array2::from_shape_vec((n, d), v).map_err(|e| arg_err(py, "obs", e.to_string()))
+        let outs = {
+            // SAFETY: both arrays were just created here and are not shared with Python yet
+            let (o, f) = unsafe { (obs.as_slice_mut()?, fo.as_slice_mut()?) };
+            guarded(py, move || inner.step(&acts, o, f))?
         };
-        let tq: Vec<f64> = outs.iter().flat_map(|o| o.neck_torques).collect();
+        let col = |f: &dyn Fn(&crate::batch::StepOut) -> f64| -> Vec<f64> {
+            outs.iter().map(f).collect()
+        };
+        let flags = |f: &dyn Fn(&crate::batch::StepOut) -> bool| -> Vec<bool> {
+            outs.iter().map(f).collect()
+        };
+        let tq = PyArray2::<f64>::zeros(py, [n, 2], false);
+        {
+            // SAFETY: as above
+            let t = unsafe { tq.as_slice_mut()? };
+            for (row, o) in t.chunks_mut(2).zip(outs.iter()) {
+                row.copy_from_slice(&o.neck_torques);
+            }
+        }
+        let steps: Vec<i64> = outs.iter().map(|o| o.walking_steps as i64).collect();
+        let falls: Vec<i8> = outs.iter().map(|o| fall_code(o.fall)).collect();
         let items: Vec<Bound<'py, PyAny>> = vec![
-            shape(obs)?.into_pyarray(py).into_any(),
-            PyArray1::from_vec(py, outs.iter().map(|o| o.reward).collect()).into_any(),
-            PyArray1::from_vec(py, outs.iter().map(|o| o.terminated).collect()).into_any(),
-            PyArray1::from_vec(py, outs.iter().map(|o| o.truncated).collect()).into_any(),
-            PyArray1::from_vec(py, outs.iter().map(|o| o.walking_steps as i64).collect())
-                .into_any(),
-            PyArray1::from_vec(py, outs.iter().map(|o| o.slope).collect()).into_any(),
-            Array2::from_shape_vec((n, 2), tq)
-                .map_err(|e| arg_err(py, "torques", e.to_string()))?
-                .into_pyarray(py)
-                .into_any(),
-            PyArray1::from_vec(py, outs.iter().map(|o| fall_code(o.fall)).collect()).into_any(),
-            PyArray1::from_vec(py, outs.iter().map(|o| o.was_reset).collect()).into_any(),
-            shape(fo)?.into_pyarray(py).into_any(),
+            obs.into_any(),
+            PyArray1::from_slice(py, &col(&|o| o.reward)).into_any(),
+            PyArray1::from_slice(py, &flags(&|o| o.terminated)).into_any(),
+            PyArray1::from_slice(py, &flags(&|o| o.truncated)).into_any(),
+            PyArray1::from_slice(py, &steps).into_any(),
+            PyArray1::from_slice(py, &col(&|o| o.slope)).into_any(),
+            tq.into_any(),
+            PyArray1::from_slice(py, &falls).into_any(),
+            PyArray1::from_slice(py, &flags(&|o| o.was_reset)).into_any(),
+            fo.into_any(),
         ];
         PyTuple::new(py, items)
     }
