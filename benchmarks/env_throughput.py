@@ -37,15 +37,6 @@ import headstab_gym  # noqa: F401
 from headstab_gym._core import BatchEnv
 
 
-def rate(fn, seconds: float) -> float:
-    """Calls per second of ``fn`` over about ``seconds``."""
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        fn()
-        n += 1
-    return n / (time.perf_counter() - t0)
-
-
 def interleaved(fns: dict[str, Callable[[float], float]], seconds: float, rounds: int) -> dict:
     """Run each ``fn(budget_s) -> rate`` once per round, in turn; medians of rates and ratios.
 
