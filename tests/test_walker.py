@@ -88,26 +88,27 @@ def test_rust_panic_becomes_headstab_error():
 
 
 def test_gil_released_during_simulate():
+    """Python code keeps running in another thread while Rust simulates. The main thread sleeps
+    briefly (the worker is then inside a ~0.5-1 s Rust call) and counts while the worker is alive:
+    with the GIL held for the whole call, the sleep would only return after the call, leaving
+    nothing to count."""
     import threading
     import time
 
     w = hg.Walker("B")
     w.limit_cycle()
-    ticks = []
-    done = threading.Event()
+    started = threading.Event()
 
-    def tick():
-        while not done.is_set():
-            ticks.append(time.perf_counter())
-            time.sleep(0.001)
+    def work():
+        started.set()
+        w.simulate(3000, sigma=0.0)
 
-    t = threading.Thread(target=tick)
+    t = threading.Thread(target=work)
     t.start()
-    t0 = time.perf_counter()
-    w.simulate(60, sigma=0.0)
-    t1 = time.perf_counter()
-    done.set()
+    started.wait()
+    time.sleep(0.02)
+    count = 0
+    while t.is_alive():
+        count += 1
     t.join()
-    inside = [x for x in ticks if t0 < x < t1]
-    assert t1 - t0 > 0.02
-    assert len(inside) >= 3, "the ticker thread ran while Rust simulated"
+    assert count > 100, f"main thread advanced only {count} times while Rust simulated"

@@ -4,6 +4,8 @@
 //! and the GIL released around every Rust loop. Every bound call runs inside
 //! [`guarded`], which also turns a Rust panic into a `HeadstabError` instead of a crash.
 
+mod mfpt;
+
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use numpy::ndarray::{Array1, Array2};
@@ -1396,6 +1398,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyWalker>()?;
     m.add_class::<PyLimitCycle>()?;
     m.add_class::<PyBatchEnv>()?;
+    mfpt::register(m)?;
     m.add_function(wrap_pyfunction!(paper_limit_cycle_table, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     m.add_function(wrap_pyfunction!(skeleton_points, m)?)?;
