@@ -195,3 +195,19 @@ class NativePolicy:
     def obs_dim(self) -> int: ...
     def to_json(self) -> str: ...
     def act(self, obs: ArrayLike) -> NDArray[np.float64]: ...
+
+def direct_episodes(
+    target: str | NativePolicy,
+    sigma: float,
+    seed: int,
+    first: int,
+    count: int,
+    max_steps: int,
+    params: WalkerParams | dict[str, Any] | None = None,
+) -> tuple[NDArray[np.uint64], list[str | None]]:
+    """Direct MFPT episodes ``first .. first + count`` (steps, fall reason or None)."""
+
+def summarize_direct(
+    steps: ArrayLike, fall_reasons: list[str | None], seed: int, sigma: float
+) -> str:
+    """The direct estimate of given episodes, as JSON."""

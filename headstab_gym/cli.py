@@ -6,6 +6,8 @@
 ``headstab simulate --model B --sigma 0.02 --steps 100 --seed 0 [--csv F] [--video F]``
     walk on rough terrain, print a per-step summary and the fall reason, write the per-step
     records as CSV and an optional video (.gif with Pillow, .mp4 with imageio[ffmpeg]).
+``headstab mfpt ...``, ``headstab mfpt-curve ...``
+    robustness on rough terrain (see :mod:`headstab_gym.cli_mfpt`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from headstab_gym import cli_mfpt
 from headstab_gym._core import (
     SECTION_NAMES,
     HeadstabError,
@@ -161,12 +164,17 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--csv", default=None, help="write per-step records here")
     sim.add_argument("--video", default=None, help="write a video here (.gif or .mp4)")
     sim.add_argument("--fps", type=float, default=30.0)
+    cli_mfpt.add_parsers(sub)
     args = ap.parse_args(argv)
     try:
         if args.cmd == "limit-cycle":
             return _limit_cycle(args)
+        if args.cmd == "mfpt":
+            return cli_mfpt.run_mfpt(args)
+        if args.cmd == "mfpt-curve":
+            return cli_mfpt.run_curve(args)
         return _simulate(args)
-    except HeadstabError as e:
+    except (HeadstabError, ValueError) as e:
         print(f"headstab: error: {e}", file=sys.stderr)
         return 1
 

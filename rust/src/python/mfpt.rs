@@ -6,8 +6,178 @@ use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use super::{arg_err, guarded, guarded_gil};
-use crate::policy::{NeckPolicy, PolicyFile};
+use numpy::{PyArray1, PyArrayLike1};
+use pyo3::types::PyList;
+use rayon::prelude::*;
+
+use super::{arg_err, guarded, guarded_gil, params_arg};
+use crate::batch::cached_limit_cycle;
+use crate::control::NeckControl;
+use crate::error::{HeadstabError, Result};
+use crate::events::{Fall, FallReason};
+use crate::mfpt::direct::{run_one, summarize, Episode};
+use crate::mfpt::{MfptResult, Stream, WalkerProcess};
+use crate::model::Model;
+use crate::params::WalkerParams;
+use crate::policy::{NeckPolicy, PolicyFile, PolicyProcess};
+use crate::walker::{Walker, NXI};
+
+/// What an MFPT call evaluates.
+#[allow(clippy::large_enum_variant)] // built once per call
+enum Target {
+    /// A walker with a built-in neck control.
+    Walker(Walker),
+    /// Model B driven by a native policy at its control period.
+    Policy(PolicyProcess),
+}
+
+/// Resolve `target` ("A", "B", "zero" or a NativePolicy) into a process source and the
+/// pre-impact state the episodes start from (the paper-PD limit cycle of the model).
+fn target_arg(
+    py: Python<'_>,
+    target: &Bound<'_, PyAny>,
+    params: Option<&Bound<'_, PyAny>>,
+    sigma: f64,
+) -> PyResult<(Target, [f64; NXI], String)> {
+    if let Ok(p) = target.extract::<PyRef<'_, PyNativePolicy>>() {
+        let file = p.file.clone();
+        let wp = match (&file.params, params) {
+            (_, Some(p)) if !p.is_none() => params_arg(py, Some(p))?,
+            (Some(fp), _) => fp.clone(),
+            (None, _) => WalkerParams::default(),
+        };
+        let policy: Arc<dyn NeckPolicy> = Arc::new(file.mlp.clone());
+        let control = file.control.clone();
+        let (proc_, xi) = guarded(py, move || {
+            let xi = cached_limit_cycle(Model::B, &wp)?.xi;
+            Ok((PolicyProcess::new(wp, policy, control, sigma)?, xi))
+        })?;
+        return Ok((Target::Policy(proc_), xi, "native_policy".into()));
+    }
+    let name: String = target
+        .extract()
+        .map_err(|_| arg_err(py, "target", "must be 'A', 'B', 'zero' or a NativePolicy"))?;
+    let wp = params_arg(py, params)?;
+    let (model, neck) = match name.trim().to_ascii_lowercase().as_str() {
+        "a" | "rigid" => (Model::A, NeckControl::PaperPd),
+        "b" | "pd" => (Model::B, NeckControl::PaperPd),
+        "zero" => (Model::B, NeckControl::External([0.0, 0.0])),
+        _ => {
+            return Err(arg_err(
+                py,
+                "target",
+                format!("expected 'A', 'B', 'zero' or a NativePolicy, got {name:?}"),
+            ))
+        }
+    };
+    let (walker, xi) = guarded(py, move || {
+        let xi = cached_limit_cycle(model, &wp)?.xi;
+        Ok((Walker::new(model, wp, neck)?, xi))
+    })?;
+    Ok((Target::Walker(walker), xi, name))
+}
+
+/// Run `$body` with `$p` bound to the target's process (a generic StepProcess).
+macro_rules! with_process {
+    ($target:expr, $sigma:expr, |$p:ident| $body:expr) => {
+        match $target {
+            Target::Walker(w) => {
+                let $p = WalkerProcess::new(w, $sigma)?;
+                $body
+            }
+            Target::Policy(pp) => {
+                let $p = pp.clone();
+                $body
+            }
+        }
+    };
+}
+
+fn result_json(r: &MfptResult) -> Result<String> {
+    serde_json::to_string(r).map_err(|e| HeadstabError::Serde(e.to_string()))
+}
+
+/// Direct episodes ``first .. first + count`` of a run seeded ``seed`` (episode ``i`` on terrain
+/// stream ``(seed, i)``), in parallel with the GIL released. Returns ``(steps, fall_reasons)``:
+/// heel strikes before the fall or the cap, and the reason (``None`` when censored).
+///
+/// :param target: ``"A"``, ``"B"``, ``"zero"`` (Model B, no neck torque) or a :class:`NativePolicy`.
+#[pyfunction]
+#[pyo3(signature = (target, sigma, seed, first, count, max_steps, params=None))]
+#[allow(clippy::too_many_arguments)]
+fn direct_episodes<'py>(
+    py: Python<'py>,
+    target: &Bound<'py, PyAny>,
+    sigma: f64,
+    seed: u64,
+    first: u64,
+    count: u64,
+    max_steps: u64,
+    params: Option<&Bound<'py, PyAny>>,
+) -> PyResult<(Bound<'py, PyArray1<u64>>, Bound<'py, PyList>)> {
+    if !sigma.is_finite() || sigma < 0.0 {
+        return Err(arg_err(
+            py,
+            "sigma",
+            format!("must be finite and >= 0, got {sigma}"),
+        ));
+    }
+    if max_steps == 0 {
+        return Err(arg_err(py, "max_steps", "must be >= 1"));
+    }
+    let (target, xi, _) = target_arg(py, target, params, sigma)?;
+    let eps: Vec<Episode> = guarded(py, move || {
+        with_process!(&target, sigma, |p| (first..first + count)
+            .into_par_iter()
+            .map(|i| run_one(&p, &xi, Stream::episode(seed, i), max_steps))
+            .collect::<Result<Vec<_>>>())
+    })?;
+    let steps = PyArray1::from_vec(py, eps.iter().map(|e| e.steps).collect());
+    let reasons = PyList::new(py, eps.iter().map(|e| e.fall.map(|f| f.reason.name())))?;
+    Ok((steps, reasons))
+}
+
+/// The direct estimate (sample mean, or the censored geometric MLE) of externally simulated
+/// episodes, as a JSON result. ``fall_reasons[i]`` is ``None`` for a censored episode.
+#[pyfunction]
+fn summarize_direct(
+    py: Python<'_>,
+    steps: PyArrayLike1<'_, u64, AllowTypeChange>,
+    fall_reasons: Vec<Option<String>>,
+    seed: u64,
+    sigma: f64,
+) -> PyResult<String> {
+    let steps: Vec<u64> = steps.as_array().iter().copied().collect();
+    if steps.len() != fall_reasons.len() || steps.is_empty() {
+        return Err(arg_err(
+            py,
+            "steps",
+            "steps and fall_reasons must have the same, non-zero length",
+        ));
+    }
+    let mut eps = Vec::with_capacity(steps.len());
+    for (s, r) in steps.iter().zip(&fall_reasons) {
+        let fall = match r {
+            None => None,
+            Some(name) => {
+                let reason = FallReason::ALL
+                    .iter()
+                    .copied()
+                    .find(|x| x.name() == name)
+                    .ok_or_else(|| {
+                        arg_err(py, "fall_reasons", format!("unknown reason {name:?}"))
+                    })?;
+                Some(Fall {
+                    reason,
+                    forward: true,
+                    step_time: 0.0,
+                })
+            }
+        };
+        eps.push(Episode { steps: *s, fall });
+    }
+    guarded(py, move || result_json(&summarize(&eps, seed, sigma)))
+}
 
 /// A learned neck controller exported by `headstab_gym.export.export_sb3`, evaluated in Rust.
 ///
@@ -82,5 +252,7 @@ impl PyNativePolicy {
 /// Register this file's classes and functions on the module.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyNativePolicy>()?;
+    m.add_function(wrap_pyfunction!(direct_episodes, m)?)?;
+    m.add_function(wrap_pyfunction!(summarize_direct, m)?)?;
     Ok(())
 }

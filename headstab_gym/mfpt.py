@@ -1,0 +1,346 @@
+"""Mean first passage time (MFPT): mean walking steps before a fall, on rough terrain.
+
+Every episode starts on the paper-PD limit cycle of its model, just after a heel strike (its first
+slope drawn then), and scores the heel strikes it reaches before falling (MODEL.md section 9).
+The estimators run in Rust, in parallel, deterministic by seed whatever the thread count:
+
+- ``"direct"``: episodes to a fall or a cap; the sample mean, or with censored episodes the
+  geometric MLE with its chi-square interval;
+- ``"renewal"``: the paper's limit-kernel estimator (excursions from the cycle to a fall or a
+  return into the kernel);
+- ``"rare"``: renewal with the per-excursion fall probability estimated by a rare-event method
+  whose cost does not grow with the MFPT (importance sampling of the slopes, or adaptive
+  multilevel splitting with ``rare_method="ams"``);
+- ``"auto"``: a short direct pilot, then direct if the requested relative precision is affordable,
+  else rare-event.
+
+What can be evaluated: ``"A"`` (rigid neck), ``"B"`` (paper PD), ``"zero"`` (Model B, no neck
+torque), an exported policy (:class:`~headstab_gym.export.NativePolicy` or the path of its JSON
+file), all at core speed; or any Python callable ``policy(obs_batch) -> actions``, which runs
+through the native vector env (direct only; slower: a Python call per control period).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from headstab_gym import _core
+from headstab_gym.export import NativePolicy
+
+METHODS = ("auto", "direct", "renewal", "rare")
+
+
+@dataclass(frozen=True)
+class MfptResult:
+    """One MFPT estimate.
+
+    :param target: what was evaluated ("A", "B", "zero", "native_policy", "python_policy").
+    :param method: the estimator that produced it.
+    :param estimate: MFPT (walking steps); ``inf`` when nothing fell.
+    :param ci95: 95 % confidence interval ``(lo, hi)``.
+    :param episodes: episodes (direct), excursions (renewal) or particles (rare).
+    :param falls: falls observed.
+    :param censored: episodes stopped by the cap.
+    :param total_steps: walking steps simulated in all.
+    :param wall_time_s: wall-clock time (s).
+    :param seed: run seed.
+    :param sigma: terrain texture (rad).
+    :param fall_reasons: falls by reason.
+    :param diagnostics: method-specific numbers.
+    :param notes: how the estimate was made.
+    """
+
+    target: str
+    method: str
+    estimate: float
+    ci95: tuple[float, float]
+    episodes: int
+    falls: int
+    censored: int
+    total_steps: int
+    wall_time_s: float
+    seed: int
+    sigma: float
+    fall_reasons: dict[str, int] = field(default_factory=dict)
+    diagnostics: dict[str, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def relative_ci(self) -> float:
+        """Relative half-width of the interval."""
+        lo, hi = self.ci95
+        return (hi - lo) / (2.0 * self.estimate) if self.estimate > 0 else math.inf
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (JSON-ready)."""
+        d = asdict(self)
+        d["ci95"] = list(self.ci95)
+        d["relative_ci"] = self.relative_ci
+        return d
+
+    @classmethod
+    def _from_core(cls, text: str, target: str, wall: float | None = None) -> MfptResult:
+        d = json.loads(text)
+        return cls(
+            target=target,
+            method=d["method"],
+            estimate=float(d["estimate"]) if d["estimate"] is not None else math.inf,
+            ci95=(
+                float(d["ci95"][0]),
+                float(d["ci95"][1]) if d["ci95"][1] is not None else math.inf,
+            ),
+            episodes=int(d["episodes"]),
+            falls=int(d["falls"]),
+            censored=int(d["censored"]),
+            total_steps=int(d["total_steps"]),
+            wall_time_s=float(wall if wall is not None else d["wall_time_s"]),
+            seed=int(d["seed"]),
+            sigma=float(d["sigma"]),
+            fall_reasons={k: int(v) for k, v in d["fall_reasons"].items()},
+            diagnostics={
+                k: (math.inf if v is None else float(v)) for k, v in d["diagnostics"].items()
+            },
+            notes=list(d["notes"]),
+        )
+
+
+def _resolve(target: Any) -> tuple[Any, str]:
+    """(core target, name): strings for the built-in walkers, a core NativePolicy, or None for
+    a Python callable."""
+    if isinstance(target, NativePolicy):
+        return target._core, "native_policy"
+    if isinstance(target, _core.NativePolicy):
+        return target, "native_policy"
+    if isinstance(target, (str, Path)):
+        s = str(target)
+        if s.strip().lower() in ("a", "b", "zero", "rigid", "pd"):
+            return s.strip().upper() if len(s.strip()) == 1 else s.strip().lower(), s.strip()
+        p = Path(s)
+        if p.exists():
+            return NativePolicy.load(p)._core, "native_policy"
+        raise ValueError(
+            "target must be 'A', 'B', 'zero', a policy file, a NativePolicy or a callable; "
+            f"got {s!r}"
+        )
+    if callable(target):
+        return None, "python_policy"
+    raise ValueError(f"cannot evaluate {target!r}: not a model name, policy or callable")
+
+
+def _progress(total: int | None, desc: str, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return None
+    return tqdm(total=total, desc=desc, unit="ep", leave=False)
+
+
+def _direct_native(
+    core_target: Any,
+    name: str,
+    sigma: float,
+    seed: int,
+    episodes: int,
+    max_steps: int,
+    params: Any,
+    progress: bool,
+    chunk: int | None = None,
+) -> tuple[MfptResult, np.ndarray, list[str | None]]:
+    t0 = time.perf_counter()
+    steps: list[np.ndarray] = []
+    reasons: list[str | None] = []
+    bar = _progress(episodes, f"MFPT {name} sigma={sigma:g}", progress)
+    chunk = chunk or max(8, min(256, episodes // 20 or 8))
+    done = 0
+    while done < episodes:
+        n = min(chunk, episodes - done)
+        s, r = _core.direct_episodes(core_target, sigma, seed, done, n, max_steps, params)
+        steps.append(np.asarray(s))
+        reasons.extend(r)
+        done += n
+        if bar is not None:
+            bar.update(n)
+    if bar is not None:
+        bar.close()
+    all_steps = np.concatenate(steps)
+    res = MfptResult._from_core(
+        _core.summarize_direct(all_steps, reasons, seed, sigma), name, time.perf_counter() - t0
+    )
+    return res, all_steps, reasons
+
+
+def _direct_python(
+    policy: Callable[[np.ndarray], np.ndarray],
+    sigma: float,
+    seed: int,
+    episodes: int,
+    max_steps: int,
+    params: Any,
+    num_envs: int,
+    env_kwargs: dict[str, Any],
+    progress: bool,
+) -> MfptResult:
+    """Direct MFPT of a Python policy through the native vector env (batched calls)."""
+    from headstab_gym.vector import HeadStabVectorEnv
+
+    t0 = time.perf_counter()
+    n = max(1, min(num_envs, episodes))
+    # no time limit: episodes end at a fall or at the walking-step cap (censored)
+    kw = {"terrain_sigma": sigma, "max_walking_steps": max_steps, "max_episode_steps": None}
+    kw.update(env_kwargs)
+    if params is not None:
+        kw["params"] = params
+    venv = HeadStabVectorEnv(num_envs=n, **kw)
+    obs, _ = venv.reset(seed=seed)
+    steps: list[int] = []
+    reasons: list[str | None] = []
+    running = np.ones(n, dtype=bool)  # sub-env i's current episode counts
+    started = n
+    bar = _progress(episodes, "MFPT python policy", progress)
+    while running.any():
+        # with NEXT_STEP autoreset, a sub-env's step after its episode ended only resets it
+        actions = np.asarray(policy(obs), dtype=np.float32).reshape(n, 2)
+        obs, _, term, trunc, info = venv.step(actions)
+        done = (term | trunc) & running
+        for i in np.flatnonzero(done):
+            steps.append(int(info["walking_steps"][i]))
+            reasons.append(str(info["fall_reason"][i]) if term[i] else None)
+            if bar is not None:
+                bar.update(1)
+            if started < episodes:
+                started += 1
+            else:
+                running[i] = False
+    venv.close()
+    if bar is not None:
+        bar.close()
+    text = _core.summarize_direct(np.asarray(steps, dtype=np.uint64), reasons, seed, sigma)
+    res = MfptResult._from_core(text, "python_policy", time.perf_counter() - t0)
+    return res
+
+
+def mfpt(
+    target: Any,
+    sigma: float,
+    method: str = "auto",
+    *,
+    rel_ci: float = 0.1,
+    seed: int = 0,
+    params: Any = None,
+    episodes: int | None = None,
+    max_steps: int = 1_000_000,
+    budget_steps: float = 2e7,
+    rare_method: str = "is",
+    progress: bool = False,
+    num_envs: int = 64,
+    env_kwargs: dict[str, Any] | None = None,
+    **options: Any,
+) -> MfptResult:
+    """Estimate the MFPT of ``target`` on terrain of texture ``sigma`` (rad).
+
+    :param target: ``"A"``, ``"B"``, ``"zero"``, a policy file path, a ``NativePolicy``, or a
+        Python callable ``policy(obs_batch) -> actions`` (evaluated through the vector env).
+    :param sigma: slope standard deviation (rad), >= 0.
+    :param method: ``"auto"``, ``"direct"``, ``"renewal"`` or ``"rare"``.
+    :param rel_ci: requested relative half-width of the 95 % interval (``"auto"`` and the default
+        episode count of ``"direct"``).
+    :param seed: run seed (same seed, same result, whatever the thread count).
+    :param params: ``WalkerParams`` (or a dict) for the built-in walkers.
+    :param episodes: direct episodes (default: enough for ``rel_ci`` at the pilot's MFPT).
+    :param max_steps: cap per direct episode; capped episodes are censored, never dropped.
+    :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
+    :param rare_method: ``"is"`` (importance sampling) or ``"ams"`` (multilevel splitting).
+    :param progress: show a progress bar.
+    :param num_envs: vector-env width for Python callables.
+    :param env_kwargs: extra env arguments for Python callables (``neck_control`` etc.).
+    :param options: method options passed to the Rust estimators (``excursions``,
+        ``particles``, ``runs``, ...).
+    :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if not (isinstance(sigma, (int, float)) and math.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"sigma must be a finite number >= 0, got {sigma!r}")
+    if not (0 < rel_ci < 1):
+        raise ValueError(f"rel_ci must lie in (0, 1), got {rel_ci!r}")
+    if episodes is not None and episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes!r}")
+    if max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
+    core_target, name = _resolve(target)
+    falls_needed = math.ceil((1.96 / rel_ci) ** 2)
+    if core_target is None:
+        if method not in ("auto", "direct"):
+            raise ValueError("Python callables are evaluated with the direct method only")
+        return _direct_python(
+            target,
+            float(sigma),
+            seed,
+            episodes or falls_needed,
+            max_steps,
+            params,
+            num_envs,
+            env_kwargs or {},
+            progress,
+        )
+    if method == "direct":
+        return _direct_native(
+            core_target, name, sigma, seed, episodes or falls_needed, max_steps, params, progress
+        )[0]
+    if method in ("renewal", "rare"):
+        return _rare_or_renewal(
+            core_target, name, sigma, seed, method, rare_method, params, options
+        )
+    # auto: a pilot tells the scale; then the cheaper method for the requested precision
+    pilot_cap = 2000
+    pilot, _, _ = _direct_native(
+        core_target, name, sigma, seed, 64, pilot_cap, params, progress=False
+    )
+    expected_cost = (pilot.estimate if math.isfinite(pilot.estimate) else math.inf) * falls_needed
+    if pilot.censored <= 1 and expected_cost <= budget_steps:
+        res, _, _ = _direct_native(
+            core_target,
+            name,
+            sigma,
+            seed,
+            episodes or falls_needed,
+            max_steps,
+            params,
+            progress,
+        )
+        return res
+    res = _rare_or_renewal(core_target, name, sigma, seed, "rare", rare_method, params, options)
+    return res
+
+
+def _rare_or_renewal(
+    core_target: Any,
+    name: str,
+    sigma: float,
+    seed: int,
+    method: str,
+    rare_method: str,
+    params: Any,
+    options: dict[str, Any],
+) -> MfptResult:
+    if sigma <= 0:
+        raise ValueError("renewal and rare-event estimators need sigma > 0")
+    which = method if method == "renewal" else rare_method
+    if which not in ("renewal", "is", "ams"):
+        raise ValueError(f"rare_method must be 'is' or 'ams', got {rare_method!r}")
+    t0 = time.perf_counter()
+    text = _core.mfpt_kernel_method(core_target, sigma, which, seed, options, params)
+    return MfptResult._from_core(text, name, time.perf_counter() - t0)
+
+
+__all__ = ["METHODS", "MfptResult", "mfpt"]

@@ -1,0 +1,108 @@
+"""MFPT from Python: determinism, the native and Python-callable paths, the command line."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from headstab_gym import InvalidArgumentError
+from headstab_gym.cli import main as cli_main
+from headstab_gym.mfpt import MfptResult, _direct_native, mfpt
+from headstab_gym.policies import ZeroTorque
+
+
+def test_direct_is_deterministic_and_chunk_invariant() -> None:
+    a, steps_a, _ = _direct_native("A", "A", 0.03, 5, 40, 10_000, None, False, chunk=7)
+    b, steps_b, _ = _direct_native("A", "A", 0.03, 5, 40, 10_000, None, False, chunk=40)
+    np.testing.assert_array_equal(steps_a, steps_b)
+    assert a.estimate == b.estimate and a.ci95 == b.ci95
+    c = mfpt("A", 0.03, "direct", episodes=40, seed=6)
+    assert c.estimate != a.estimate  # another seed, other terrain
+    assert isinstance(a, MfptResult) and a.method == "direct" and a.falls == 40
+    assert a.ci95[0] < a.estimate < a.ci95[1]
+    assert sum(a.fall_reasons.values()) == a.falls
+    assert a.total_steps == int(steps_a.sum())
+
+
+def test_censored_episodes_are_kept_with_the_geometric_mle() -> None:
+    r = mfpt("B", 0.03, "direct", episodes=30, max_steps=20)
+    assert r.censored > 0 and r.episodes == 30
+    assert "geometric" in " ".join(r.notes)
+    assert math.isfinite(r.estimate) and r.ci95[1] > r.estimate
+
+
+def test_python_callable_agrees_with_the_native_walker() -> None:
+    """ZeroTorque through the vector env and the native zero-torque walker are the same
+    dynamics on different terrain draws: their estimates agree within the intervals."""
+    py = mfpt(ZeroTorque(), 0.03, "direct", episodes=60, num_envs=16)
+    native = mfpt("zero", 0.03, "direct", episodes=60)
+    assert py.target == "python_policy" and py.episodes == 60
+    lo = max(py.ci95[0], native.ci95[0])
+    hi = min(py.ci95[1], native.ci95[1])
+    assert lo <= hi, (py.ci95, native.ci95)
+
+
+def test_bad_arguments_raise_clear_errors() -> None:
+    with pytest.raises(ValueError, match="sigma"):
+        mfpt("A", -0.1)
+    with pytest.raises(ValueError, match="sigma"):
+        mfpt("A", float("nan"))
+    with pytest.raises(ValueError, match="method"):
+        mfpt("A", 0.01, "fastest")
+    with pytest.raises(ValueError, match="target"):
+        mfpt("C", 0.01)
+    with pytest.raises(ValueError, match="episodes"):
+        mfpt("A", 0.01, "direct", episodes=0)
+    with pytest.raises(InvalidArgumentError, match="target"):
+        _direct_native(3.0, "x", 0.01, 0, 1, 10, None, False)
+
+
+def test_cli_mfpt_and_resumable_curve(tmp_path, capsys) -> None:
+    out = tmp_path / "r.json"
+    assert (
+        cli_main(
+            [
+                "mfpt",
+                "--model",
+                "A",
+                "--sigma",
+                "0.04",
+                "--method",
+                "direct",
+                "--episodes",
+                "20",
+                "--quiet",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert "MFPT" in capsys.readouterr().out
+    assert json.loads(out.read_text())["episodes"] == 20
+    args = [
+        "mfpt-curve",
+        "--sigmas",
+        "0.04,0.05",
+        "--models",
+        "A",
+        "--method",
+        "direct",
+        "--rel-ci",
+        "0.5",
+        "--out",
+        str(tmp_path / "curve"),
+    ]
+    assert cli_main(args) == 0
+    rows = json.loads((tmp_path / "curve" / "mfpt_curve.json").read_text())
+    assert len(rows) == 2
+    assert (tmp_path / "curve" / "mfpt_curve.png").stat().st_size > 1000
+    csv_lines = (tmp_path / "curve" / "mfpt_curve.csv").read_text().splitlines()
+    assert len(csv_lines) == 3
+    # a second run finds both points done and recomputes nothing
+    (tmp_path / "curve" / "mfpt_curve.png").unlink()
+    assert cli_main(args) == 0
+    assert json.loads((tmp_path / "curve" / "mfpt_curve.json").read_text()) == rows
