@@ -35,6 +35,9 @@ const TAG_CE: u64 = 0x6365_6365;
 const TAG_IS: u64 = 0x6973_6973;
 /// Scale factor of the inflation phase.
 const INFLATE: f64 = 1.3;
+/// Smallest weight of the nominal component in the fitted mixture (likelihood ratio of a
+/// nominal draw <= 1 / MIN_BASE).
+const MIN_BASE: f64 = 0.9;
 
 /// Options of [`rare_is`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -185,7 +188,7 @@ fn fit_mixture(elite: &[&WeightedExcursion], start: Option<Tilt>) -> Tilt {
             break;
         }
         let mut next = t;
-        next.base = (acc[0][0] / total).clamp(0.5, 0.999);
+        next.base = (acc[0][0] / total).clamp(MIN_BASE, 0.999);
         let rest = 1.0 - next.base;
         let kick_mass = acc[1][0] + acc[2][0];
         for c in 0..2 {

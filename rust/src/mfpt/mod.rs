@@ -1,7 +1,7 @@
 //! Mean first passage time (MFPT): the mean number of walking steps before a fall, starting on
 //! the limit cycle, on rough terrain of texture sigma (MODEL.md section 9).
 //!
-//! Three estimators, generic over a [`StepProcess`] (the exact [`WalkerProcess`], synthetic
+//! Four estimators, generic over a [`StepProcess`] (the exact [`WalkerProcess`], synthetic
 //! chains, later learned controllers), parallel with rayon and deterministic by seed whatever
 //! the thread count (every random number comes from a [`Stream`] derived from the seed and
 //! indices; results are reduced in index order):
@@ -15,13 +15,20 @@
 //!   equals the ratio `mean(L) / mean(F)` of excursion lengths to falls, whose 95 % interval is
 //!   the delta method. The kernel ([`Kernel`]) is an ellipsoid whose covariance comes from a
 //!   documented source: the stationary covariance of the linearised step-to-step map under slope
-//!   noise ([`Kernel::lyapunov`]) or the sample covariance of given states
-//!   ([`Kernel::from_samples`]).
-//! - [`rare`]: renewal + adaptive multilevel splitting (AMS) of the per-excursion fall
-//!   probability `p_f`, with the kernel's Mahalanobis distance as the score; its cost grows like
-//!   `log(1 / p_f)`, not like the MFPT.
-//! - [`importance`]: renewal + importance sampling of the slopes (cross-entropy Gaussian tilt of
-//!   every draw) for `p_f`; the estimator that measures Model B at small sigma.
+//!   noise ([`Kernel::lyapunov`], whitened and rank-truncated) or the sample covariance of
+//!   given states ([`Kernel::from_samples`]).
+//! - [`importance`] (`rare_is`, the recommended rare-event estimator): renewal + importance
+//!   sampling of the slopes for the per-excursion fall probability `p_f`, under a defensive
+//!   Gaussian mixture ("most draws nominal, an occasional large kick") fitted by cross-entropy
+//!   on falls. Falls of the walkers from the limit cycle are sudden (one large slope, then a
+//!   two-to-three-step cascade), which this family captures; its cost does not grow with the
+//!   MFPT, and it measures Model B at sigma = 0.01.
+//! - [`rare`] (`rare_event`): renewal + adaptive multilevel splitting (AMS) of `p_f` with the
+//!   kernel's Mahalanobis distance as the score. Unbiased for any score, cost ~ `N log(1/p_f)`,
+//!   and accurate on chains whose state carries the danger (AR(1) test chain, Model B at
+//!   sigma >= 0.02); on the walkers at small sigma the distance does not anticipate a fall (the
+//!   map contracts fast and the fall is driven by the next slopes), the population degenerates
+//!   onto tied levels and the runs go extinct (estimate 0 => MFPT infinite): do not use it there.
 
 pub mod direct;
 pub mod importance;

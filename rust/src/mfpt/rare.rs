@@ -96,6 +96,8 @@ pub struct AmsRun {
     pub censored: u64,
     /// Whether the run stopped at max_iter.
     pub hit_max_iter: bool,
+    /// Whether every particle was killed at a tied level (p_f estimate 0).
+    pub extinct: bool,
 }
 
 fn simulate<P: StepProcess>(
@@ -228,6 +230,7 @@ pub fn ams_run<P: StepProcess>(
         reasons,
         censored,
         hit_max_iter,
+        extinct,
     })
 }
 
@@ -323,6 +326,8 @@ fn combine(
         "runs_hit_max_iter".into(),
         runs.iter().filter(|r| r.hit_max_iter).count() as f64,
     );
+    let extinct = runs.iter().filter(|r| r.extinct).count();
+    diag.insert("runs_extinct".into(), extinct as f64);
     diag.insert("d0".into(), kernel.d0);
     let total_steps: u64 = runs.iter().map(|r| r.steps).sum();
     MfptResult {
@@ -343,6 +348,11 @@ fn combine(
             "score: kernel distance; AMS last-particle with ties; p_f from R independent runs"
                 .into(),
             "MFPT = r n_l + n_f; 95% CI log-normal, delta method".into(),
+            format!(
+                "{extinct} of {} runs went extinct on tied levels (score does not anticipate \
+                 falls); an estimate of infinity means no information",
+                runs.len()
+            ),
         ],
     }
 }
