@@ -16,10 +16,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::NeckControl;
 use crate::error::{HeadstabError, Result};
-use crate::mfpt::process::{StepOutcome, StepProcess, Stream};
+use crate::mfpt::process::{NoiseStats, StepOutcome, StepProcess, Stream, Tilt, TiltedNormal};
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
-use crate::terrain::{RoughTerrain, SlopeSource};
+use crate::terrain::SlopeSource;
 use crate::walker::{Advance, Walker, WalkerState, NXI};
 
 /// A neck controller: one observation in, an action in [-1, 1]^2 out (clipped by the caller).
@@ -332,25 +332,30 @@ impl PolicyFile {
     }
 }
 
-/// A slope stream that knows its next slope before the heel strike (for the observation).
+/// The slopes of one episode, one draw ahead (the observation may show the next slope before
+/// the heel strike that uses it). Draws come from a [`TiltedNormal`], so that untilted they are
+/// exactly the env's (`RoughTerrain` on the same stream) and tilted they carry the likelihood
+/// ratio for importance sampling.
 #[derive(Debug, Clone)]
 struct Lookahead {
-    terrain: RoughTerrain,
+    noise: TiltedNormal,
+    sigma: f64,
     next: f64,
 }
 
 impl Lookahead {
-    fn new(sigma: f64, stream: Stream) -> Self {
-        let mut terrain = RoughTerrain::new(sigma, stream.seed, stream.index);
-        let next = terrain.next_slope();
-        Lookahead { terrain, next }
+    fn new(sigma: f64, stream: Stream, tilt: Tilt, record: bool) -> Self {
+        let mut noise = TiltedNormal::new(stream, tilt);
+        noise.record = record;
+        let next = sigma * noise.draw();
+        Lookahead { noise, sigma, next }
     }
 }
 
 impl SlopeSource for Lookahead {
     fn next_slope(&mut self) -> f64 {
         let s = self.next;
-        self.next = self.terrain.next_slope();
+        self.next = self.sigma * self.noise.draw();
         s
     }
 }
@@ -364,6 +369,7 @@ pub struct PolicyProcess {
     control: ControlConfig,
     sigma: f64,
     terrain: Lookahead,
+    tilt: Tilt,
     state: Option<WalkerState>,
     xi: [f64; NXI],
     /// Time left in the current control period (s); 0 = decide at the next instant.
@@ -394,7 +400,8 @@ impl PolicyProcess {
             policy,
             control,
             sigma,
-            terrain: Lookahead::new(sigma, Stream::episode(0, 0)),
+            terrain: Lookahead::new(sigma, Stream::episode(0, 0), Tilt::IDENTITY, false),
+            tilt: Tilt::IDENTITY,
             state: None,
             xi: [0.0; NXI],
             period_left: 0.0,
@@ -445,7 +452,8 @@ impl PolicyProcess {
 
 impl StepProcess for PolicyProcess {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
-        self.terrain = Lookahead::new(self.sigma, stream);
+        let record = self.terrain.noise.record;
+        self.terrain = Lookahead::new(self.sigma, stream, self.tilt, record);
         let first = self.terrain.next_slope();
         self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
         self.xi = *xi;
@@ -484,7 +492,9 @@ impl StepProcess for PolicyProcess {
     }
 
     fn reseed(&mut self, stream: Stream) {
-        self.terrain = Lookahead::new(self.sigma, stream);
+        // the pending slope was not observed yet (splitting happens at heel strikes): redraw it
+        self.terrain.noise.reseed(stream);
+        self.terrain.next = self.sigma * self.terrain.noise.draw();
     }
 
     fn steps(&self) -> u64 {
@@ -493,6 +503,38 @@ impl StepProcess for PolicyProcess {
 
     fn sigma(&self) -> f64 {
         self.sigma
+    }
+
+    /// The tilt applies from the next [`reset`](StepProcess::reset) on (the importance sampler
+    /// tilts its prototype, then resets a clone per excursion).
+    fn set_tilt(&mut self, tilt: Tilt) -> Result<()> {
+        let w = tilt.base + tilt.kicks.iter().map(|k| k.weight).sum::<f64>();
+        let ok = tilt.base >= 0.0
+            && (w - 1.0).abs() < 1e-9
+            && tilt.kicks.iter().all(|k| {
+                k.weight >= 0.0 && k.mean.is_finite() && k.scale.is_finite() && k.scale > 0.0
+            });
+        if !ok {
+            return Err(HeadstabError::arg(
+                "tilt",
+                "weights >= 0 summing to 1, finite means, scales > 0 required",
+            ));
+        }
+        self.tilt = tilt;
+        self.terrain.noise.record = true;
+        Ok(())
+    }
+
+    fn log_weight(&self) -> f64 {
+        self.terrain.noise.log_w
+    }
+
+    fn noise_stats(&self) -> NoiseStats {
+        self.terrain.noise.stats
+    }
+
+    fn noise_draws(&self) -> &[f64] {
+        &self.terrain.noise.draws
     }
 }
 
