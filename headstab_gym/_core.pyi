@@ -211,3 +211,13 @@ def summarize_direct(
     steps: ArrayLike, fall_reasons: list[str | None], seed: int, sigma: float
 ) -> str:
     """The direct estimate of given episodes, as JSON."""
+
+def mfpt_kernel_method(
+    target: str | NativePolicy,
+    sigma: float,
+    which: str,
+    seed: int = 0,
+    options: dict[str, Any] | None = None,
+    params: WalkerParams | dict[str, Any] | None = None,
+) -> str:
+    """Renewal (``"renewal"``), AMS (``"ams"``) or importance-sampling (``"is"``) MFPT, as JSON."""

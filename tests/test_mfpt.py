@@ -106,3 +106,19 @@ def test_cli_mfpt_and_resumable_curve(tmp_path, capsys) -> None:
     (tmp_path / "curve" / "mfpt_curve.png").unlink()
     assert cli_main(args) == 0
     assert json.loads((tmp_path / "curve" / "mfpt_curve.json").read_text()) == rows
+
+
+def test_kernel_methods_run_and_validate_options() -> None:
+    ren = mfpt("A", 0.03, "renewal", excursions=200, seed=1)
+    assert ren.method == "renewal" and ren.episodes == 200
+    assert ren.ci95[0] < ren.estimate < ren.ci95[1]
+    assert any("lyapunov" in n for n in ren.notes)
+    direct = mfpt("A", 0.03, "direct", episodes=400, seed=1)
+    # the renewal approximation (restart at the cycle) is biased by ~10 % here; same scale
+    assert 0.5 < ren.estimate / direct.estimate < 2.0
+    with pytest.raises(InvalidArgumentError, match="particle"):
+        mfpt("A", 0.03, "rare", rare_method="ams", particle=10)
+    with pytest.raises(ValueError, match="sigma"):
+        mfpt("A", 0.0, "renewal")
+    with pytest.raises(ValueError, match="rare_method"):
+        mfpt("A", 0.03, "rare", rare_method="magic")

@@ -16,11 +16,16 @@ use crate::control::NeckControl;
 use crate::error::{HeadstabError, Result};
 use crate::events::{Fall, FallReason};
 use crate::mfpt::direct::{run_one, summarize, Episode};
-use crate::mfpt::{MfptResult, Stream, WalkerProcess};
+use crate::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
+use crate::mfpt::{
+    rare_event, rare_is, renewal, walker_kernel, IsOptions, MfptResult, RareOptions,
+    RenewalOptions, Stream, WalkerProcess,
+};
 use crate::model::Model;
 use crate::params::WalkerParams;
 use crate::policy::{NeckPolicy, PolicyFile, PolicyProcess};
 use crate::walker::{Walker, NXI};
+use pyo3::types::PyDict;
 
 /// What an MFPT call evaluates.
 #[allow(clippy::large_enum_variant)] // built once per call
@@ -249,10 +254,144 @@ impl PyNativePolicy {
     }
 }
 
+/// Options of the kernel-based estimators, from a Python dict (unknown keys are errors).
+struct KernelOptions {
+    q: f64,
+    rank_tol: f64,
+    renewal: RenewalOptions,
+    rare: RareOptions,
+    is: IsOptions,
+}
+
+fn kernel_options(
+    py: Python<'_>,
+    seed: u64,
+    opts: Option<&Bound<'_, PyDict>>,
+) -> PyResult<KernelOptions> {
+    let mut k = KernelOptions {
+        q: DEFAULT_Q,
+        rank_tol: DEFAULT_RANK_TOL,
+        renewal: RenewalOptions {
+            seed,
+            ..RenewalOptions::default()
+        },
+        rare: RareOptions {
+            seed,
+            ..RareOptions::default()
+        },
+        is: IsOptions {
+            seed,
+            ..IsOptions::default()
+        },
+    };
+    let Some(opts) = opts else { return Ok(k) };
+    for (key, value) in opts.iter() {
+        let key: String = key.extract()?;
+        let int = |v: &Bound<'_, PyAny>| -> PyResult<u64> {
+            v.extract::<u64>()
+                .map_err(|_| arg_err(py, &key, "must be a non-negative integer"))
+        };
+        let float = |v: &Bound<'_, PyAny>| -> PyResult<f64> {
+            v.extract::<f64>()
+                .map_err(|_| arg_err(py, &key, "must be a number"))
+        };
+        match key.as_str() {
+            "q" => k.q = float(&value)?,
+            "rank_tol" => k.rank_tol = float(&value)?,
+            "excursions" => {
+                let n = int(&value)?;
+                k.renewal.excursions = n;
+                k.is.excursions = n;
+            }
+            "max_excursion_steps" => {
+                let n = int(&value)?;
+                k.renewal.max_excursion_steps = n;
+                k.rare.max_excursion_steps = n;
+                k.is.max_excursion_steps = n;
+            }
+            "require_exit" => {
+                let b: bool = value
+                    .extract()
+                    .map_err(|_| arg_err(py, &key, "must be a bool"))?;
+                k.renewal.require_exit = b;
+                k.rare.require_exit = b;
+                k.is.require_exit = b;
+            }
+            "particles" => k.rare.particles = int(&value)?,
+            "runs" => k.rare.runs = int(&value)?,
+            "max_iter" => k.rare.max_iter = int(&value)?,
+            "pilot" => k.is.pilot = int(&value)?,
+            "ce_iters" => k.is.ce_iters = int(&value)?,
+            "ce_updates" => k.is.ce_updates = int(&value)?,
+            "elite" => k.is.elite = float(&value)?,
+            _ => {
+                return Err(arg_err(
+                    py,
+                    &key,
+                    "unknown option (q, rank_tol, excursions, max_excursion_steps, require_exit, \
+                     particles, runs, max_iter, pilot, ce_iters, ce_updates, elite)",
+                ))
+            }
+        }
+    }
+    Ok(k)
+}
+
+/// A kernel-based MFPT estimate as JSON: ``which`` is ``"renewal"`` (the paper's limit-kernel
+/// estimator), ``"ams"`` (renewal + adaptive multilevel splitting of the per-excursion fall
+/// probability) or ``"is"`` (renewal + importance sampling of the slopes). The kernel is the
+/// linearised stationary covariance of the paper-PD walker of the target's model at ``sigma``
+/// (a learned controller uses Model B's).
+#[pyfunction]
+#[pyo3(signature = (target, sigma, which, seed=0, options=None, params=None))]
+fn mfpt_kernel_method(
+    py: Python<'_>,
+    target: &Bound<'_, PyAny>,
+    sigma: f64,
+    which: &str,
+    seed: u64,
+    options: Option<&Bound<'_, PyDict>>,
+    params: Option<&Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    if !sigma.is_finite() || sigma <= 0.0 {
+        return Err(arg_err(
+            py,
+            "sigma",
+            format!("must be finite and > 0, got {sigma}"),
+        ));
+    }
+    if !matches!(which, "renewal" | "ams" | "is") {
+        return Err(arg_err(
+            py,
+            "which",
+            format!("expected 'renewal', 'ams' or 'is', got {which:?}"),
+        ));
+    }
+    let opts = kernel_options(py, seed, options)?;
+    let (target, xi, _) = target_arg(py, target, params, sigma)?;
+    let which = which.to_string();
+    guarded(py, move || {
+        let (model, wp) = match &target {
+            Target::Walker(w) => (w.model(), w.params().clone()),
+            Target::Policy(p) => (Model::B, p.walker().params().clone()),
+        };
+        let pd = Walker::new(model, wp.clone(), NeckControl::PaperPd)?;
+        let cycle = cached_limit_cycle(model, &wp)?;
+        let kernel = walker_kernel(&pd, &cycle, sigma, opts.q, opts.rank_tol)?;
+        let r = with_process!(&target, sigma, |p| match which.as_str() {
+            "renewal" => renewal(&p, &xi, &kernel, &opts.renewal)?,
+            "ams" => rare_event(&p, &xi, &kernel, &opts.rare)?,
+            _ => rare_is(&p, &xi, &kernel, &opts.is)?,
+        });
+        result_json(&r)
+    })
+}
+
 /// Register this file's classes and functions on the module.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyNativePolicy>()?;
     m.add_function(wrap_pyfunction!(direct_episodes, m)?)?;
     m.add_function(wrap_pyfunction!(summarize_direct, m)?)?;
+    m.add_function(wrap_pyfunction!(mfpt_kernel_method, m)?)?;
     Ok(())
 }
