@@ -217,7 +217,7 @@ fn main() {
             p.reset(&xi, Stream::episode(a.seed, 0)).unwrap();
             let mut ds = Vec::new();
             let mut xis = Vec::new();
-            while (p.steps() as u64) < a.max_steps {
+            while p.steps() < a.max_steps {
                 match p.step().unwrap() {
                     StepOutcome::Step(x) => {
                         ds.push(k.distance(&x) / k.d0);
