@@ -51,6 +51,8 @@ def _print(r: MfptResult) -> None:
         f"MFPT         {r.estimate:.6g} steps  (95% CI {lo:.6g} .. {hi:.6g}, ±{r.relative_ci:.1%})"
     )
     print(f"episodes     {r.episodes}   falls {r.falls}   censored {r.censored}")
+    if not r.reliable:
+        print("warning      the estimator's diagnostics flag this interval as unreliable")
     print(f"steps        {r.total_steps} simulated in {r.wall_time_s:.2f} s")
     print("fall reasons " + ", ".join(f"{k}: {v}" for k, v in r.fall_reasons.items()))
     for n in r.notes:
@@ -89,11 +91,14 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
         lo = np.array([p["ci95"][0] for p in pts])
         hi = np.array([p["ci95"][1] for p in pts])
         label = {"A": "Model A (rigid neck)", "B": "Model B (head stabilization)"}.get(model, model)
-        ax.errorbar(s, m, yerr=[m - lo, hi - m], marker="o", capsize=3, label=label)
+        bars = ax.errorbar(s, m, yerr=[m - lo, hi - m], marker="o", capsize=3, label=label)
+        bad = np.array([not p.get("reliable", True) for p in pts])
+        if bad.any():  # hollow markers: the estimator's diagnostics flag the interval
+            ax.plot(s[bad], m[bad], "o", mfc="white", mec=bars.lines[0].get_color(), ms=9)
     ax.set_yscale("log")
     ax.set_xlabel("terrain texture sigma (rad)")
     ax.set_ylabel("MFPT (steps)")
-    ax.set_title("Mean first passage time against ground texture")
+    ax.set_title("Mean first passage time against ground texture (hollow: unreliable)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()

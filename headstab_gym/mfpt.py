@@ -36,6 +36,9 @@ from headstab_gym import _core
 from headstab_gym.export import NativePolicy
 
 METHODS = ("auto", "direct", "renewal", "rare")
+#: Importance-sampling estimates with fewer effective falls than this are flagged unreliable
+#: (measured: at ESS 5-12 the run-to-run spread exceeds the reported intervals).
+MIN_ESS = 30.0
 
 
 @dataclass(frozen=True)
@@ -74,6 +77,16 @@ class MfptResult:
     notes: list[str] = field(default_factory=list)
 
     @property
+    def reliable(self) -> bool:
+        """False when the estimator's own diagnostics say its interval is not trustworthy:
+        importance sampling with fewer than ``MIN_ESS`` effective falls, or splitting whose runs
+        went extinct."""
+        ess = self.diagnostics.get("ess_falls")
+        if ess is not None and ess < MIN_ESS:
+            return False
+        return not self.diagnostics.get("runs_extinct", 0) > 0
+
+    @property
     def relative_ci(self) -> float:
         """Relative half-width of the interval."""
         lo, hi = self.ci95
@@ -84,6 +97,7 @@ class MfptResult:
         d = asdict(self)
         d["ci95"] = list(self.ci95)
         d["relative_ci"] = self.relative_ci
+        d["reliable"] = self.reliable
         return d
 
     @classmethod
@@ -241,6 +255,7 @@ def mfpt(
     max_steps: int = 1_000_000,
     budget_steps: float = 2e7,
     rare_method: str = "is",
+    max_wall_s: float = 600.0,
     progress: bool = False,
     num_envs: int = 64,
     env_kwargs: dict[str, Any] | None = None,
@@ -260,6 +275,7 @@ def mfpt(
     :param max_steps: cap per direct episode; capped episodes are censored, never dropped.
     :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
     :param rare_method: ``"is"`` (importance sampling) or ``"ams"`` (multilevel splitting).
+    :param max_wall_s: ``"auto"`` stops enlarging a rare-event sample after this much time.
     :param progress: show a progress bar.
     :param num_envs: vector-env width for Python callables.
     :param env_kwargs: extra env arguments for Python callables (``neck_control`` etc.).
@@ -319,7 +335,24 @@ def mfpt(
             progress,
         )
         return res
-    res = _rare_or_renewal(core_target, name, sigma, seed, "rare", rare_method, params, options)
+    # rare event: grow the final sample until the interval is tight enough (or the budget ends)
+    opts = dict(options)
+    opts.setdefault("excursions", 10_000)
+    res = _rare_or_renewal(core_target, name, sigma, seed, "rare", rare_method, params, opts)
+    spent = res.wall_time_s
+    for _ in range(3):
+        if res.relative_ci <= rel_ci and res.reliable:
+            break
+        if spent > max_wall_s:
+            break
+        opts["excursions"] = int(opts["excursions"]) * 2
+        if rare_method == "is":
+            opts["pilot"] = int(opts.get("pilot", 1000)) * 2
+        res = _rare_or_renewal(core_target, name, sigma, seed, "rare", rare_method, params, opts)
+        spent += res.wall_time_s
+    if res.relative_ci > rel_ci or not res.reliable:
+        notes = [*res.notes, f"auto: requested relative CI {rel_ci:g} not reached within budget"]
+        res = MfptResult(**{**res.__dict__, "notes": notes})
     return res
 
 
