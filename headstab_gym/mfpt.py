@@ -318,7 +318,7 @@ def mfpt(
             core_target, name, sigma, seed, method, rare_method, params, options
         )
     # auto: a pilot tells the scale; then the cheaper method for the requested precision
-    pilot_cap = 2000
+    pilot_cap = 500
     pilot, _, _ = _direct_native(
         core_target, name, sigma, seed, 64, pilot_cap, params, progress=False
     )
