@@ -26,7 +26,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -318,6 +318,7 @@ def mfpt(
             core_target, name, sigma, seed, method, rare_method, params, options
         )
     # auto: a pilot tells the scale; then the cheaper method for the requested precision
+    t_auto = time.perf_counter()
     pilot_cap = 500
     pilot, _, _ = _direct_native(
         core_target, name, sigma, seed, 64, pilot_cap, params, progress=False
@@ -338,9 +339,15 @@ def mfpt(
     # rare event: grow the final sample until the interval is tight enough (or the budget ends)
     opts = dict(options)
     opts.setdefault("excursions", 10_000)
+    bar = _progress(4, f"MFPT {name} sigma={sigma:g} ({rare_method})", progress)
+    if bar is not None:
+        bar.unit = "run"
     res = _rare_or_renewal(core_target, name, sigma, seed, "rare", rare_method, params, opts)
     spent = res.wall_time_s
     for _ in range(3):
+        if bar is not None:
+            bar.set_postfix(mfpt=f"{res.estimate:.3g}", rel_ci=f"{res.relative_ci:.2f}")
+            bar.update(1)
         if res.relative_ci <= rel_ci and res.reliable:
             break
         if spent > max_wall_s:
@@ -350,10 +357,13 @@ def mfpt(
             opts["pilot"] = int(opts.get("pilot", 1000)) * 2
         res = _rare_or_renewal(core_target, name, sigma, seed, "rare", rare_method, params, opts)
         spent += res.wall_time_s
+    if bar is not None:
+        bar.close()
+    notes = list(res.notes)
     if res.relative_ci > rel_ci or not res.reliable:
-        notes = [*res.notes, f"auto: requested relative CI {rel_ci:g} not reached within budget"]
-        res = MfptResult(**{**res.__dict__, "notes": notes})
-    return res
+        notes.append(f"auto: requested relative CI {rel_ci:g} not reached within budget")
+    notes.append("auto: wall time includes the pilot and every rare-event attempt")
+    return replace(res, notes=notes, wall_time_s=time.perf_counter() - t_auto)
 
 
 def _rare_or_renewal(
