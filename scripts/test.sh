@@ -9,6 +9,7 @@ cargo fmt --all --check
 cargo clippy --all-targets -p headstab -- -D warnings
 cargo clippy -p headstab --features python -- -D warnings
 cargo test --release -p headstab
+RUSTDOCFLAGS="-D warnings" cargo doc -p headstab --no-deps --quiet
 python3 -m ruff check headstab_gym tests benchmarks agents
 python3 -m ruff format --check headstab_gym tests benchmarks agents
 python3 -m pytest -q

@@ -5,8 +5,9 @@
 //! in parallel with rayon. The single env is a batch of one, so a vector env and N single envs
 //! run the same code and agree step for step.
 //!
-//! Seeding: slot `i` seeded with `seed` draws its slopes from `RoughTerrain::new(sigma, seed,
-//! episode)`, where `episode` counts the resets since that seeding (0 for the seeded reset). Its
+//! Seeding: slot `i` seeded with `seed` draws its slopes from the stream `(seed,
+//! episode)` (the draws of `RoughTerrain::new(sigma, seed, episode)`, one ahead for the
+//! observation), where `episode` counts the resets since that seeding (0 for the seeded reset). Its
 //! initial-state noise comes from an independent ChaCha8 stream of the same `(seed, episode)`.
 //! Nothing depends on the thread count or on the other slots.
 
@@ -22,9 +23,10 @@ use crate::control::NeckControl;
 use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 use crate::limit_cycle::{paper_limit_cycle, LimitCycle};
+use crate::mfpt::process::LookaheadSlopes;
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
-use crate::terrain::{RoughTerrain, SlopeSource};
+use crate::terrain::SlopeSource;
 use crate::walker::{free_components, Walker, WalkerState, NXI, XI_ETA};
 
 /// Stream offset of the initial-state noise (the terrain uses stream `episode`).
@@ -200,36 +202,13 @@ fn poisoned() -> HeadstabError {
     HeadstabError::StepMap("limit-cycle cache poisoned by an earlier panic".into())
 }
 
-/// A slope stream that knows its next slope (for the observation) before the heel strike.
-#[derive(Debug, Clone)]
-struct Lookahead {
-    terrain: RoughTerrain,
-    next: f64,
-}
-
-impl Lookahead {
-    fn new(sigma: f64, seed: u64, episode: u64) -> Self {
-        let mut terrain = RoughTerrain::new(sigma, seed, episode);
-        let next = terrain.next_slope();
-        Lookahead { terrain, next }
-    }
-}
-
-impl SlopeSource for Lookahead {
-    fn next_slope(&mut self) -> f64 {
-        let s = self.next;
-        self.next = self.terrain.next_slope();
-        s
-    }
-}
-
 /// One environment.
 #[derive(Debug, Clone)]
 pub struct EnvSlot {
     walker: Walker,
     /// Current state.
     pub state: WalkerState,
-    terrain: Lookahead,
+    terrain: LookaheadSlopes,
     /// Seed of the last seeded reset.
     pub seed: u64,
     /// Resets since the last seeded one.
@@ -295,7 +274,7 @@ impl BatchEnv {
         let slot = EnvSlot {
             walker,
             state,
-            terrain: Lookahead::new(cfg.terrain_sigma, 0, 0),
+            terrain: LookaheadSlopes::episode(cfg.terrain_sigma, 0, 0),
             seed: 0,
             episode: 0,
             elapsed: 0,
@@ -418,7 +397,7 @@ fn reset_slot(
         }
         None => slot.episode += 1,
     }
-    slot.terrain = Lookahead::new(cfg.terrain_sigma, slot.seed, slot.episode);
+    slot.terrain = LookaheadSlopes::episode(cfg.terrain_sigma, slot.seed, slot.episode);
     let mut xi = *cycle_xi;
     if cfg.reset_noise_scale > 0.0 {
         let mut rng = ChaCha8Rng::seed_from_u64(slot.seed);

@@ -76,7 +76,7 @@ impl Model {
     }
 }
 
-/// Index of each point mass in [`PointMasses`].
+/// Index of the stance-leg point mass in [`Skeleton::masses`] and [`mass_jacobians`].
 pub const STANCE_LEG: usize = 0;
 /// Swing-leg point mass.
 pub const SWING_LEG: usize = 1;

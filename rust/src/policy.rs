@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::NeckControl;
 use crate::error::{HeadstabError, Result};
-use crate::mfpt::process::{NoiseStats, StepOutcome, StepProcess, Stream, Tilt, TiltedNormal};
+use crate::mfpt::process::{LookaheadSlopes, NoiseStats, StepOutcome, StepProcess, Stream, Tilt};
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
 use crate::terrain::SlopeSource;
@@ -332,34 +332,6 @@ impl PolicyFile {
     }
 }
 
-/// The slopes of one episode, one draw ahead (the observation may show the next slope before
-/// the heel strike that uses it). Draws come from a [`TiltedNormal`], so that untilted they are
-/// exactly the env's (`RoughTerrain` on the same stream) and tilted they carry the likelihood
-/// ratio for importance sampling.
-#[derive(Debug, Clone)]
-struct Lookahead {
-    noise: TiltedNormal,
-    sigma: f64,
-    next: f64,
-}
-
-impl Lookahead {
-    fn new(sigma: f64, stream: Stream, tilt: Tilt, record: bool) -> Self {
-        let mut noise = TiltedNormal::new(stream, tilt);
-        noise.record = record;
-        let next = sigma * noise.draw();
-        Lookahead { noise, sigma, next }
-    }
-}
-
-impl SlopeSource for Lookahead {
-    fn next_slope(&mut self) -> f64 {
-        let s = self.next;
-        self.next = self.sigma * self.noise.draw();
-        s
-    }
-}
-
 /// Model B driven by a [`NeckPolicy`] at the control period, as the env does, as a
 /// [`StepProcess`] for the MFPT estimators.
 #[derive(Debug, Clone)]
@@ -368,7 +340,7 @@ pub struct PolicyProcess {
     policy: Arc<dyn NeckPolicy>,
     control: ControlConfig,
     sigma: f64,
-    terrain: Lookahead,
+    terrain: LookaheadSlopes,
     tilt: Tilt,
     state: Option<WalkerState>,
     xi: [f64; NXI],
@@ -400,7 +372,7 @@ impl PolicyProcess {
             policy,
             control,
             sigma,
-            terrain: Lookahead::new(sigma, Stream::episode(0, 0), Tilt::IDENTITY, false),
+            terrain: LookaheadSlopes::new(sigma, Stream::episode(0, 0), Tilt::IDENTITY, false),
             tilt: Tilt::IDENTITY,
             state: None,
             xi: [0.0; NXI],
@@ -453,7 +425,7 @@ impl PolicyProcess {
 impl StepProcess for PolicyProcess {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
         let record = self.terrain.noise.record;
-        self.terrain = Lookahead::new(self.sigma, stream, self.tilt, record);
+        self.terrain = LookaheadSlopes::new(self.sigma, stream, self.tilt, record);
         let first = self.terrain.next_slope();
         self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
         self.xi = *xi;
@@ -492,9 +464,8 @@ impl StepProcess for PolicyProcess {
     }
 
     fn reseed(&mut self, stream: Stream) {
-        // the pending slope was not observed yet (splitting happens at heel strikes): redraw it
-        self.terrain.noise.reseed(stream);
-        self.terrain.next = self.sigma * self.terrain.noise.draw();
+        // the pending slope was not observed yet (splitting happens at heel strikes)
+        self.terrain.reseed(stream);
     }
 
     fn steps(&self) -> u64 {
@@ -508,18 +479,7 @@ impl StepProcess for PolicyProcess {
     /// The tilt applies from the next [`reset`](StepProcess::reset) on (the importance sampler
     /// tilts its prototype, then resets a clone per excursion).
     fn set_tilt(&mut self, tilt: Tilt) -> Result<()> {
-        let w = tilt.base + tilt.kicks.iter().map(|k| k.weight).sum::<f64>();
-        let ok = tilt.base >= 0.0
-            && (w - 1.0).abs() < 1e-9
-            && tilt.kicks.iter().all(|k| {
-                k.weight >= 0.0 && k.mean.is_finite() && k.scale.is_finite() && k.scale > 0.0
-            });
-        if !ok {
-            return Err(HeadstabError::arg(
-                "tilt",
-                "weights >= 0 summing to 1, finite means, scales > 0 required",
-            ));
-        }
+        tilt.check()?;
         self.tilt = tilt;
         self.terrain.noise.record = true;
         Ok(())

@@ -13,7 +13,7 @@ use crate::error::Result;
 use crate::events::Fall;
 use crate::walker::NXI;
 
-/// Options of [`direct`].
+/// Options of [`direct()`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DirectOptions {
     /// Episodes (>= 1).

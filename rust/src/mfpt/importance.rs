@@ -1,7 +1,7 @@
 //! Rare-event MFPT by importance sampling of the slopes: renewal + cross-entropy tilted
 //! excursions.
 //!
-//! The per-excursion fall probability `p_f` (excursions of [`super::renewal`]) is estimated under
+//! The per-excursion fall probability `p_f` (excursions of [`super::renewal`](mod@super::renewal)) is estimated under
 //! a Gaussian change of measure of the standardised slope draws, `e ~ N(m, t^2)` instead of
 //! `N(0, 1)` at every draw of the excursion (the first slope included), each excursion weighted
 //! by its likelihood ratio `W`. The tilt `(m, t)` is chosen on pilot excursions (iteration `k`
@@ -56,7 +56,7 @@ pub struct IsOptions {
     pub max_excursion_steps: u64,
     /// Run seed.
     pub seed: u64,
-    /// A return needs a previous exit from the kernel (see [`super::renewal`]).
+    /// A return needs a previous exit from the kernel (see [`super::renewal`](mod@super::renewal)).
     pub require_exit: bool,
 }
 

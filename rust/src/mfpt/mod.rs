@@ -6,11 +6,11 @@
 //! the thread count (every random number comes from a [`Stream`] derived from the seed and
 //! indices; results are reduced in index order):
 //!
-//! - [`direct`]: episodes until a fall or a cap. Without censoring: the sample mean with a
+//! - [`direct()`]: episodes until a fall or a cap. Without censoring: the sample mean with a
 //!   normal 95 % interval. With censored episodes: the geometric (constant hazard) MLE
 //!   `MFPT = S / f` (`S` total observed steps, `f` falls) with the chi-square interval
 //!   `[2S / chi2(2f+2, .975), 2S / chi2(2f, .025)]`; censored episodes are never dropped.
-//! - [`renewal`]: the paper's limit-kernel estimator with its typos fixed (MODEL.md section 9):
+//! - [`renewal()`]: the paper's limit-kernel estimator with its typos fixed (MODEL.md section 9):
 //!   excursions from xi_l end at a fall or a return into the kernel; `MFPT = r n_l + n_f`, which
 //!   equals the ratio `mean(L) / mean(F)` of excursion lengths to falls, whose 95 % interval is
 //!   the delta method. The kernel ([`Kernel`]) is an ellipsoid whose covariance comes from a

@@ -119,7 +119,8 @@ impl Tilt {
         }
     }
 
-    fn check(&self) -> Result<()> {
+    /// Weights >= 0 summing to 1, finite means, positive scales.
+    pub fn check(&self) -> Result<()> {
         let w = self.base + self.kicks.iter().map(|k| k.weight).sum::<f64>();
         let ok = self.base >= 0.0
             && (w - 1.0).abs() < 1e-9
@@ -225,6 +226,49 @@ impl TiltedNormal {
     /// Replace the stream, keeping the tilt, weight and statistics.
     pub fn reseed(&mut self, stream: Stream) {
         self.rng = stream.rng();
+    }
+}
+
+/// The slopes of one episode (`sigma` times a [`TiltedNormal`]), one draw ahead: the env may show
+/// the next slope in the observation before the heel strike that uses it. Untilted the sequence is
+/// exactly [`crate::RoughTerrain`]'s on the same stream; the draw order (k-th draw at the k-th heel
+/// strike) does not depend on whether anybody looks ahead.
+#[derive(Debug, Clone)]
+pub struct LookaheadSlopes {
+    /// The standardised draws.
+    pub noise: TiltedNormal,
+    /// Slope texture (rad).
+    pub sigma: f64,
+    /// The slope the next heel strike will use (rad).
+    pub next: f64,
+}
+
+impl LookaheadSlopes {
+    /// Slopes of texture `sigma` on `stream` under `tilt`; `record` keeps the draws.
+    pub fn new(sigma: f64, stream: Stream, tilt: Tilt, record: bool) -> Self {
+        let mut noise = TiltedNormal::new(stream, tilt);
+        noise.record = record;
+        let next = sigma * noise.draw();
+        LookaheadSlopes { noise, sigma, next }
+    }
+
+    /// Untilted slopes of episode `episode` of a run seeded `seed` (the env's terrain).
+    pub fn episode(sigma: f64, seed: u64, episode: u64) -> Self {
+        LookaheadSlopes::new(sigma, Stream::episode(seed, episode), Tilt::IDENTITY, false)
+    }
+
+    /// New stream for the future draws; the pending slope is redrawn (it was not used yet).
+    pub fn reseed(&mut self, stream: Stream) {
+        self.noise.reseed(stream);
+        self.next = self.sigma * self.noise.draw();
+    }
+}
+
+impl crate::terrain::SlopeSource for LookaheadSlopes {
+    fn next_slope(&mut self) -> f64 {
+        let s = self.next;
+        self.next = self.sigma * self.noise.draw();
+        s
     }
 }
 

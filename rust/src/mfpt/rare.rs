@@ -1,7 +1,7 @@
 //! Rare-event MFPT: renewal + adaptive multilevel splitting (AMS) of the per-excursion fall
 //! probability.
 //!
-//! Excursions are those of [`super::renewal`] (from xi_l to a return into the kernel or a fall).
+//! Excursions are those of [`super::renewal`](mod@super::renewal) (from xi_l to a return into the kernel or a fall).
 //! The score of a state is its kernel distance (squared Mahalanobis distance from xi_l in the
 //! linearised stationary covariance), a fall scores +infinity, and an excursion's level is the
 //! maximum score along it. One AMS run (Cerou-Guyader, last-particle variant with ties):
@@ -17,7 +17,7 @@
 //! of the fallen particles of the final populations. The 95 % interval is log-normal with the
 //! delta-method relative error (p_f from the spread of the runs, Student t with R - 1 d.o.f.).
 //! The cost per run grows like `N log(1 / p_f)` branch simulations, not like the MFPT. The
-//! renewal approximation (restart at xi_l at each return) is a bias shared with [`super::renewal`].
+//! renewal approximation (restart at xi_l at each return) is a bias shared with [`super::renewal`](mod@super::renewal).
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -51,7 +51,7 @@ pub struct RareOptions {
     pub max_excursion_steps: u64,
     /// Run seed.
     pub seed: u64,
-    /// A return needs a previous exit from the kernel (see [`super::renewal`]).
+    /// A return needs a previous exit from the kernel (see [`super::renewal`](mod@super::renewal)).
     pub require_exit: bool,
 }
 

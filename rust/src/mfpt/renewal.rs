@@ -10,7 +10,7 @@
 //! excursions, `n_f` = mean steps of falling ones, `MFPT = r n_l + n_f`. That equals the ratio
 //! `mean(L) / mean(F)` of excursion lengths `L` to fall indicators `F`; its interval is the
 //! delta method on the log of the ratio. The renewal approximation (each return restarts exactly
-//! at xi_l) is itself a bias, which shrinks with the kernel; measure it against [`super::direct`].
+//! at xi_l) is itself a bias, which shrinks with the kernel; measure it against [`super::direct`](mod@super::direct).
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -29,7 +29,7 @@ use crate::walker::NXI;
 
 pub(crate) const TAG_RENEWAL: u64 = 0x7265_6E65;
 
-/// Options of [`renewal`].
+/// Options of [`renewal()`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RenewalOptions {
     /// Excursions (>= 1).
