@@ -148,6 +148,7 @@ pub struct Trajectory {
     pub stance_toe: Vec<V2>,
     /// Slope under the stance (rad).
     pub slope: Vec<f64>,
+    #[serde(skip)]
     counter: usize,
 }
 
