@@ -152,51 +152,6 @@ pub fn mass_and_bias(q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> MassBia
     MassBias { m, h }
 }
 
-/// In-place Cholesky factorisation `A = L L^T` of the leading `n x n` block (lower triangle).
-/// Returns false when the block is not positive definite.
-#[inline]
-pub fn cholesky_in_place(a: &mut [[f64; NQ]; NQ], n: usize) -> bool {
-    for j in 0..n {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= a[j][k] * a[j][k];
-        }
-        if d <= 0.0 || !d.is_finite() {
-            return false;
-        }
-        let d = d.sqrt();
-        a[j][j] = d;
-        let inv = 1.0 / d;
-        for i in (j + 1)..n {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= a[i][k] * a[j][k];
-            }
-            a[i][j] = s * inv;
-        }
-    }
-    true
-}
-
-/// Solve `L L^T x = b` with the factor of [`cholesky_in_place`] (leading `n` entries).
-#[inline]
-pub fn cholesky_solve(l: &[[f64; NQ]; NQ], n: usize, b: &mut [f64; NQ]) {
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= l[i][k] * b[k];
-        }
-        b[i] = s / l[i][i];
-    }
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for k in (i + 1)..n {
-            s -= l[k][i] * b[k];
-        }
-        b[i] = s / l[i][i];
-    }
-}
-
 /// Reduce a Model B system to Model A's 4x4 one (alpha, gamma, beta summed into slot ALPHA).
 #[inline]
 pub fn reduce_to_model_a(m: &mut [[f64; NQ]; NQ], rhs: &mut [f64; NQ]) {
@@ -210,47 +165,6 @@ pub fn reduce_to_model_a(m: &mut [[f64; NQ]; NQ], rhs: &mut [f64; NQ]) {
         m[c][ALPHA] = m[ALPHA][c];
     }
     rhs[ALPHA] += rhs[GAMMA] + rhs[BETA];
-}
-
-/// Factor and solve `A x = b` in place for a fixed size `N` (fully unrolled by the compiler):
-/// Cholesky `A = L L^T` with the reciprocal diagonal kept, then two triangular solves.
-/// Returns false when `A` is not positive definite.
-#[inline(always)]
-pub fn cholesky_solve_fixed<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -> bool {
-    let mut inv = [0.0; N];
-    for j in 0..N {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= a[j][k] * a[j][k];
-        }
-        if d.is_nan() || d <= 0.0 {
-            return false;
-        }
-        let r = 1.0 / d.sqrt();
-        inv[j] = r;
-        for i in (j + 1)..N {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= a[i][k] * a[j][k];
-            }
-            a[i][j] = s * r;
-        }
-    }
-    for i in 0..N {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= a[i][k] * b[k];
-        }
-        b[i] = s * inv[i];
-    }
-    for i in (0..N).rev() {
-        let mut s = b[i];
-        for k in (i + 1)..N {
-            s -= a[k][i] * b[k];
-        }
-        b[i] = s * inv[i];
-    }
-    true
 }
 
 /// Solve `M x = b` exploiting the sparsity of the walker's mass matrix: theta couples only to
@@ -354,8 +268,25 @@ fn solve_arrowhead(m: &[[f64; NQ]; NQ], b: &mut [f64; NQ], upper: usize) -> bool
     true
 }
 
-/// Solve `M q'' = Q - h` for the model; Model A's result is expanded back to six entries with
-/// `gamma'' = beta'' = alpha''`. `None` if M is not positive definite (a degenerate configuration).
+/// Solve `M x = rhs` in place for the model's mass matrix `m` (Model B layout, as returned by
+/// [`mass_and_bias`]). Model A's system is the 6x6 one reduced to 4x4 ([`reduce_to_model_a`]) and
+/// its solution is expanded back with `gamma = beta = alpha` entries. The one solver of the crate:
+/// the dynamics, the toe-off impulse and the leg exchange all use it. Returns false when `m` is not
+/// positive definite.
+#[inline]
+pub fn solve_mass(model: Model, m: &[[f64; NQ]; NQ], rhs: &mut [f64; NQ]) -> bool {
+    match model {
+        Model::B => solve_arrowhead(m, rhs, 3),
+        Model::A => {
+            let mut m = *m;
+            reduce_to_model_a(&mut m, rhs);
+            solve_arrowhead(&m, rhs, 1)
+        }
+    }
+}
+
+/// Solve `M q'' = Q - h` for the model (see [`solve_mass`]). `None` if M is not positive definite
+/// (a degenerate configuration).
 #[inline]
 pub fn solve_accelerations(
     model: Model,
@@ -366,48 +297,7 @@ pub fn solve_accelerations(
     for i in 0..NQ {
         rhs[i] = gen_forces[i] - mb.h[i];
     }
-    let ok = match model {
-        Model::B => solve_arrowhead(&mb.m, &mut rhs, 3),
-        Model::A => {
-            let mut m = mb.m;
-            reduce_to_model_a(&mut m, &mut rhs);
-            solve_arrowhead(&m, &mut rhs, 1)
-        }
-    };
-    ok.then_some(rhs)
-}
-
-/// Reference solve by dense Cholesky (used in tests against the structured solver).
-pub fn solve_accelerations_dense(
-    model: Model,
-    mb: &MassBias,
-    gen_forces: &[f64; NQ],
-) -> Option<[f64; NQ]> {
-    let mut rhs = [0.0; NQ];
-    for i in 0..NQ {
-        rhs[i] = gen_forces[i] - mb.h[i];
-    }
-    match model {
-        Model::B => {
-            let mut m = mb.m;
-            cholesky_solve_fixed::<NQ>(&mut m, &mut rhs).then_some(rhs)
-        }
-        Model::A => {
-            let mut m = mb.m;
-            reduce_to_model_a(&mut m, &mut rhs);
-            let mut m4 = [[0.0; 4]; 4];
-            for i in 0..4 {
-                for j in 0..=i {
-                    m4[i][j] = m[i][j];
-                }
-            }
-            let mut r4 = [rhs[0], rhs[1], rhs[2], rhs[3]];
-            if !cholesky_solve_fixed::<4>(&mut m4, &mut r4) {
-                return None;
-            }
-            Some([r4[0], r4[1], r4[2], r4[3], r4[3], r4[3]])
-        }
-    }
+    solve_mass(model, &mb.m, &mut rhs).then_some(rhs)
 }
 
 /// The continuous single-support dynamics of one walker.
@@ -512,6 +402,68 @@ mod tests {
         segment_rate_rows, N_MASSES,
     };
 
+    /// Factor and solve `A x = b` in place for a fixed size `N` (fully unrolled by the compiler):
+    /// Cholesky `A = L L^T` with the reciprocal diagonal kept, then two triangular solves.
+    /// Returns false when `A` is not positive definite.
+    fn cholesky_solve_fixed<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -> bool {
+        let mut inv = [0.0; N];
+        for j in 0..N {
+            let mut d = a[j][j];
+            for k in 0..j {
+                d -= a[j][k] * a[j][k];
+            }
+            if d.is_nan() || d <= 0.0 {
+                return false;
+            }
+            let r = 1.0 / d.sqrt();
+            inv[j] = r;
+            for i in (j + 1)..N {
+                let mut s = a[i][j];
+                for k in 0..j {
+                    s -= a[i][k] * a[j][k];
+                }
+                a[i][j] = s * r;
+            }
+        }
+        for i in 0..N {
+            let mut s = b[i];
+            for k in 0..i {
+                s -= a[i][k] * b[k];
+            }
+            b[i] = s * inv[i];
+        }
+        for i in (0..N).rev() {
+            let mut s = b[i];
+            for k in (i + 1)..N {
+                s -= a[k][i] * b[k];
+            }
+            b[i] = s * inv[i];
+        }
+        true
+    }
+
+    /// Dense reference solve: full Cholesky of the (reduced) mass matrix.
+    fn solve_dense(model: Model, mb: &MassBias, gen_forces: &[f64; NQ]) -> Option<[f64; NQ]> {
+        let mut rhs = [0.0; NQ];
+        for i in 0..NQ {
+            rhs[i] = gen_forces[i] - mb.h[i];
+        }
+        let mut m = mb.m;
+        if model == Model::B {
+            return cholesky_solve_fixed::<NQ>(&mut m, &mut rhs).then_some(rhs);
+        }
+        reduce_to_model_a(&mut m, &mut rhs);
+        let mut m4 = [[0.0; 4]; 4];
+        for i in 0..4 {
+            for j in 0..=i {
+                m4[i][j] = m[i][j];
+            }
+        }
+        let mut r4 = [rhs[0], rhs[1], rhs[2], rhs[3]];
+        cholesky_solve_fixed::<4>(&mut m4, &mut r4)
+            .then_some([r4[0], r4[1], r4[2], r4[3], r4[3], r4[3]])
+    }
+
     fn sample() -> ([f64; NQ], [f64; NQ]) {
         (
             [0.21, 0.985, 0.48, -0.03, -0.02, 0.01],
@@ -559,7 +511,11 @@ mod tests {
                 }
             }
             let mut l = mb.m;
-            assert!(cholesky_in_place(&mut l, NQ));
+            let mut x = [1.0; NQ];
+            assert!(
+                cholesky_solve_fixed::<NQ>(&mut l, &mut x),
+                "not positive definite"
+            );
         }
     }
 
@@ -653,7 +609,7 @@ mod tests {
         let f = [3.0, -700.0, 2.0, -15.0, 1.5, -0.7];
         for model in [Model::A, Model::B] {
             let a = solve_accelerations(model, &mb, &f).unwrap();
-            let b = solve_accelerations_dense(model, &mb, &f).unwrap();
+            let b = solve_dense(model, &mb, &f).unwrap();
             for i in 0..NQ {
                 assert!(
                     (a[i] - b[i]).abs() < 1e-10 * (1.0 + b[i].abs()),

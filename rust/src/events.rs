@@ -3,11 +3,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::{cholesky_in_place, cholesky_solve, mass_and_bias, reduce_to_model_a};
+use crate::dynamics::{mass_and_bias, solve_mass};
 use crate::model::{
     height_above_ground, mass_jacobians, mass_velocities, masses, segment_inertias,
-    segment_rate_rows, skeleton, Model, Skeleton, ALPHA, BETA, GAMMA, LP, NQ, N_MASSES, PHI,
-    STANCE_LEG, SWING_LEG, THETA, V2,
+    segment_rate_rows, skeleton, Model, Skeleton, LP, NQ, N_MASSES, PHI, STANCE_LEG, SWING_LEG,
+    THETA, V2,
 };
 use crate::params::WalkerParams;
 
@@ -108,21 +108,6 @@ pub struct HeelStrikeInfo {
     pub kinetic_energy_post: f64,
 }
 
-fn factor_mass_matrix(model: Model, q: &[f64; NQ], p: &WalkerParams) -> ([[f64; NQ]; NQ], usize) {
-    let mut m = mass_and_bias(q, &[0.0; NQ], p).m;
-    let mut dummy = [0.0; NQ];
-    let n = match model {
-        Model::B => NQ,
-        Model::A => {
-            reduce_to_model_a(&mut m, &mut dummy);
-            4
-        }
-    };
-    let ok = cholesky_in_place(&mut m, n);
-    debug_assert!(ok, "mass matrix is positive definite for finite states");
-    (m, n)
-}
-
 /// Step 1 of the heel-strike map: velocity-driven toe-off impulse along the stance leg, reaching
 /// `l_p' = v_ref` exactly: `lambda = (v_ref - l_p') / (M^-1)_{lp,lp}`, `q' += M^-1 e_lp lambda`,
 /// applied only when `lambda > 0`. Returns lambda (N s), 0 if none was applied.
@@ -132,14 +117,11 @@ pub fn apply_toe_off_impulse(
     qd: &mut [f64; NQ],
     p: &WalkerParams,
 ) -> f64 {
-    let (l, n) = factor_mass_matrix(model, q, p);
+    let m = mass_and_bias(q, &[0.0; NQ], p).m;
     let mut col = [0.0; NQ];
     col[LP] = 1.0;
-    cholesky_solve(&l, n, &mut col);
-    if model == Model::A {
-        col[GAMMA] = col[ALPHA];
-        col[BETA] = col[ALPHA];
-    }
+    let ok = solve_mass(model, &m, &mut col);
+    debug_assert!(ok, "mass matrix is positive definite for finite states");
     let lambda = (p.v_ref - qd[LP]) / col[LP];
     if lambda > 0.0 {
         for i in 0..NQ {
@@ -187,21 +169,9 @@ pub fn leg_exchange(
             *r += inertia[i] * w[i][k] * omega_pre[i];
         }
     }
-    let mut mm = mass_and_bias(&qp, &[0.0; NQ], p).m;
-    let n = match model {
-        Model::B => NQ,
-        Model::A => {
-            reduce_to_model_a(&mut mm, &mut rhs);
-            4
-        }
-    };
-    let ok = cholesky_in_place(&mut mm, n);
-    debug_assert!(ok);
-    cholesky_solve(&mm, n, &mut rhs);
-    if model == Model::A {
-        rhs[GAMMA] = rhs[ALPHA];
-        rhs[BETA] = rhs[ALPHA];
-    }
+    let mm = mass_and_bias(&qp, &[0.0; NQ], p).m;
+    let ok = solve_mass(model, &mm, &mut rhs);
+    debug_assert!(ok, "mass matrix is positive definite for finite states");
     (qp, rhs, toe)
 }
 

@@ -155,7 +155,7 @@ pub fn find_limit_cycle(
     let model = w.model();
     let mut z = restrict(model, guess);
     let n = z.len();
-    let mut fz = map_free(&w, &z)?;
+    let fz = map_free(&w, &z)?;
     let mut r: Vec<f64> = (0..n).map(|i| fz[i] - z[i]).collect();
     let mut iterations = 0;
     while max_abs(&r) > opts.tol {
@@ -182,7 +182,6 @@ pub fn find_limit_cycle(
                 let rt: Vec<f64> = (0..n).map(|i| ft[i] - zt[i]).collect();
                 if max_abs(&rt) < base || lam < 1e-3 {
                     z = zt;
-                    fz = ft;
                     r = rt;
                     break;
                 }
@@ -195,7 +194,6 @@ pub fn find_limit_cycle(
             }
         }
     }
-    let _ = fz;
     let xi = embed(model, guess, &z);
     let (res, _) = w.step_map(&xi, 0.0)?;
     let js = jacobian(&w, &z, opts.fd_step)?;
