@@ -31,7 +31,6 @@ pub mod mfpt;
 pub mod model;
 pub mod params;
 pub mod policy;
-pub mod rollout;
 pub mod terrain;
 pub mod walker;
 

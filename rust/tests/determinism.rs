@@ -2,18 +2,18 @@
 
 mod common;
 
-use common::cycle;
-use headstab::rollout::run_episodes;
+use common::{cycle, episodes};
+use headstab::mfpt::direct::Episode;
 use headstab::{HeadstabError, Model, NeckControl, Walker, WalkerParams};
 
-fn episodes_with_threads(threads: usize) -> Vec<headstab::rollout::EpisodeSummary> {
+fn episodes_with_threads(threads: usize) -> Vec<Episode> {
     let w = Walker::paper(Model::A);
     let xi = cycle(&w).xi;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
-    pool.install(|| run_episodes(&w, &xi, 0.02, 42, 12, 200).unwrap())
+    pool.install(|| episodes(&w, &xi, 0.02, 42, 12, 200))
 }
 
 #[test]

@@ -7,8 +7,7 @@
 
 mod common;
 
-use common::{cycle, dist, walker_dt};
-use headstab::rollout::run_episodes;
+use common::{cycle, dist, episodes, walker_dt};
 use headstab::{Integrator, Model, NeckControl, Walker, WalkerParams};
 
 fn dp_walker(model: Model) -> Walker {
@@ -44,10 +43,10 @@ fn dormand_prince_gives_the_same_fall_steps_on_rough_terrain() {
         let fine = walker_dt(model, 1.25e-4);
         let xi = cycle(&fine).xi;
         let dp = dp_walker(model);
-        let a = run_episodes(&fine, &xi, 0.03, 11, 16, 300).unwrap();
-        let b = run_episodes(&dp, &xi, 0.03, 11, 16, 300).unwrap();
+        let a = episodes(&fine, &xi, 0.03, 11, 16, 300);
+        let b = episodes(&dp, &xi, 0.03, 11, 16, 300);
         let same = a.iter().zip(&b).filter(|(x, y)| x.steps == y.steps).count();
-        let rk4 = run_episodes(&walker_dt(model, 1e-3), &xi, 0.03, 11, 16, 300).unwrap();
+        let rk4 = episodes(&walker_dt(model, 1e-3), &xi, 0.03, 11, 16, 300);
         let same_rk4 = a
             .iter()
             .zip(&rk4)

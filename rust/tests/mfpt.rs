@@ -235,9 +235,6 @@ fn deterministic_across_thread_counts() {
     let r1 = pool(1).install(|| direct(&wp, &cycle.xi, &opts).unwrap());
     let r2 = pool(2).install(|| direct(&wp, &cycle.xi, &opts).unwrap());
     assert!(r1.same_as(&r2));
-    // Episode i is the rollout module's episode i.
-    let eps = headstab::rollout::run_episodes(&w, &cycle.xi, 0.03, 5, 24, 200).unwrap();
-    assert_eq!(r1.total_steps, eps.iter().map(|e| e.steps).sum::<u64>());
 }
 
 #[test]

@@ -32,8 +32,8 @@ fn splitmix(mut z: u64) -> u64 {
 }
 
 impl Stream {
-    /// Episode `index` of a run seeded `seed`: the stream of
-    /// [`crate::rollout::run_episode`] for the same `(seed, index)`.
+    /// Episode `index` of a run seeded `seed`: the terrain of `RoughTerrain::new(sigma, seed,
+    /// index)` and of the env's episode `index` after seeding with `seed`.
     pub fn episode(seed: u64, index: u64) -> Self {
         Stream { seed, index }
     }
