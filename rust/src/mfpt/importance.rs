@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
-use super::stats::{mean_var, Z975};
+use super::stats::{lognormal_ci95, mean_var};
 use super::{
     check_count, check_sigma, check_xi, empty_reasons, Kernel, Kick, MfptResult, StepProcess,
     Stream, Tilt,
@@ -319,14 +319,7 @@ pub fn rare_is<P: StepProcess>(
     let r = (1.0 - p) / p;
     let estimate = r * n_l + n_f;
     let rel = ((r * n_l * se_p / (p * (1.0 - p))).powi(2) + (r * se_nl).powi(2)).sqrt() / estimate;
-    let ci = if p > 0.0 {
-        (
-            estimate * (-Z975 * rel).exp(),
-            estimate * (Z975 * rel).exp(),
-        )
-    } else {
-        (0.0, f64::INFINITY)
-    };
+    let ci = lognormal_ci95(estimate, rel, p > 0.0);
     let mut diag = BTreeMap::new();
     diag.insert("p_f".into(), p);
     diag.insert("p_f_se".into(), se_p);

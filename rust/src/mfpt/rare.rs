@@ -27,7 +27,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
-use super::stats::{mean_var, t975, Z975};
+use super::stats::{lognormal_ci95, mean_var, t975, Z975};
 use super::{
     check_count, check_sigma, check_xi, empty_reasons, Kernel, MfptResult, StepProcess, Stream,
 };
@@ -301,14 +301,7 @@ fn combine(
     let rel_p = r_ret * n_l * se_p / (p * (1.0 - p)) / estimate * (tq / Z975);
     let rel_rest = ((r_ret * se_nl).powi(2) + se_f * se_f).sqrt() / estimate;
     let rel = (rel_p * rel_p + rel_rest * rel_rest).sqrt();
-    let ci = if p > 0.0 {
-        (
-            estimate * (-Z975 * rel).exp(),
-            estimate * (Z975 * rel).exp(),
-        )
-    } else {
-        (0.0, f64::INFINITY)
-    };
+    let ci = lognormal_ci95(estimate, rel, p > 0.0);
     let mut diag = BTreeMap::new();
     diag.insert("p_f".into(), p);
     diag.insert("p_f_se".into(), se_p);

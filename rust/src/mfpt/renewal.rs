@@ -18,7 +18,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::stats::{chi2_quantile, Z975};
+use super::stats::{chi2_quantile, lognormal_ci95};
 use super::{
     check_count, check_sigma, check_xi, empty_reasons, Kernel, MfptResult, StepOutcome,
     StepProcess, Stream,
@@ -244,7 +244,7 @@ pub fn renewal<P: StepProcess>(
         }
         let var_r = acc / (n - 1.0).max(1.0) / n / (fbar * fbar);
         let rel = var_r.sqrt() / r;
-        (r, (r * (-Z975 * rel).exp(), r * (Z975 * rel).exp()))
+        (r, lognormal_ci95(r, rel, true))
     };
     let p_f = fbar;
     let mut diag = BTreeMap::new();

@@ -92,3 +92,16 @@ pub fn mean_var(xs: &[f64]) -> (f64, f64) {
     let v = xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
     (m, v)
 }
+
+/// Log-normal 95 % interval `estimate * exp(-+1.96 rel)` for a positive estimate with relative
+/// standard error `rel` (the delta method on the log); `(0, inf)` when `defined` is false (no
+/// fall observed, so the estimate is unbounded).
+pub fn lognormal_ci95(estimate: f64, rel: f64, defined: bool) -> (f64, f64) {
+    if !defined {
+        return (0.0, f64::INFINITY);
+    }
+    (
+        estimate * (-Z975 * rel).exp(),
+        estimate * (Z975 * rel).exp(),
+    )
+}
