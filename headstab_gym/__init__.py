@@ -28,9 +28,11 @@ from headstab_gym._core import (
 from headstab_gym._core import __version__ as __version__
 
 ENV_ID = "HeadStabWalker-v0"
+from headstab_gym.envs.walker import ENV_DEFAULTS  # noqa: E402  (after the native module)
 
 __all__ = [
     "COORD_NAMES",
+    "ENV_DEFAULTS",
     "ENV_ID",
     "FALL_REASONS",
     "NUMERIC_FIELDS",

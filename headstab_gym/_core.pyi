@@ -1,5 +1,6 @@
 """Stubs of the native module ``headstab_gym._core`` (checked by ``python -m mypy.stubtest``)."""
 
+from collections.abc import Sequence
 from typing import Any, final
 
 import numpy as np
@@ -141,44 +142,80 @@ class Walker:
 class BatchEnv:
     def __new__(
         cls,
-        num_envs: int = 1,
-        neck_control: str = "torque",
-        params: WalkerParams | dict[str, Any] | None = None,
-        control_dt: float = 0.01,
-        terrain_sigma: float = 0.03,
-        max_walking_steps: int | None = None,
-        max_episode_steps: int | None = None,
-        observe_next_slope: bool = False,
-        torque_limits: tuple[float, float] = ...,
-        step_reward: float = 1.0,
-        ctrl_cost_weight: float = 0.1,
-        reset_noise_scale: float = 0.0,
+        num_envs: int | None = None,
         autoreset: str = "disabled",
+        *,
+        neck_control: str = ...,
+        terrain_sigma: float = ...,
+        control_dt: float = ...,
+        act_at: str = ...,
+        torque_limits: tuple[float, float] = ...,
+        setpoint_range: tuple[float, float] = ...,
+        gain_scales: bool = ...,
+        gain_scale_range: float = ...,
+        neck_law: dict[str, Any] | None = ...,
+        observe_next_slope: bool = ...,
+        observe_previous_action: bool = ...,
+        max_walking_steps: int | None = ...,
+        max_episode_steps: int | None = ...,
+        params: WalkerParams | dict[str, Any] | None = ...,
+        step_reward: float = ...,
+        ctrl_cost_weight: float = ...,
+        fall_penalty: float = ...,
+        reset_noise_scale: float = ...,
     ) -> BatchEnv: ...
     @property
     def num_envs(self) -> int: ...
     @property
     def obs_dim(self) -> int: ...
     @property
+    def action_dim(self) -> int: ...
+    @property
     def control_dt(self) -> float: ...
     @property
     def torque_limits(self) -> tuple[float, float]: ...
+    @property
+    def neck_control(self) -> str: ...
     @property
     def model(self) -> str: ...
     @property
     def params(self) -> WalkerParams: ...
     @property
+    def obs_names(self) -> list[str]: ...
+    def config(self) -> dict[str, Any]: ...
+    def control_json(self) -> str: ...
+    @property
     def cycle_xi(self) -> NDArray[np.float64]: ...
-    def reset(self, seeds: list[int | None] | None = None) -> NDArray[np.float32]: ...
+    def reset(self, seeds: Sequence[int | None] | None = None) -> NDArray[np.float32]: ...
     def reset_one(self, index: int, seed: int | None = None) -> NDArray[np.float32]: ...
+    def reset_episode(self, index: int, seed: int, episode: int) -> NDArray[np.float32]: ...
     def observations(self) -> NDArray[np.float32]: ...
-    def step(self, actions: ArrayLike) -> tuple[Any, ...]: ...
+    def step(
+        self, actions: ArrayLike
+    ) -> tuple[
+        NDArray[np.float32],
+        NDArray[np.float64],
+        NDArray[np.bool_],
+        NDArray[np.bool_],
+        NDArray[np.int64],
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.int8],
+        NDArray[np.bool_],
+        NDArray[np.float32],
+    ]: ...
     def step_single(
         self, action: ArrayLike
     ) -> tuple[NDArray[np.float32], float, bool, bool, int, float, float, float, str | None]: ...
-    def run_native(self, steps: int, action: tuple[float, float]) -> int: ...
+    def run_native(self, steps: int) -> int: ...
     def state(self, index: int) -> dict[str, Any]: ...
     def render_data(self, index: int) -> dict[str, Any]: ...
+
+def env_defaults() -> dict[str, Any]:
+    """The default keyword arguments of ``BatchEnv`` and the Python envs."""
+
+def control_spec_json(**config: Any) -> str:
+    """The ``control`` section of a policy file for an env built with ``config``."""
 
 def paper_limit_cycle_table(model: str) -> NDArray[np.float64]: ...
 def skeleton_points(
@@ -188,16 +225,19 @@ def _panic_for_tests() -> None: ...
 
 @final
 class NativePolicy:
-    """A learned neck controller exported by ``headstab_gym.export.export_sb3``."""
+    """A neck controller exported by ``headstab_gym.export`` (a network or a fixed law)."""
 
     def __new__(cls, json: str) -> NativePolicy: ...
     @property
     def obs_dim(self) -> int: ...
+    @property
+    def action_dim(self) -> int: ...
+    def control_json(self) -> str: ...
     def to_json(self) -> str: ...
     def act(self, obs: ArrayLike) -> NDArray[np.float64]: ...
 
 def direct_episodes(
-    target: str | NativePolicy,
+    target: str | NativePolicy | dict[str, Any],
     sigma: float,
     seed: int,
     first: int,
@@ -213,7 +253,7 @@ def summarize_direct(
     """The direct estimate of given episodes, as JSON."""
 
 def mfpt_kernel_method(
-    target: str | NativePolicy,
+    target: str | NativePolicy | dict[str, Any],
     sigma: float,
     which: str,
     seed: int = 0,

@@ -1,46 +1,58 @@
-"""Measurements behind the env's documented defaults (run once, numbers go in the docstrings).
+"""Measurements behind the env's documented defaults, through the env a user builds.
 
-``python -m headstab_gym.calibrate torque-limits``  PD torque range on rough terrain
-``python -m headstab_gym.calibrate control-dt``     MFPT of PD-in-torque-mode vs the built-in PD
-``python -m headstab_gym.calibrate pd-hold``        built-in PD vs the held PD at control_dt = dt
+``python -m headstab_gym.calibrate torque-limits``  the built-in PD's torques on rough terrain
+``python -m headstab_gym.calibrate arena``          the paper's PD played as a policy, per action
+                                                    mode and control period, against Model B
+
+Every measurement builds its env with ``HeadStabVectorEnv(**config)`` over the defaults of
+``headstab_gym.ENV_DEFAULTS`` (the one place they are defined), changing only what the row says,
+and evaluates policies with :func:`headstab_gym.mfpt.mfpt` on the same terrain streams as the
+built-in walkers. The results are recorded in ``docs/ARENA.md``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from headstab_gym._core import BatchEnv, WalkerParams
-from headstab_gym.envs.walker import DEFAULT_TERRAIN_SIGMA, TORQUE_LIMITS
+from headstab_gym.envs.walker import DEFAULT_TERRAIN_SIGMA
+from headstab_gym.mfpt import mfpt
 from headstab_gym.policies import PDHeadStabilization
 
 
 def pd_torque_range(
     episodes: int = 200, max_steps: int = 100, sigma: float = DEFAULT_TERRAIN_SIGMA, seed: int = 0
 ) -> dict[str, Any]:
-    """Neck/head torques of the built-in PD at every 1 ms sample of ``episodes`` rough episodes."""
-    p = WalkerParams()
-    env = BatchEnv(
+    """Neck/head torques of the built-in PD (``neck_control="pd"``) at every physics step of
+    ``episodes`` rough episodes (control period = physics step, so every sample is seen)."""
+    from headstab_gym.vector import HeadStabVectorEnv
+
+    probe = HeadStabVectorEnv(1)
+    dt = probe.params.dt
+    venv = HeadStabVectorEnv(
         episodes,
         neck_control="pd",
-        control_dt=p.dt,
+        control_dt=dt,
         terrain_sigma=sigma,
         max_walking_steps=max_steps,
-        autoreset="disabled",
     )
-    env.reset([seed + i for i in range(episodes)])
+    core = venv.core
+    for i in range(episodes):
+        core.reset_episode(i, seed, i)
     alive = np.ones(episodes, dtype=bool)
-    zero = np.zeros((episodes, 2))
-    # per sample: |torques|, env, walking steps completed before the sample
+    zero = np.zeros((episodes, core.action_dim))
     tqs, envs, idx = [], [], []
     final = np.zeros(episodes, dtype=np.int64)
     prev = np.zeros(episodes, dtype=np.int64)
     fell = np.zeros(episodes, dtype=bool)
     while alive.any():
-        _, _, term, trunc, steps, _, tq, _, _, _ = env.step(zero)
+        _, _, term, trunc, steps, _, tq, _, _, _ = core.step(zero)
         tqs.append(np.abs(tq[alive]))
         envs.append(np.flatnonzero(alive))
         idx.append(prev[alive])
@@ -53,127 +65,104 @@ def pd_torque_range(
     in_fall = fell[e] & (k >= final[e])
     w = t[~in_fall]
     return {
-        "samples": len(t),
-        "max_all": t.max(axis=0),
-        "max": w.max(axis=0),
-        "p999": np.percentile(w, 99.9, axis=0),
-        "p99": np.percentile(w, 99.0, axis=0),
+        "samples": int(len(t)),
+        "max_all": t.max(axis=0).tolist(),
+        "max": w.max(axis=0).tolist(),
+        "p999": np.percentile(w, 99.9, axis=0).tolist(),
+        "p99": np.percentile(w, 99.0, axis=0).tolist(),
         "falls": int(fell.sum()),
     }
 
 
-def first_passage_steps(
-    neck_control: str,
-    control_dt: float,
-    policy: Any = None,
-    num_envs: int = 256,
-    episodes_per_env: int = 4,
+def arena_table(
+    modes: tuple[str, ...] = ("setpoint", "residual", "torque"),
+    periods: tuple[float, ...] = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05),
+    episodes: int = 1000,
     sigma: float = DEFAULT_TERRAIN_SIGMA,
     seed: int = 0,
-    cap: int = 1000,
-    params: WalkerParams | None = None,
-) -> np.ndarray:
-    """Walking steps before the fall of the first ``episodes_per_env`` episodes of every env
-    (censored at ``cap``). Episodes are the deterministic streams ``(seed + i, k)``."""
-    env = BatchEnv(
-        num_envs,
-        neck_control=neck_control,
-        params=params,
-        control_dt=control_dt,
-        terrain_sigma=sigma,
-        max_walking_steps=cap,
-        autoreset="next_step",
-    )
-    obs = env.reset([seed + i for i in range(num_envs)])
-    got: list[list[int]] = [[] for _ in range(num_envs)]
-    zero = np.zeros((num_envs, 2), dtype=np.float32)
-    while min(len(g) for g in got) < episodes_per_env:
-        a = zero if policy is None else policy(obs)
-        obs, _, term, trunc, steps, *_ = env.step(a)
-        for i in np.flatnonzero(term | trunc):
-            got[i].append(int(steps[i]))
-    return np.array([g[:episodes_per_env] for g in got], dtype=np.float64).ravel()
-
-
-def control_dt_table(
-    periods: tuple[float, ...] = (0.001, 0.002, 0.005, 0.01, 0.02, 0.03, 0.05),
-    num_envs: int = 256,
-    episodes_per_env: int = 4,
-) -> list[dict[str, float]]:
-    """MFPT (mean walking steps to a fall) of PDHeadStabilization in torque mode per period,
-    against the built-in PD on the same episodes."""
-    ref = first_passage_steps("pd", 0.01, None, num_envs, episodes_per_env).mean()
-    pol = PDHeadStabilization(torque_limits=TORQUE_LIMITS)
+    progress: bool = True,
+) -> dict[str, Any]:
+    """MFPT of the paper's PD played as a policy (:class:`PDHeadStabilization`) in each action
+    mode at each control period, through the vector env, against the built-in Model B on the
+    same ``episodes`` terrain streams (direct estimator, seed ``seed``)."""
+    ref = mfpt("B", sigma, "direct", episodes=episodes, seed=seed)
     rows = []
-    for dt in periods:
-        t0 = time.perf_counter()
-        m = first_passage_steps("torque", dt, pol, num_envs, episodes_per_env)
-        rows.append(
-            {
+    for mode in modes:
+        for dt in periods:
+            t0 = time.perf_counter()
+            pol = PDHeadStabilization(neck_control=mode)
+            r = mfpt(
+                pol,
+                sigma,
+                "direct",
+                episodes=episodes,
+                seed=seed,
+                env_kwargs={"control_dt": dt},
+                num_envs=256,
+            )
+            row = {
+                "neck_control": mode,
                 "control_dt": dt,
-                "mfpt": float(m.mean()),
-                "sem": float(m.std(ddof=1) / np.sqrt(len(m))),
-                "pd_mfpt": float(ref),
-                "ratio": float(m.mean() / ref),
+                "mfpt": r.estimate,
+                "ci95": list(r.ci95),
+                "ratio": r.estimate / ref.estimate,
+                "overlaps_model_b": bool(r.ci95[0] <= ref.ci95[1] and ref.ci95[0] <= r.ci95[1]),
+                "fall_reasons": r.fall_reasons,
                 "seconds": time.perf_counter() - t0,
             }
-        )
-    return rows
+            rows.append(row)
+            if progress:
+                print(
+                    f"  {mode:8s} {dt * 1e3:5.1f} ms  MFPT {r.estimate:7.2f} "
+                    f"[{r.ci95[0]:.2f}, {r.ci95[1]:.2f}]  ratio {row['ratio']:.3f}",
+                    file=sys.stderr,
+                )
+    return {
+        "sigma": sigma,
+        "episodes": episodes,
+        "seed": seed,
+        "model_b": {"mfpt": ref.estimate, "ci95": list(ref.ci95)},
+        "rows": rows,
+    }
 
 
-def pd_hold_difference(
-    dt: float, seconds: float = 0.5, sigma: float = DEFAULT_TERRAIN_SIGMA, seed: int = 0
-) -> float:
-    """Max over ``seconds`` of the difference (rad) of the absolute torso, neck and head angles
-    (continuous through heel strikes) between torque mode driven by the PD policy at
-    ``control_dt = dt`` and the built-in PD, both with physics step ``params.dt = dt``, same
-    terrain."""
-    p = WalkerParams(dt=dt)
-    kw: dict[str, Any] = {"params": p, "control_dt": dt, "terrain_sigma": sigma}
-    a = BatchEnv(1, neck_control="pd", **kw)
-    b = BatchEnv(1, neck_control="torque", **kw)
-    oa = a.reset([seed])
-    ob = b.reset([seed])
-    pol = PDHeadStabilization(params=p, torque_limits=b.torque_limits)
-    zero = np.zeros((1, 2))
-    worst = 0.0
-    for _ in range(int(round(seconds / dt))):
-        act = pol(ob)
-        oa, *_ = a.step(zero)
-        ob, _, term, *_ = b.step(act)
-        d = oa[0, 3:6].astype(np.float64) - ob[0, 3:6]
-        worst = max(worst, float(np.max(np.abs(d))))
-        if term[0]:
-            break
-    return worst
-
-
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m headstab_gym.calibrate")
-    ap.add_argument("what", choices=["torque-limits", "control-dt", "pd-hold", "all"])
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m headstab_gym.calibrate",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    ap.add_argument("what", choices=["torque-limits", "arena"])
+    ap.add_argument("--episodes", type=int, default=1000, help="arena: episodes per cell")
+    ap.add_argument("--sigma", type=float, default=DEFAULT_TERRAIN_SIGMA, help="texture (rad)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", type=Path, default=None, help="also write the result here")
     args = ap.parse_args(argv)
-    if args.what in ("torque-limits", "all"):
-        r = pd_torque_range()
-        print(
-            f"PD torques over {r['samples']} 1 ms samples, {r['falls']} falls (N m): tau_n, tau_h"
-        )
+    if args.what == "torque-limits":
+        r = pd_torque_range(sigma=args.sigma, seed=args.seed)
+        print(f"PD torques over {r['samples']} samples, {r['falls']} falls (N m): tau_n, tau_h")
         print("  (max_all includes the falls; the others only completed walking steps)")
         for k in ("max_all", "max", "p999", "p99"):
-            print(f"  {k:5s} {r[k][0]:8.3f} {r[k][1]:8.3f}")
-    if args.what in ("control-dt", "all"):
-        print("| control_dt (s) | MFPT torque+PD policy (steps) | built-in PD MFPT | ratio |")
+            print(f"  {k:7s} {r[k][0]:8.3f} {r[k][1]:8.3f}")
+    else:
+        r = arena_table(episodes=args.episodes, sigma=args.sigma, seed=args.seed)
+        b = r["model_b"]
+        print(
+            f"Model B (built-in PD): MFPT {b['mfpt']:.2f} [{b['ci95'][0]:.2f}, "
+            f"{b['ci95'][1]:.2f}] at sigma {r['sigma']}, {r['episodes']} episodes"
+        )
+        print("| neck_control | control_dt | MFPT of the PD as a policy [95 % CI] | / Model B |")
         print("|---|---|---|---|")
-        for row in control_dt_table():
+        for row in r["rows"]:
+            lo, hi = row["ci95"]
             print(
-                f"| {row['control_dt']:.3f} | {row['mfpt']:.2f} +- {row['sem']:.2f} "
-                f"| {row['pd_mfpt']:.2f} | {row['ratio']:.3f} |"
+                f"| {row['neck_control']} | {row['control_dt'] * 1e3:g} ms "
+                f"| {row['mfpt']:.2f} [{lo:.2f}, {hi:.2f}] | {row['ratio']:.3f} |"
             )
-    if args.what in ("pd-hold", "all"):
-        print("| dt = control_dt (s) | max |alpha, gamma, beta diff.| in the first 0.5 s (rad) |")
-        print("|---|---|")
-        for dt in (0.001, 0.0005, 0.00025, 0.000125):
-            print(f"| {dt:.5f} | {pd_hold_difference(dt):.3e} |")
+    if args.json is not None:
+        args.json.write_text(json.dumps(r, indent=1))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

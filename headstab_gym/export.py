@@ -1,11 +1,13 @@
-"""Export Stable-Baselines3 neck controllers to the native Rust MLP (``headstab-policy-v1``).
+"""Export neck controllers to native policy files (``headstab-policy-v2``).
 
-The exported file holds everything the core needs to act exactly as the trained policy does in
+A file holds everything the core needs to act exactly as the controller does in
 ``HeadStabWalker-v0``: the network's weights and activations, the VecNormalize observation
-statistics (if any), and the env settings the policy was trained with (action mode, control
-period, torque limits, observation layout, walker parameters). The deterministic action is
-reproduced: PPO/A2C take the Gaussian mean, SAC/TD3 the tanh-squashed actor output; the env then
-clips to [-1, 1] and scales by the torque limits.
+statistics (if any), and the env's ``control`` section it was trained with (action mode, control
+period or per-step decisions, torque limits, set-point ranges and gain scales, neck law,
+observation layout) with the walker parameters. The deterministic action is reproduced: PPO/A2C
+take the Gaussian mean, SAC/TD3 the tanh-squashed actor output; the env then clips to [-1, 1].
+A file without a network is a fixed neck law (:func:`export_neck_law`), as the tuned PD ships.
+``headstab-policy-v1`` files (torque and residual modes) still load.
 
 >>> from headstab_gym.export import export_sb3, NativePolicy     # doctest: +SKIP
 >>> text = export_sb3(model, "policy.json", env=env, vec_normalize=vn)  # doctest: +SKIP
@@ -22,7 +24,7 @@ import numpy as np
 
 from headstab_gym._core import NativePolicy as _NativePolicy
 
-FORMAT = "headstab-policy-v1"
+FORMAT = "headstab-policy-v2"
 
 _ACTIVATIONS = {
     "Tanh": "tanh",
@@ -93,18 +95,16 @@ def _mlp_of(model: Any) -> dict[str, Any]:
 
 def _control_of(env: Any) -> tuple[dict[str, Any], dict[str, Any] | None]:
     base = getattr(env, "unwrapped", env)
-    mode = getattr(base, "neck_control", "torque")
-    if mode not in ("torque", "residual"):
-        raise ValueError(f"only 'torque' and 'residual' policies can be exported, env has {mode!r}")
-    names = list(getattr(base, "obs_names", []))
-    control = {
-        "mode": mode,
-        "control_dt": float(base.control_dt),
-        "torque_limits": [float(v) for v in base.torque_limits],
-        "observe_next_slope": bool(names and names[-1] == "next_slope"),
-    }
-    params = getattr(base, "params", None)
-    return control, (params.to_dict() if params is not None else None)
+    core = getattr(base, "core", None) or getattr(base, "_core", None)
+    if core is None:
+        raise ValueError(f"cannot read the control settings of {env!r}: not a headstab env")
+    control = json.loads(core.control_json())
+    if control["mode"] not in ("torque", "residual", "setpoint"):
+        raise ValueError(
+            "only 'torque', 'residual' and 'setpoint' policies can be exported, "
+            f"env has {control['mode']!r}"
+        )
+    return control, core.params.to_dict()
 
 
 def export_sb3(
@@ -114,15 +114,18 @@ def export_sb3(
     env: Any = None,
     vec_normalize: Any = None,
     control: dict[str, Any] | None = None,
+    meta: dict[str, Any] | None = None,
 ) -> str:
     """Write ``model``'s deterministic policy as a ``headstab-policy-v1`` JSON file.
 
     :param model: a trained SB3 ``PPO``, ``A2C``, ``SAC``, ``TD3`` or ``DDPG`` with an MLP policy.
     :param path: where to write the file (``None``: only return the text).
-    :param env: the training env (single, vector or SB3 VecEnv adapter) — its ``neck_control``,
-        ``control_dt``, ``torque_limits``, observation layout and ``params`` are recorded.
+    :param env: the training env (single, vector or SB3 VecEnv adapter); its control section and
+        ``params`` are recorded.
     :param vec_normalize: the ``VecNormalize`` wrapper used in training, if any.
-    :param control: explicit control settings instead of ``env``'s.
+    :param control: explicit control settings (a policy file's ``control`` section) instead of
+        ``env``'s.
+    :param meta: provenance recorded in the file (training command, seeds, scores).
     :return: the JSON text.
     """
     mlp = _mlp_of(model)
@@ -139,7 +142,9 @@ def export_sb3(
             "clip": float(vec_normalize.clip_obs),
             "epsilon": float(vec_normalize.epsilon),
         }
-    doc = {"format": FORMAT, "control": control, "params": params, "mlp": mlp}
+    doc: dict[str, Any] = {"format": FORMAT, "control": control, "params": params, "mlp": mlp}
+    if meta is not None:
+        doc["meta"] = meta
     text = json.dumps(doc)
     _NativePolicy(text)  # validate shapes and values in the core before writing
     if path is not None:
@@ -167,12 +172,44 @@ class NativePolicy:
         return int(self._core.obs_dim)
 
     @property
+    def action_dim(self) -> int:
+        """Action length."""
+        return int(self._core.action_dim)
+
+    @property
     def control(self) -> dict[str, Any]:
-        """The env settings the policy was trained with."""
-        return dict(self.doc["control"])
+        """The env settings (the file's ``control`` section, completed with the defaults)."""
+        return json.loads(self._core.control_json())
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``HeadStabWalker-v0`` that reproduce the policy's env."""
+        c = self.control
+        kw: dict[str, Any] = {
+            "neck_control": c["mode"],
+            "control_dt": c["control_dt"],
+            "act_at": c["act_at"],
+            "torque_limits": tuple(c["torque_limits"]),
+            "setpoint_range": tuple(c["setpoint_range"]),
+            "gain_scales": c["gain_scales"],
+            "gain_scale_range": c["gain_scale_range"],
+            "neck_law": c["neck_law"],
+            "observe_next_slope": c["observe_next_slope"],
+            "observe_previous_action": c["observe_previous_action"],
+        }
+        if self.doc.get("params") is not None:
+            from headstab_gym._core import WalkerParams
+
+            kw["params"] = WalkerParams.from_dict(self.doc["params"])
+        return kw
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        """Provenance recorded at export (may be empty)."""
+        return dict(self.doc.get("meta") or {})
 
     def raw(self, obs: np.ndarray) -> np.ndarray:
-        """Network outputs before clipping, ``(N, 2)`` float64."""
+        """Network outputs before clipping, ``(N, action_dim)`` float64."""
         return self._core.act(np.asarray(obs, dtype=np.float32))
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -181,4 +218,37 @@ class NativePolicy:
         return a[0] if o.ndim == 1 else a
 
 
-__all__ = ["FORMAT", "NativePolicy", "export_sb3"]
+def export_neck_law(
+    neck_law: dict[str, Any],
+    path: str | Path | None = None,
+    *,
+    params: Any = None,
+    meta: dict[str, Any] | None = None,
+) -> str:
+    """Write a fixed neck law (no network: mode ``"pd"``) as a policy file.
+
+    :param neck_law: ``{"neck": 6 gains, "head": 6 gains, "bias": 2 torques}`` on
+        ``(alpha, gamma, beta, alpha', gamma', beta')`` (see ``TunedPD``).
+    :param params: walker parameters (default: the paper's).
+    :param meta: provenance recorded in the file.
+    :return: the JSON text.
+    """
+    from headstab_gym._core import control_spec_json
+
+    control = json.loads(control_spec_json(neck_control="pd", neck_law=neck_law))
+    doc: dict[str, Any] = {
+        "format": FORMAT,
+        "control": control,
+        "params": params.to_dict() if params is not None else None,
+        "mlp": None,
+    }
+    if meta is not None:
+        doc["meta"] = meta
+    text = json.dumps(doc)
+    _NativePolicy(text)
+    if path is not None:
+        Path(path).write_text(text)
+    return text
+
+
+__all__ = ["FORMAT", "NativePolicy", "export_neck_law", "export_sb3"]

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from headstab_gym import _core
+from headstab_gym._core import FALL_REASONS
 from headstab_gym.export import NativePolicy
 
 METHODS = ("auto", "direct", "renewal", "rare")
@@ -131,6 +132,9 @@ def _resolve(target: Any) -> tuple[Any, str]:
     a Python callable."""
     if isinstance(target, NativePolicy):
         return target._core, "native_policy"
+    law = getattr(target, "neck_law", None)
+    if isinstance(law, dict):
+        return law, getattr(target, "name", "neck_law")
     if isinstance(target, _core.NativePolicy):
         return target, "native_policy"
     if isinstance(target, (str, Path)):
@@ -204,43 +208,60 @@ def _direct_python(
     env_kwargs: dict[str, Any],
     progress: bool,
 ) -> MfptResult:
-    """Direct MFPT of a Python policy through the native vector env (batched calls)."""
+    """Direct MFPT of a Python policy through the native vector env (batched calls).
+
+    Episode ``j`` runs on terrain stream ``(seed, j)``, exactly the stream of episode ``j`` of the
+    native direct estimator, so a policy and a built-in walker meet the same slopes.
+    """
     from headstab_gym.vector import HeadStabVectorEnv
 
     t0 = time.perf_counter()
     n = max(1, min(num_envs, episodes))
     # no time limit: episodes end at a fall or at the walking-step cap (censored)
-    kw = {"terrain_sigma": sigma, "max_walking_steps": max_steps, "max_episode_steps": None}
+    kw: dict[str, Any] = dict(getattr(policy, "env_kwargs", None) or {})
     kw.update(env_kwargs)
+    for key in ("terrain_sigma", "max_walking_steps", "max_episode_steps"):
+        if key in kw:
+            raise ValueError(
+                f"env_kwargs must not set {key!r}: mfpt sets it (sigma, max_steps, no time limit)"
+            )
+    kw.update(terrain_sigma=sigma, max_walking_steps=max_steps, max_episode_steps=None)
     if params is not None:
         kw["params"] = params
     venv = HeadStabVectorEnv(num_envs=n, **kw)
-    obs, _ = venv.reset(seed=seed)
-    steps: list[int] = []
-    reasons: list[str | None] = []
-    running = np.ones(n, dtype=bool)  # sub-env i's current episode counts
+    core = venv.core
+    shape = venv.action_space.shape
+    obs = np.stack([core.reset_episode(i, seed, i) for i in range(n)])
+    steps = np.zeros(episodes, dtype=np.uint64)
+    reasons: list[str | None] = [None] * episodes
+    episode_of = np.arange(n)  # the episode each sub-env runs; -1 when idle
     started = n
     bar = _progress(episodes, "MFPT python policy", progress)
-    while running.any():
-        # with NEXT_STEP autoreset, a sub-env's step after its episode ended only resets it
-        actions = np.asarray(policy(obs), dtype=np.float32).reshape(n, 2)
-        obs, _, term, trunc, info = venv.step(actions)
-        done = (term | trunc) & running
-        for i in np.flatnonzero(done):
-            steps.append(int(info["walking_steps"][i]))
-            reasons.append(str(info["fall_reason"][i]) if term[i] else None)
+    while (episode_of >= 0).any():
+        actions = np.asarray(policy(obs), dtype=np.float32)
+        if actions.shape != shape:
+            raise ValueError(
+                f"the policy returned actions of shape {actions.shape} for observations of "
+                f"shape {obs.shape}; expected {shape}"
+            )
+        obs, _, term, trunc, walked, _, _, fall, _, _ = core.step(actions)
+        for i in np.flatnonzero((term | trunc) & (episode_of >= 0)):
+            j = int(episode_of[i])
+            steps[j] = int(walked[i])
+            reasons[j] = FALL_REASONS[int(fall[i])] if term[i] else None
             if bar is not None:
                 bar.update(1)
             if started < episodes:
+                obs[i] = core.reset_episode(int(i), seed, started)
+                episode_of[i] = started
                 started += 1
             else:
-                running[i] = False
+                episode_of[i] = -1
     venv.close()
     if bar is not None:
         bar.close()
-    text = _core.summarize_direct(np.asarray(steps, dtype=np.uint64), reasons, seed, sigma)
-    res = MfptResult._from_core(text, "python_policy", time.perf_counter() - t0)
-    return res
+    text = _core.summarize_direct(steps, reasons, seed, sigma)
+    return MfptResult._from_core(text, "python_policy", time.perf_counter() - t0)
 
 
 def mfpt(

@@ -11,7 +11,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from headstab_gym._core import WalkerParams
-from headstab_gym.envs.walker import TORQUE_LIMITS
+from headstab_gym.envs.walker import DEFAULT_NECK_CONTROL, TORQUE_LIMITS
 
 # observation indices (see HeadStabWalkerEnv's docstring)
 GAMMA, BETA, GAMMA_DOT, BETA_DOT = 4, 5, 10, 11
@@ -24,39 +24,65 @@ class Policy(Protocol):
     def __call__(self, obs: np.ndarray) -> np.ndarray: ...
 
 
-def _limits_of(env: Any) -> tuple[float, float]:
-    base = getattr(env, "unwrapped", env)
-    return tuple(getattr(base, "torque_limits", TORQUE_LIMITS))  # type: ignore[return-value]
+def _base(env: Any) -> Any:
+    return getattr(env, "unwrapped", env)
 
 
 class PDHeadStabilization:
-    """The paper's head stabilization computed from the observation.
+    """The paper's head stabilization played as a policy in an env of mode ``neck_control``.
 
-    ``tau_n = -K_n,p gamma - K_n,d gamma'``, ``tau_h = -K_h,p beta - K_h,d beta'`` with the gains
-    of ``params``, divided by the env's torque limits. In ``"torque"`` mode this reproduces the
-    built-in ``"pd"`` mode up to holding the torque over each control period.
+    - ``"torque"``: ``tau_n = -K_n,p gamma - K_n,d gamma'``, ``tau_h = -K_h,p beta - K_h,d
+      beta'`` computed from the observation with the gains of ``params``, divided by the torque
+      limits (held over the control period, so it approaches Model B only as ``control_dt``
+      approaches the physics step);
+    - ``"setpoint"`` and ``"residual"``: the zero action, which is the paper's PD exactly (the
+      env runs it at the physics rate);
+    - ``"pd"``, ``"rigid"``: the action is ignored (zeros).
+
+    ``env_kwargs`` holds the env settings it assumes (merged by :func:`headstab_gym.mfpt.mfpt`
+    when it evaluates the policy through the vector env).
     """
 
     def __init__(
         self,
         params: WalkerParams | None = None,
+        neck_control: str = DEFAULT_NECK_CONTROL,
         torque_limits: tuple[float, float] = TORQUE_LIMITS,
+        action_dim: int = 2,
     ) -> None:
         p = params if params is not None else WalkerParams()
         self.gains = np.array([[p.k_n_p, p.k_n_d], [p.k_h_p, p.k_h_d]], dtype=np.float64)
         self.torque_limits = np.asarray(torque_limits, dtype=np.float64)
-        if self.torque_limits.shape != (2,) or np.any(self.torque_limits <= 0):
+        if self.torque_limits.shape != (2,) or not np.all(self.torque_limits > 0):
             raise ValueError(f"torque_limits must be two positive numbers, got {torque_limits}")
+        if neck_control not in ("torque", "residual", "setpoint", "pd", "rigid"):
+            raise ValueError(f"unknown neck_control {neck_control!r}")
+        if action_dim not in (2, 4) or (action_dim == 4 and neck_control != "setpoint"):
+            raise ValueError(f"action_dim must be 2 (or 4 in setpoint mode), got {action_dim}")
+        self.neck_control = neck_control
+        self.action_dim = int(action_dim)
+        self.env_kwargs: dict[str, Any] = {"neck_control": neck_control}
+        if neck_control == "torque":
+            self.env_kwargs["torque_limits"] = tuple(float(v) for v in self.torque_limits)
+        if action_dim == 4:
+            self.env_kwargs["gain_scales"] = True
 
     @classmethod
     def from_env(cls, env: Any) -> PDHeadStabilization:
-        """The law with the gains and torque limits of ``env`` (single, vector or SB3)."""
-        base = getattr(env, "unwrapped", env)
-        params = getattr(base, "params", None)
-        return cls(params=params, torque_limits=_limits_of(env))
+        """The law in the mode, with the gains and torque limits, of ``env`` (single, vector or
+        SB3)."""
+        base = _base(env)
+        core = getattr(base, "core", None) or getattr(base, "_core", None)
+        dim = int(core.action_dim) if core is not None else 2
+        return cls(
+            params=getattr(base, "params", None),
+            neck_control=getattr(base, "neck_control", DEFAULT_NECK_CONTROL),
+            torque_limits=tuple(getattr(base, "torque_limits", TORQUE_LIMITS)),
+            action_dim=dim,
+        )
 
     def torques(self, obs: np.ndarray) -> np.ndarray:
-        """Neck and head torques (N m), shape ``(..., 2)``."""
+        """The paper's neck and head torques (N m) at the observed state, shape ``(..., 2)``."""
         o = np.asarray(obs, dtype=np.float64)
         k = self.gains
         tau_n = -k[0, 0] * o[..., GAMMA] - k[0, 1] * o[..., GAMMA_DOT]
@@ -64,12 +90,21 @@ class PDHeadStabilization:
         return np.stack([tau_n, tau_h], axis=-1)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        a = self.torques(obs) / self.torque_limits
+        o = np.asarray(obs)
+        if self.neck_control != "torque":
+            return np.zeros((*o.shape[:-1], self.action_dim), dtype=np.float32)
+        a = self.torques(o) / self.torque_limits
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
 class ZeroTorque:
-    """No neck or head torque (a passive, unactuated neck in ``"torque"`` mode)."""
+    """No neck or head torque: the zero action of ``"torque"`` mode (a passive, unactuated neck).
+
+    ``env_kwargs`` selects torque mode when :func:`headstab_gym.mfpt.mfpt` evaluates it; the
+    native equivalent is the built-in target ``"zero"``.
+    """
+
+    env_kwargs: dict[str, Any] = {"neck_control": "torque"}
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs)

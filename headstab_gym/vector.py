@@ -17,19 +17,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from headstab_gym._core import FALL_REASONS, BatchEnv, WalkerParams
-from headstab_gym.envs.walker import (
-    DEFAULT_CONTROL_DT,
-    DEFAULT_TERRAIN_SIGMA,
-    NECK_CONTROLS,
-    TORQUE_LIMITS,
-    check_action,
-    obs_layout,
-)
+from headstab_gym._core import FALL_REASONS, BatchEnv
+from headstab_gym.envs.walker import DEFAULT_CONTROL_DT, check_action, spaces_of
 
 _FALLS = np.array([*FALL_REASONS, None], dtype=object)  # index -1 -> None
 _FAST_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))
@@ -64,32 +56,10 @@ def _seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:
     return [None if s is None else int(s) for s in seeds]
 
 
-def _make_core(num_envs: int, autoreset: str, **kw: Any) -> BatchEnv:
-    neck_control = kw.get("neck_control", "torque")
-    if neck_control not in NECK_CONTROLS:
-        raise ValueError(f"neck_control must be one of {NECK_CONTROLS}, got {neck_control!r}")
-    tl = kw.pop("torque_limits", TORQUE_LIMITS)
-    return BatchEnv(
-        int(num_envs),
-        neck_control=neck_control,
-        params=kw.get("params"),
-        control_dt=float(kw.get("control_dt", DEFAULT_CONTROL_DT)),
-        terrain_sigma=float(kw.get("terrain_sigma", DEFAULT_TERRAIN_SIGMA)),
-        max_walking_steps=kw.get("max_walking_steps"),
-        max_episode_steps=kw.get("max_episode_steps"),
-        observe_next_slope=bool(kw.get("observe_next_slope", False)),
-        torque_limits=(float(tl[0]), float(tl[1])),
-        step_reward=float(kw.get("step_reward", 1.0)),
-        ctrl_cost_weight=float(kw.get("ctrl_cost_weight", 0.1)),
-        reset_noise_scale=float(kw.get("reset_noise_scale", 0.0)),
-        autoreset=autoreset,
-    )
-
-
 class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     """``num_envs`` copies of ``HeadStabWalker-v0`` stepped together in Rust.
 
-    Accepts the single env's arguments plus ``max_episode_steps`` (the per-sub-env TimeLimit,
+    Accepts the single env's arguments (``max_episode_steps`` is the per-sub-env TimeLimit,
     applied in Rust). Observations come back as one ``(num_envs, obs_dim)`` float32 array.
     Autoreset is ``NEXT_STEP``: the step after a sub-env's episode ended resets it (its action is
     ignored, reward 0, ``terminated = truncated = False``).
@@ -99,7 +69,7 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     sub-env fell), Gymnasium's vector convention. The masks of the always-present keys are one
     shared read-only all-True array.
 
-    ``step`` hands a float32/float64 action array of shape ``(num_envs, 2)`` to the core as is
+    ``step`` hands a float32/float64 action array of shape ``(num_envs, action_dim)`` to the core as is
     (read in place, NaN/inf rejected there with ``InvalidArgumentError``, a ``ValueError``); any
     other input is converted and checked in Python first.
     """
@@ -113,54 +83,28 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def __init__(
         self,
         num_envs: int = 1,
-        neck_control: str = "torque",
-        terrain_sigma: float = DEFAULT_TERRAIN_SIGMA,
-        control_dt: float = DEFAULT_CONTROL_DT,
-        max_walking_steps: int | None = None,
-        max_episode_steps: int | None = None,
-        params: WalkerParams | dict[str, Any] | None = None,
-        observe_next_slope: bool = False,
-        step_reward: float = 1.0,
-        ctrl_cost_weight: float = 0.1,
-        reset_noise_scale: float = 0.0,
-        torque_limits: tuple[float, float] = TORQUE_LIMITS,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (240, 320),
+        **config: Any,
     ) -> None:
-        self._core = _make_core(
-            num_envs,
-            "next_step",
-            neck_control=neck_control,
-            terrain_sigma=terrain_sigma,
-            control_dt=control_dt,
-            max_walking_steps=max_walking_steps,
-            max_episode_steps=max_episode_steps,
-            params=params,
-            observe_next_slope=observe_next_slope,
-            step_reward=step_reward,
-            ctrl_cost_weight=ctrl_cost_weight,
-            reset_noise_scale=reset_noise_scale,
-            torque_limits=torque_limits,
-        )
-        self.num_envs = int(num_envs)
-        self.neck_control = neck_control
-        self.control_dt = float(control_dt)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self._core = BatchEnv(num_envs, autoreset="next_step", **config)
+        self.num_envs = self._core.num_envs
+        self.config: dict[str, Any] = self._core.config()
+        self.neck_control: str = self._core.neck_control
+        self.control_dt: float = self._core.control_dt
         self.torque_limits = self._core.torque_limits
         self.params = self._core.params
-        self.obs_names = obs_layout(observe_next_slope)
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(
-            -np.inf, np.inf, shape=(self._core.obs_dim,), dtype=np.float32
-        )
+        self.obs_names: list[str] = list(self._core.obs_names)
+        self.single_action_space, self.single_observation_space = spaces_of(self._core)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.control_dt)))}
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.render_size = render_size
         self._seeded = False
-        self._action_shape = (self.num_envs, 2)
+        self._action_shape = (self.num_envs, self._core.action_dim)
         self._all = _readonly_ones(self.num_envs)  # the info masks of always-present keys
 
     @property
@@ -260,13 +204,16 @@ def _sb3_class() -> type:
     class SB3VecEnv(base):  # type: ignore[valid-type, misc]
         """Stable-Baselines3 ``VecEnv`` over the Rust engine (same-step autoreset)."""
 
-        def __init__(self, num_envs: int = 8, **kw: Any) -> None:
-            self._core = _make_core(num_envs, "same_step", **dict(kw))
-            self.neck_control = kw.get("neck_control", "torque")
+        def __init__(self, num_envs: int = 8, render_mode: str | None = None, **kw: Any) -> None:
+            self._core = BatchEnv(num_envs, autoreset="same_step", **kw)
+            self.config: dict[str, Any] = self._core.config()
+            self.neck_control: str = self._core.neck_control
             self.control_dt = self._core.control_dt
             self.torque_limits = self._core.torque_limits
-            obs_space = spaces.Box(-np.inf, np.inf, shape=(self._core.obs_dim,), dtype=np.float32)
-            act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+            self.params = self._core.params
+            self.obs_names: list[str] = list(self._core.obs_names)
+            act_space, obs_space = spaces_of(self._core)
+            self.render_mode = render_mode
             super().__init__(num_envs, obs_space, act_space)
             self._actions: np.ndarray | None = None
             self._ever_seeded = False
@@ -288,7 +235,7 @@ def _sb3_class() -> type:
             return obs
 
         def step_async(self, actions: np.ndarray) -> None:
-            self._actions = _fast_actions(actions, (self.num_envs, 2))
+            self._actions = _fast_actions(actions, (self.num_envs, self._core.action_dim))
 
         def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
             assert self._actions is not None, "step_async must be called first"

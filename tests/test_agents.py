@@ -26,7 +26,7 @@ def test_train_export_and_compare(tmp_path) -> None:
     run = tmp_path / "run"
     assert _load("train").main(["--timesteps", "512", "--num-envs", "4", "--out", str(run)]) == 0
     policy = json.loads((run / "policy.json").read_text())
-    assert policy["format"] == "headstab-policy-v1"
+    assert policy["format"] == "headstab-policy-v2"
     assert policy["control"]["mode"] == "residual"
     assert policy["mlp"]["obs_norm"] is not None
     out = tmp_path / "cmp"

@@ -104,19 +104,31 @@ def test_falls_terminate_with_reason():
 
 
 def test_reward_counts_steps_minus_cost():
-    env = HeadStabWalkerEnv(neck_control="torque", ctrl_cost_weight=2.0, terrain_sigma=0.0)
+    """reward = steps - w * duration * |a|^2 - fall penalty, summed over an episode (hand sum)."""
+    w = 2.0
+    env = HeadStabWalkerEnv(ctrl_cost_weight=w, terrain_sigma=0.0, fall_penalty=7.0)
     env.reset(seed=0)
     a = np.array([0.5, -0.25], np.float32)
-    total_steps, total_r, n = 0, 0.0, 0
-    while total_steps < 2:
+    total_steps, total_r = 0, 0.0
+    while total_steps < 3:
         _, r, term, _, info = env.step(a)
         assert not term
-        n += 1
         total_r += r
         total_steps = info["walking_steps"]
-        np.testing.assert_allclose(info["neck_torques"], a * np.array(TORQUE_LIMITS), rtol=1e-6)
-    cost = 2.0 * DEFAULT_CONTROL_DT * (0.5**2 + 0.25**2) * n
-    assert total_r == pytest.approx(total_steps - cost)
+    t = env.core.state(0)["time"]
+    assert total_r == pytest.approx(total_steps - w * t * (0.5**2 + 0.25**2), rel=1e-9)
+    # a fall costs the penalty: a torque-mode action that throws the head over
+    env = HeadStabWalkerEnv(neck_control="torque", fall_penalty=7.0, ctrl_cost_weight=0.0)
+    env.reset(seed=0)
+    before = 0
+    for _ in range(10_000):
+        _, r, term, _, info = env.step(np.array([1.0, 1.0], np.float32))
+        if term:
+            break
+        assert r == info["walking_steps"] - before
+        before = info["walking_steps"]
+    assert term
+    assert r == info["walking_steps"] - before - 7.0
 
 
 def test_modes_rigid_ignores_action_residual_zero_is_pd():
@@ -158,7 +170,7 @@ def test_pd_torques_within_limits_on_rough_terrain():
             torque_limits=(1e3, 1e3),
         )
         obs = env.reset(list(range(24)))
-        pol = PDHeadStabilization(torque_limits=(1e3, 1e3))
+        pol = PDHeadStabilization(neck_control="torque", torque_limits=(1e3, 1e3))
         alive = np.ones(24, bool)
         worst = np.zeros(2)
         while alive.any():
@@ -170,10 +182,31 @@ def test_pd_torques_within_limits_on_rough_terrain():
         assert worst.max() > 1.0
 
 
-def test_pd_policy_hold_difference_shrinks_with_step():
-    from headstab_gym.calibrate import pd_hold_difference
+def _hold_difference(dt: float, seconds: float = 0.5, seed: int = 0) -> float:
+    """Largest |alpha, gamma, beta| difference over ``seconds`` between the built-in PD and the
+    PD computed from the observation and held over ``control_dt = params.dt = dt``."""
+    from headstab_gym._core import BatchEnv
 
-    d = [pd_hold_difference(dt) for dt in (1e-3, 5e-4, 2.5e-4)]
+    p = hg.WalkerParams(dt=dt)
+    a = BatchEnv(1, neck_control="pd", params=p, control_dt=dt)
+    b = BatchEnv(1, neck_control="torque", params=p, control_dt=dt)
+    oa, ob = a.reset([seed]), b.reset([seed])
+    pol = PDHeadStabilization(params=p, neck_control="torque")
+    worst = 0.0
+    for _ in range(int(round(seconds / dt))):
+        act = pol(ob)
+        oa, *_ = a.step(np.zeros((1, 2)))
+        ob, _, term, *_ = b.step(act)
+        worst = max(worst, float(np.max(np.abs(oa[0, 3:6].astype(float) - ob[0, 3:6]))))
+        if term[0]:
+            break
+    return worst
+
+
+def test_pd_policy_hold_difference_shrinks_with_step():
+    """Sample-and-hold of the PD is a first-order perturbation: halving the period at least
+    roughly halves the difference from the continuous law."""
+    d = [_hold_difference(dt) for dt in (1e-3, 5e-4, 2.5e-4)]
     assert d[0] < 1e-2
     assert d[1] < 0.7 * d[0] and d[2] < 0.7 * d[1], d
 

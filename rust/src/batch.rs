@@ -20,58 +20,20 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
 use crate::control::NeckControl;
+use crate::env_spec::{ActAt, ControlSpec, HeldAction, NeckMode};
 use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 use crate::limit_cycle::{paper_limit_cycle, LimitCycle};
 use crate::mfpt::process::LookaheadSlopes;
-use crate::model::{Model, NQ};
+use crate::model::Model;
 use crate::params::WalkerParams;
 use crate::terrain::SlopeSource;
-use crate::walker::{free_components, Walker, WalkerState, NXI, XI_ETA};
+use crate::walker::{free_components, RunOutcome, Walker, WalkerState, NXI, XI_ETA};
 
 /// Stream offset of the initial-state noise (the terrain uses stream `episode`).
 const NOISE_STREAM: u64 = 1 << 62;
 /// Footholds kept per slot for rendering.
 const FOOTHOLDS: usize = 32;
-
-/// Who sets the neck and head torques in the environment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum NeckMode {
-    /// Model B; the action (scaled by the torque limits) replaces the PD torques.
-    Torque,
-    /// Model B; the scaled action is added to the paper's PD torques.
-    Residual,
-    /// Model B with the paper's PD; the action is ignored.
-    Pd,
-    /// Model A (rigid neck); the action is ignored.
-    Rigid,
-}
-
-impl NeckMode {
-    /// Parse "torque" | "residual" | "pd" | "rigid".
-    pub fn parse(s: &str) -> Result<Self> {
-        Ok(match s {
-            "torque" => NeckMode::Torque,
-            "residual" => NeckMode::Residual,
-            "pd" => NeckMode::Pd,
-            "rigid" => NeckMode::Rigid,
-            _ => {
-                return Err(HeadstabError::arg(
-                    "neck_control",
-                    format!("expected 'torque', 'residual', 'pd' or 'rigid', got {s:?}"),
-                ))
-            }
-        })
-    }
-
-    /// The walker model this mode simulates.
-    pub fn model(self) -> Model {
-        match self {
-            NeckMode::Rigid => Model::A,
-            _ => Model::B,
-        }
-    }
-}
 
 /// What happens to a slot whose episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -89,46 +51,53 @@ pub enum AutoReset {
 /// Configuration shared by all slots of a batch.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EnvConfig {
-    /// Neck-control mode (selects the model).
-    pub neck_mode: NeckMode,
+    /// Action mode, decision timing, neck law and observation layout.
+    pub control: ControlSpec,
     /// Walker parameters.
     pub params: WalkerParams,
-    /// Control period (s): one env step integrates this long with the action held.
-    pub control_dt: f64,
     /// Texture of the rough terrain (rad).
     pub terrain_sigma: f64,
     /// Truncate once this many walking steps are completed.
     pub max_walking_steps: Option<u64>,
     /// Truncate after this many env steps (the TimeLimit of the vector env).
     pub max_episode_steps: Option<u64>,
-    /// Append the slope of the next stance to the observation.
-    pub observe_next_slope: bool,
-    /// Torques (N m) of action +1 on the neck and head joints.
-    pub torque_limits: [f64; 2],
     /// Reward per completed walking step.
     pub step_reward: f64,
-    /// Weight of the torque cost `control_dt * sum((tau / limit)^2)` per env step.
+    /// Weight of the action cost `duration * sum(a_i^2)` per env step (`a` the clipped action,
+    /// `duration` the simulated seconds of the step): the cost of leaving the neck law.
     pub ctrl_cost_weight: f64,
+    /// Subtracted from the reward of the env step in which the walker falls.
+    pub fall_penalty: f64,
     /// Standard deviation of the Gaussian noise added to the free limit-cycle entries at reset.
     pub reset_noise_scale: f64,
     /// Autoreset behaviour.
     pub autoreset: AutoReset,
 }
 
+/// Default reward per walking step.
+pub const DEFAULT_STEP_REWARD: f64 = 1.0;
+/// Default weight of the action cost (per second of a unit action).
+pub const DEFAULT_CTRL_COST_WEIGHT: f64 = 0.1;
+/// Default fall penalty.
+pub const DEFAULT_FALL_PENALTY: f64 = 0.0;
+/// Default terrain texture (rad): the paper's robustness texture (MODEL.md section 11).
+pub const DEFAULT_TERRAIN_SIGMA: f64 = 0.03;
+/// Largest admissible terrain texture (rad): a slope standard deviation of 0.5 rad (29 degrees)
+/// already makes every first step a fall.
+pub const MAX_TERRAIN_SIGMA: f64 = 0.5;
+
 impl EnvConfig {
     /// Defaults of `HeadStabWalker-v0` except the given mode.
-    pub fn new(neck_mode: NeckMode) -> Self {
+    pub fn new(mode: NeckMode) -> Self {
         EnvConfig {
-            neck_mode,
+            control: ControlSpec::new(mode),
             params: WalkerParams::default(),
-            control_dt: 0.01,
-            terrain_sigma: 0.03,
+            terrain_sigma: DEFAULT_TERRAIN_SIGMA,
             max_walking_steps: None,
             max_episode_steps: None,
-            observe_next_slope: false,
-            torque_limits: [50.0, 50.0],
-            step_reward: 1.0,
-            ctrl_cost_weight: 0.1,
+            step_reward: DEFAULT_STEP_REWARD,
+            ctrl_cost_weight: DEFAULT_CTRL_COST_WEIGHT,
+            fall_penalty: DEFAULT_FALL_PENALTY,
             reset_noise_scale: 0.0,
             autoreset: AutoReset::Disabled,
         }
@@ -136,22 +105,25 @@ impl EnvConfig {
 
     /// Length of one observation.
     pub fn obs_dim(&self) -> usize {
-        2 * NQ + 2 + usize::from(self.observe_next_slope)
+        self.control.obs_dim()
+    }
+
+    /// Length of one action.
+    pub fn action_dim(&self) -> usize {
+        self.control.action_dim()
     }
 
     /// Check every field; errors name the argument.
     pub fn validate(&self) -> Result<()> {
         self.params.validate()?;
-        let pos = |name: &str, v: f64| -> Result<()> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(HeadstabError::arg(
-                    name,
-                    format!("must be finite and > 0, got {v}"),
-                ))
-            }
-        };
+        self.control.validate()?;
+        let s = self.terrain_sigma;
+        if !(s.is_finite() && (0.0..=MAX_TERRAIN_SIGMA).contains(&s)) {
+            return Err(HeadstabError::arg(
+                "terrain_sigma",
+                format!("must lie in [0, {MAX_TERRAIN_SIGMA}] rad, got {s}"),
+            ));
+        }
         let nonneg = |name: &str, v: f64| -> Result<()> {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
@@ -162,15 +134,12 @@ impl EnvConfig {
                 ))
             }
         };
-        pos("control_dt", self.control_dt)?;
-        nonneg("terrain_sigma", self.terrain_sigma)?;
-        pos("torque_limits", self.torque_limits[0])?;
-        pos("torque_limits", self.torque_limits[1])?;
         nonneg("reset_noise_scale", self.reset_noise_scale)?;
+        nonneg("ctrl_cost_weight", self.ctrl_cost_weight)?;
+        nonneg("fall_penalty", self.fall_penalty)?;
         if !self.step_reward.is_finite() {
             return Err(HeadstabError::arg("step_reward", "must be finite"));
         }
-        nonneg("ctrl_cost_weight", self.ctrl_cost_weight)?;
         if self.max_walking_steps == Some(0) {
             return Err(HeadstabError::arg("max_walking_steps", "must be >= 1"));
         }
@@ -219,8 +188,17 @@ pub struct EnvSlot {
     pub needs_reset: bool,
     /// The neck and head torques (N m) applied at the start of the last env step.
     pub last_torques: [f64; 2],
+    /// The action held since the last decision (zero after a reset).
+    pub held: HeldAction,
     /// Recent stance toes (world, m) with the slope of the ground starting there (rad).
     pub footholds: VecDeque<([f64; 2], f64)>,
+}
+
+impl EnvSlot {
+    /// The slope (rad) the next heel strike will use (the env's one-step terrain preview).
+    pub fn next_slope(&self) -> f64 {
+        self.terrain.next
+    }
 }
 
 /// What one env step of one slot produced.
@@ -262,13 +240,9 @@ impl BatchEnv {
         if n == 0 {
             return Err(HeadstabError::arg("num_envs", "must be >= 1"));
         }
-        let model = cfg.neck_mode.model();
+        let model = cfg.control.mode.model();
         let cycle = cached_limit_cycle(model, &cfg.params)?;
-        let neck = match cfg.neck_mode {
-            NeckMode::Torque => NeckControl::External([0.0, 0.0]),
-            NeckMode::Residual => NeckControl::Residual([0.0, 0.0]),
-            NeckMode::Pd | NeckMode::Rigid => NeckControl::PaperPd,
-        };
+        let neck = cfg.control.resting_control(&cfg.params);
         let walker = Walker::new(model, cfg.params.clone(), neck)?;
         let state = walker.start_after_heel_strike(&cycle.xi, 0.0)?;
         let slot = EnvSlot {
@@ -280,6 +254,7 @@ impl BatchEnv {
             elapsed: 0,
             needs_reset: false,
             last_torques: [0.0, 0.0],
+            held: HeldAction::default(),
             footholds: VecDeque::new(),
         };
         let mut b = BatchEnv {
@@ -323,6 +298,20 @@ impl BatchEnv {
         reset_slot(&self.cfg, &self.cycle_xi, slot, seed)
     }
 
+    /// Reset slot `i` to episode `episode` of the run seeded `seed` (terrain stream `(seed,
+    /// episode)`, as episode `episode` of the direct MFPT estimator); later resets without a
+    /// seed continue with `episode + 1`.
+    pub fn reset_episode(&mut self, i: usize, seed: u64, episode: u64) -> Result<()> {
+        let n = self.slots.len();
+        let slot = self
+            .slots
+            .get_mut(i)
+            .ok_or_else(|| HeadstabError::arg("index", format!("{i} out of range for {n} envs")))?;
+        slot.seed = seed;
+        slot.episode = episode.wrapping_sub(1);
+        reset_slot(&self.cfg, &self.cycle_xi, slot, None)
+    }
+
     /// Observation of slot `i` into `out` (length [`EnvConfig::obs_dim`]).
     pub fn observe(&self, i: usize, out: &mut [f32]) {
         observe(&self.cfg, &self.slots[i], out);
@@ -336,24 +325,26 @@ impl BatchEnv {
         }
     }
 
-    /// One env step of every slot with `actions[i]` (in [-1, 1], clipped). Writes the new
-    /// observations to `obs` (`n x obs_dim`) and, for `AutoReset::SameStep`, the final
-    /// observation of every slot whose episode ended to `final_obs`.
+    /// One env step of every slot with the action row `actions[i * action_dim..]` (entries in
+    /// [-1, 1], clipped). Writes the new observations to `obs` (`n x obs_dim`) and, for
+    /// `AutoReset::SameStep`, the final observation of every slot whose episode ended to
+    /// `final_obs`.
     pub fn step(
         &mut self,
-        actions: &[[f64; 2]],
+        actions: &[f64],
         obs: &mut [f32],
         final_obs: &mut [f32],
     ) -> Result<Vec<StepOut>> {
         let n = self.slots.len();
         let d = self.cfg.obs_dim();
-        if actions.len() != n || obs.len() != n * d || final_obs.len() != n * d {
+        let k = self.cfg.action_dim();
+        if actions.len() != n * k || obs.len() != n * d || final_obs.len() != n * d {
             return Err(HeadstabError::arg(
                 "actions",
-                format!("expected {n} actions and {n} x {d} observation buffers"),
+                format!("expected {n} x {k} actions and {n} x {d} observation buffers"),
             ));
         }
-        if actions.iter().flatten().any(|a| !a.is_finite()) {
+        if actions.iter().any(|a| !a.is_finite()) {
             return Err(HeadstabError::arg(
                 "action",
                 "must be finite (got NaN or inf)",
@@ -362,20 +353,20 @@ impl BatchEnv {
         let cfg = &self.cfg;
         let xi = &self.cycle_xi;
         #[allow(clippy::type_complexity)]
-        let work = |((slot, a), (o, fo)): ((&mut EnvSlot, &[f64; 2]), (&mut [f32], &mut [f32]))| {
-            step_slot(cfg, xi, slot, *a, o, fo)
+        let work = |((slot, a), (o, fo)): ((&mut EnvSlot, &[f64]), (&mut [f32], &mut [f32]))| {
+            step_slot(cfg, xi, slot, a, o, fo)
         };
         let results: Vec<Result<StepOut>> = if n == 1 {
             self.slots
                 .iter_mut()
-                .zip(actions.iter())
+                .zip(actions.chunks(k))
                 .zip(obs.chunks_mut(d).zip(final_obs.chunks_mut(d)))
                 .map(work)
                 .collect()
         } else {
             self.slots
                 .par_iter_mut()
-                .zip(actions.par_iter())
+                .zip(actions.par_chunks(k))
                 .zip(obs.par_chunks_mut(d).zip(final_obs.par_chunks_mut(d)))
                 .map(work)
                 .collect()
@@ -395,14 +386,14 @@ fn reset_slot(
             slot.seed = s;
             slot.episode = 0;
         }
-        None => slot.episode += 1,
+        None => slot.episode = slot.episode.wrapping_add(1),
     }
     slot.terrain = LookaheadSlopes::episode(cfg.terrain_sigma, slot.seed, slot.episode);
     let mut xi = *cycle_xi;
     if cfg.reset_noise_scale > 0.0 {
         let mut rng = ChaCha8Rng::seed_from_u64(slot.seed);
         rng.set_stream(NOISE_STREAM + slot.episode);
-        for &k in free_components(cfg.neck_mode.model()) {
+        for &k in free_components(cfg.control.mode.model()) {
             let z: f64 = StandardNormal.sample(&mut rng);
             xi[k] += cfg.reset_noise_scale * z;
         }
@@ -413,6 +404,9 @@ fn reset_slot(
     slot.elapsed = 0;
     slot.needs_reset = false;
     slot.last_torques = [0.0, 0.0];
+    slot.held = HeldAction::default();
+    let rest = cfg.control.resting_control(&cfg.params);
+    slot.walker.set_neck(rest);
     slot.footholds.clear();
     slot.footholds
         .push_back((slot.state.stance_toe, slot.state.slope));
@@ -420,23 +414,15 @@ fn reset_slot(
 }
 
 fn observe(cfg: &EnvConfig, slot: &EnvSlot, out: &mut [f32]) {
-    let st = &slot.state;
-    for k in 0..NQ {
-        out[k] = st.q[k] as f32;
-        out[NQ + k] = st.qd[k] as f32;
-    }
-    out[2 * NQ] = st.step_time as f32;
-    out[2 * NQ + 1] = st.slope as f32;
-    if cfg.observe_next_slope {
-        out[2 * NQ + 2] = slot.terrain.next as f32;
-    }
+    cfg.control
+        .observe(&slot.state, slot.terrain.next, &slot.held.action, out);
 }
 
 fn step_slot(
     cfg: &EnvConfig,
     cycle_xi: &[f64; NXI],
     slot: &mut EnvSlot,
-    action: [f64; 2],
+    action: &[f64],
     obs: &mut [f32],
     final_obs: &mut [f32],
 ) -> Result<StepOut> {
@@ -450,19 +436,34 @@ fn step_slot(
             ..Default::default()
         });
     }
-    let a = [action[0].clamp(-1.0, 1.0), action[1].clamp(-1.0, 1.0)];
-    let tau = [a[0] * cfg.torque_limits[0], a[1] * cfg.torque_limits[1]];
-    match cfg.neck_mode {
-        NeckMode::Torque => slot.walker.set_neck(NeckControl::External(tau)),
-        NeckMode::Residual => slot.walker.set_neck(NeckControl::Residual(tau)),
-        NeckMode::Pd | NeckMode::Rigid => {}
+    let spec = &cfg.control;
+    let k = spec.action_dim();
+    if spec.mode.is_actuated() {
+        slot.held.set(action, k);
+        slot.walker
+            .set_neck(spec.neck_control(&cfg.params, &slot.held.action[..k]));
     }
     let t = slot.walker.dynamics.torques(&slot.state.q, &slot.state.qd);
     let applied = [t.tau_n, t.tau_h];
     slot.last_torques = applied;
-    let out = slot
-        .walker
-        .run(&mut slot.state, &mut slot.terrain, cfg.control_dt, None)?;
+    let t0 = slot.state.time;
+    let out = match spec.act_at {
+        ActAt::Period => slot
+            .walker
+            .run(&mut slot.state, &mut slot.terrain, spec.control_dt, None)?,
+        ActAt::HeelStrike => {
+            let mut out = RunOutcome::default();
+            match slot
+                .walker
+                .walk_step(&mut slot.state, &mut slot.terrain, None)?
+            {
+                Ok(rec) => out.steps.push(rec),
+                Err(f) => out.fall = Some(f),
+            }
+            out
+        }
+    };
+    let duration = slot.state.time - t0;
     for s in &out.steps {
         let prev = slot.footholds.back().map_or([0.0, 0.0], |f| f.0);
         let d = s.impact.toe_displacement;
@@ -473,16 +474,15 @@ fn step_slot(
         }
     }
     slot.elapsed += 1;
-    let cost = cfg.control_dt
-        * ((applied[0] / cfg.torque_limits[0]).powi(2)
-            + (applied[1] / cfg.torque_limits[1]).powi(2));
+    let cost = duration * slot.held.action.iter().map(|a| a * a).sum::<f64>();
     let new_steps = out.steps.len() as u32;
     let terminated = out.fall.is_some();
     let truncated = !terminated
         && (cfg.max_walking_steps.is_some_and(|m| slot.state.steps >= m)
             || cfg.max_episode_steps.is_some_and(|m| slot.elapsed >= m));
+    let penalty = if terminated { cfg.fall_penalty } else { 0.0 };
     let res = StepOut {
-        reward: cfg.step_reward * f64::from(new_steps) - cfg.ctrl_cost_weight * cost,
+        reward: cfg.step_reward * f64::from(new_steps) - cfg.ctrl_cost_weight * cost - penalty,
         terminated,
         truncated,
         fall: out.fall.map(|f| f.reason),
@@ -516,8 +516,9 @@ mod tests {
         let d = b.config().obs_dim();
         let mut obs = vec![0.0; n * d];
         let mut fo = vec![0.0; n * d];
+        let acts: Vec<f64> = (0..n).flat_map(|_| a).collect();
         (0..k)
-            .map(|_| b.step(&vec![a; n], &mut obs, &mut fo).unwrap())
+            .map(|_| b.step(&acts, &mut obs, &mut fo).unwrap())
             .collect()
     }
 

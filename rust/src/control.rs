@@ -8,25 +8,122 @@
 use std::fmt;
 use std::sync::Arc;
 
+use serde::{Deserialize, Serialize};
+
 use crate::model::{ALPHA, BETA, GAMMA, LP, NQ, PHI, THETA};
 use crate::params::WalkerParams;
 
 /// A state-feedback neck law `(q, q') -> (tau_n, tau_h)` in N m.
 pub type NeckFeedback = Arc<dyn Fn(&[f64; NQ], &[f64; NQ]) -> [f64; 2] + Send + Sync>;
 
+/// Index of each entry of the upper-body state `x = (alpha, gamma, beta, alpha', gamma', beta')`
+/// that a [`NeckLaw`] feeds back.
+pub const UPPER_BODY_STATE: [&str; 6] = [
+    "alpha",
+    "gamma",
+    "beta",
+    "alpha_dot",
+    "gamma_dot",
+    "beta_dot",
+];
+
+/// A linear neck law evaluated at every dynamics evaluation (the physics rate):
+///
+/// `tau_n = bias_n - sum_j neck[j] (x_j - r_j)`, `tau_h = bias_h - sum_j head[j] (x_j - r_j)`,
+///
+/// on the upper body's absolute angles and rates `x = (alpha, gamma, beta, alpha', gamma',
+/// beta')` (rad, rad/s; [`UPPER_BODY_STATE`]), with the reference `r = (0, gamma_ref, beta_ref,
+/// 0, 0, 0)` (zero unless a set-point action moves it). Gains on angles are in N m/rad, on rates
+/// in N m s/rad; `bias` in N m. The paper's head stabilization is the diagonal law
+/// [`NeckLaw::paper`]; the tuned PD of `headstab_gym.policies.TunedPD` is a full one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NeckLaw {
+    /// Gains of the neck torque `tau_n` on `x`.
+    pub neck: [f64; 6],
+    /// Gains of the head torque `tau_h` on `x`.
+    pub head: [f64; 6],
+    /// Constant torques `(tau_n, tau_h)` (N m).
+    #[serde(default)]
+    pub bias: [f64; 2],
+}
+
+impl NeckLaw {
+    /// The paper's head stabilization with the gains of `p`:
+    /// `tau_n = -K_n,p gamma - K_n,d gamma'`, `tau_h = -K_h,p beta - K_h,d beta'`.
+    pub fn paper(p: &WalkerParams) -> Self {
+        NeckLaw {
+            neck: [0.0, p.k_n_p, 0.0, 0.0, p.k_n_d, 0.0],
+            head: [0.0, 0.0, p.k_h_p, 0.0, 0.0, p.k_h_d],
+            bias: [0.0, 0.0],
+        }
+    }
+
+    /// Every entry finite; errors name the field.
+    pub fn validate(&self) -> crate::error::Result<()> {
+        let all = self.neck.iter().chain(&self.head).chain(&self.bias);
+        if all.clone().any(|v| !v.is_finite()) {
+            return Err(crate::error::HeadstabError::arg(
+                "neck_law",
+                "gains and bias must be finite",
+            ));
+        }
+        Ok(())
+    }
+
+    /// `(tau_n, tau_h)` (N m) at `(q, q')` with the set-points `(gamma_ref, beta_ref)` (rad).
+    ///
+    /// For the paper's diagonal law and zero set-points this is bit-for-bit
+    /// `(-K_n,p gamma - K_n,d gamma', -K_h,p beta - K_h,d beta')`: the extra terms are exact
+    /// zeros.
+    #[inline]
+    pub fn torques(&self, q: &[f64; NQ], qd: &[f64; NQ], set_point: [f64; 2]) -> [f64; 2] {
+        let x = [
+            q[ALPHA],
+            q[GAMMA] - set_point[0],
+            q[BETA] - set_point[1],
+            qd[ALPHA],
+            qd[GAMMA],
+            qd[BETA],
+        ];
+        let dot = |k: &[f64; 6]| {
+            let mut s = k[0] * x[0];
+            for j in 1..6 {
+                s += k[j] * x[j];
+            }
+            s
+        };
+        [self.bias[0] - dot(&self.neck), self.bias[1] - dot(&self.head)]
+    }
+}
+
+/// What a set-point action asks of a [`NeckLaw`]: new references for the absolute neck and head
+/// angles, and scales of each joint's gains (1 = unchanged).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SetPoint {
+    /// `(gamma_ref, beta_ref)` (rad).
+    pub reference: [f64; 2],
+    /// Multipliers of the neck law's and the head law's torques `(s_n, s_h)` (> 0).
+    pub gain_scale: [f64; 2],
+}
+
 /// Who sets the neck torque `tau_n` (torso-neck joint) and head torque `tau_h` (neck-head joint).
 /// Model A ties the neck and head to the torso, so these torques are internal there and ignored.
 #[derive(Clone, Default)]
 pub enum NeckControl {
-    /// The paper's head stabilization: `tau_n = -K_n,p gamma - K_n,d gamma'`,
-    /// `tau_h = -K_h,p beta - K_h,d beta'`.
+    /// The paper's head stabilization, [`NeckLaw::paper`] of the walker's parameters.
     #[default]
     PaperPd,
-    /// Constant external torques `(tau_n, tau_h)` (N m) replacing the PD (the RL action, held over
-    /// a control period).
+    /// A linear law at the physics rate.
+    Law(NeckLaw),
+    /// Constant external torques `(tau_n, tau_h)` (N m) replacing the law (the RL action in
+    /// torque mode, held over a control period).
     External([f64; 2]),
-    /// The paper's PD plus a constant residual `(tau_n, tau_h)` (N m).
-    Residual([f64; 2]),
+    /// A law plus a constant residual `(tau_n, tau_h)` (N m).
+    Residual(NeckLaw, [f64; 2]),
+    /// A law with moved set-points and scaled gains:
+    /// `tau = gain_scale * law(q, q'; reference)`, per joint.
+    SetPoint(NeckLaw, SetPoint),
     /// A state feedback replacing the PD, evaluated at every dynamics evaluation.
     Feedback(NeckFeedback),
 }
@@ -35,8 +132,10 @@ impl fmt::Debug for NeckControl {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             NeckControl::PaperPd => write!(f, "PaperPd"),
+            NeckControl::Law(l) => write!(f, "Law({l:?})"),
             NeckControl::External(t) => write!(f, "External({t:?})"),
-            NeckControl::Residual(t) => write!(f, "Residual({t:?})"),
+            NeckControl::Residual(l, t) => write!(f, "Residual({l:?}, {t:?})"),
+            NeckControl::SetPoint(l, s) => write!(f, "SetPoint({l:?}, {s:?})"),
             NeckControl::Feedback(_) => write!(f, "Feedback(<fn>)"),
         }
     }
@@ -45,10 +144,7 @@ impl fmt::Debug for NeckControl {
 /// The paper's neck and head PD torques `(tau_n, tau_h)` (N m) on the absolute angles.
 #[inline]
 pub fn paper_neck_pd(q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> [f64; 2] {
-    [
-        -p.k_n_p * q[GAMMA] - p.k_n_d * qd[GAMMA],
-        -p.k_h_p * q[BETA] - p.k_h_d * qd[BETA],
-    ]
+    NeckLaw::paper(p).torques(q, qd, [0.0, 0.0])
 }
 
 impl NeckControl {
@@ -57,10 +153,15 @@ impl NeckControl {
     pub fn torques(&self, q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> [f64; 2] {
         match self {
             NeckControl::PaperPd => paper_neck_pd(q, qd, p),
+            NeckControl::Law(l) => l.torques(q, qd, [0.0, 0.0]),
             NeckControl::External(t) => *t,
-            NeckControl::Residual(r) => {
-                let pd = paper_neck_pd(q, qd, p);
+            NeckControl::Residual(l, r) => {
+                let pd = l.torques(q, qd, [0.0, 0.0]);
                 [pd[0] + r[0], pd[1] + r[1]]
+            }
+            NeckControl::SetPoint(l, s) => {
+                let t = l.torques(q, qd, s.reference);
+                [s.gain_scale[0] * t[0], s.gain_scale[1] * t[1]]
             }
             NeckControl::Feedback(f) => f(q, qd),
         }
@@ -173,11 +274,46 @@ mod tests {
         let q = [0.0, 1.0, 0.3, 0.01, 0.02, 0.03];
         let qd = [0.0, 0.0, 0.0, 0.1, 0.2, 0.3];
         let pd = NeckControl::PaperPd.torques(&q, &qd, &p);
-        let r = NeckControl::Residual([1.0, -2.0]).torques(&q, &qd, &p);
+        let r = NeckControl::Residual(NeckLaw::paper(&p), [1.0, -2.0]).torques(&q, &qd, &p);
         assert!((r[0] - pd[0] - 1.0).abs() < 1e-12 && (r[1] - pd[1] + 2.0).abs() < 1e-12);
         assert_eq!(
             NeckControl::External([4.0, 5.0]).torques(&q, &qd, &p),
             [4.0, 5.0]
         );
+    }
+
+    /// The law reproduces the paper's PD bit for bit, and a zero set-point action changes
+    /// nothing; a set-point and a scale act as a hand computation says.
+    #[test]
+    fn neck_law_matches_the_paper_pd_and_hand_computations() {
+        let p = WalkerParams::default();
+        let q = [0.1, 0.98, 0.4, -0.031, 0.027, -0.0043];
+        let qd = [1.2, 0.01, -0.9, -0.28, -17.3, 0.6];
+        let hand = [
+            -p.k_n_p * q[GAMMA] - p.k_n_d * qd[GAMMA],
+            -p.k_h_p * q[BETA] - p.k_h_d * qd[BETA],
+        ];
+        assert_eq!(paper_neck_pd(&q, &qd, &p), hand);
+        let law = NeckLaw::paper(&p);
+        let zero = SetPoint {
+            reference: [0.0, 0.0],
+            gain_scale: [1.0, 1.0],
+        };
+        assert_eq!(NeckControl::SetPoint(law, zero).torques(&q, &qd, &p), hand);
+        let sp = SetPoint {
+            reference: [0.2, -0.1],
+            gain_scale: [2.0, 0.5],
+        };
+        let t = NeckControl::SetPoint(law, sp).torques(&q, &qd, &p);
+        let want_n = 2.0 * (-50.0 * (0.027 - 0.2) - 0.6 * -17.3);
+        let want_h = 0.5 * (-150.0 * (-0.0043 + 0.1) - 1.0 * 0.6);
+        assert!((t[0] - want_n).abs() < 1e-12 && (t[1] - want_h).abs() < 1e-12);
+        // a cross term: tau_n on the torso angle
+        let mut cross = law;
+        cross.neck[0] = 10.0;
+        cross.bias = [1.5, -0.5];
+        let t = NeckControl::Law(cross).torques(&q, &qd, &p);
+        assert!((t[0] - (1.5 - 10.0 * -0.031 + hand[0])).abs() < 1e-12);
+        assert!((t[1] - (-0.5 + hand[1])).abs() < 1e-12);
     }
 }

@@ -21,6 +21,24 @@ pub enum FallReason {
     Toppled,
     /// No heel strike within `t_max` of the last one.
     Stall,
+    /// The state left the physical envelope: a generalized velocity beyond [`MAX_RATE`] in
+    /// magnitude, or a non-finite value (a blow-up, typically under extreme external neck
+    /// torques). The last state inside the envelope is kept; the episode ends as a fall.
+    Diverged,
+}
+
+/// Largest admissible magnitude of any generalized velocity (rad/s for the angles, m/s for
+/// `l_p`). On the paper's gaits the largest rate is the neck's impact jump: at most about 50 rad/s
+/// over 64 rough-terrain episodes at sigma = 0.03 (Model B, built-in PD). Four times that, a head
+/// spinning at 32 turns per second, is a numerical blow-up, not walking.
+pub const MAX_RATE: f64 = 200.0;
+
+/// Whether `(q, q')` is inside the physical envelope: every entry finite and every rate at most
+/// [`MAX_RATE`] in magnitude.
+#[inline]
+pub fn within_envelope(x: &[f64]) -> bool {
+    let n = x.len() / 2;
+    x[..n].iter().all(|v| v.is_finite()) && x[n..].iter().all(|v| v.abs() <= MAX_RATE)
 }
 
 impl FallReason {
@@ -30,14 +48,16 @@ impl FallReason {
             FallReason::BodyContact => "body_contact",
             FallReason::Toppled => "toppled",
             FallReason::Stall => "stall",
+            FallReason::Diverged => "diverged",
         }
     }
 
     /// All reasons, in a fixed order (for counting tables).
-    pub const ALL: [FallReason; 3] = [
+    pub const ALL: [FallReason; 4] = [
         FallReason::BodyContact,
         FallReason::Toppled,
         FallReason::Stall,
+        FallReason::Diverged,
     ];
 }
 

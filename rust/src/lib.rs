@@ -22,6 +22,7 @@
 pub mod batch;
 pub mod control;
 pub mod dynamics;
+pub mod env_spec;
 pub mod error;
 pub mod events;
 pub mod fastmath;
@@ -37,7 +38,8 @@ pub mod walker;
 #[cfg(feature = "python")]
 mod python;
 
-pub use control::NeckControl;
+pub use control::{NeckControl, NeckLaw};
+pub use env_spec::{ActAt, ControlSpec, NeckMode};
 pub use error::{HeadstabError, Result};
 pub use events::{Fall, FallReason};
 pub use model::Model;

@@ -1,31 +1,36 @@
 //! Neck controllers evaluated natively at the env's control period: the paper's PD law computed
 //! from the observation, zero torque, and learned MLPs exported from Stable-Baselines3 (weights,
-//! activations, VecNormalize observation statistics, action clipping and torque scaling).
+//! activations, VecNormalize observation statistics, action clipping and scaling).
 //!
-//! [`PolicyProcess`] runs a policy exactly as `HeadStabWalker-v0` does (observation layout,
-//! action clipping to [-1, 1], scaling by the torque limits, the action held for `control_dt`
-//! through heel strikes, control instants counted from the episode start), as a
-//! [`StepProcess`] so that every MFPT estimator evaluates learned controllers at core speed.
-//!
-//! Observation layout (float32, as the env): `q (6), q' (6), step_time, slope[, next_slope]`.
+//! [`PolicyProcess`] runs a policy exactly as `HeadStabWalker-v0` does, through the same
+//! [`ControlSpec`] (observation layout, action modes and clipping, the action held for
+//! `control_dt` through heel strikes with control instants counted from the episode start, or one
+//! decision per walking step), as a [`StepProcess`] so that every MFPT estimator evaluates learned
+//! controllers at core speed.
 
 use std::fmt;
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::NeckControl;
+use crate::env_spec::{ActAt, ControlSpec, HeldAction, NeckMode, MAX_ACTION_DIM};
 use crate::error::{HeadstabError, Result};
 use crate::mfpt::process::{LookaheadSlopes, NoiseStats, StepOutcome, StepProcess, Stream, Tilt};
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
 use crate::terrain::SlopeSource;
-use crate::walker::{Advance, Walker, WalkerState, NXI};
+use crate::walker::{Advance, Walker, WalkerState, GRID_TOL, NXI};
 
-/// A neck controller: one observation in, an action in [-1, 1]^2 out (clipped by the caller).
+/// Format tag of the policy files written by this version.
+pub const POLICY_FORMAT: &str = "headstab-policy-v2";
+/// Older format still read (torque and residual modes at a control period; its missing fields
+/// take [`ControlSpec`]'s defaults, which reproduce its semantics).
+pub const POLICY_FORMAT_V1: &str = "headstab-policy-v1";
+
+/// A neck controller: one observation in, an action out (clipped to [-1, 1] by the caller).
 pub trait NeckPolicy: Send + Sync + fmt::Debug {
-    /// The action for observation `obs` (env layout).
-    fn act(&self, obs: &[f32]) -> [f64; 2];
+    /// Write the action for observation `obs` (env layout) into `out` (the action's length).
+    fn act(&self, obs: &[f32], out: &mut [f64]);
 }
 
 /// The paper's head stabilization computed from the observation and expressed as an action:
@@ -50,14 +55,12 @@ impl PdPolicy {
 }
 
 impl NeckPolicy for PdPolicy {
-    fn act(&self, obs: &[f32]) -> [f64; 2] {
+    fn act(&self, obs: &[f32], out: &mut [f64]) {
         let (g, gd) = (obs[4] as f64, obs[NQ + 4] as f64);
         let (b, bd) = (obs[5] as f64, obs[NQ + 5] as f64);
         let [kp, kd, hp, hd] = self.gains;
-        [
-            (-kp * g - kd * gd) / self.torque_limits[0],
-            (-hp * b - hd * bd) / self.torque_limits[1],
-        ]
+        out[0] = (-kp * g - kd * gd) / self.torque_limits[0];
+        out[1] = (-hp * b - hd * bd) / self.torque_limits[1];
     }
 }
 
@@ -66,8 +69,8 @@ impl NeckPolicy for PdPolicy {
 pub struct ZeroPolicy;
 
 impl NeckPolicy for ZeroPolicy {
-    fn act(&self, _obs: &[f32]) -> [f64; 2] {
-        [0.0, 0.0]
+    fn act(&self, _obs: &[f32], out: &mut [f64]) {
+        out.fill(0.0);
     }
 }
 
@@ -146,8 +149,9 @@ pub struct Mlp {
 }
 
 impl Mlp {
-    /// Check shapes and values; `obs_dim` is the env's observation length.
-    pub fn validate(&self, obs_dim: usize) -> Result<()> {
+    /// Check shapes and values; `obs_dim` is the env's observation length and `action_dim` the
+    /// action's.
+    pub fn validate(&self, obs_dim: usize, action_dim: usize) -> Result<()> {
         if self.layers.is_empty() {
             return Err(HeadstabError::arg("layers", "at least one layer is needed"));
         }
@@ -161,6 +165,12 @@ impl Mlp {
                         l.weight.len(),
                         l.bias.len()
                     ),
+                ));
+            }
+            if l.bias.len() > MAX_WIDTH {
+                return Err(HeadstabError::arg(
+                    "layers",
+                    format!("layer {i} is {} wide; at most {MAX_WIDTH}", l.bias.len()),
                 ));
             }
             if let Some(r) = l.weight.iter().position(|row| row.len() != width) {
@@ -185,10 +195,10 @@ impl Mlp {
             }
             width = l.bias.len();
         }
-        if width != 2 {
+        if width != action_dim {
             return Err(HeadstabError::arg(
                 "layers",
-                format!("the last layer must output 2 actions, got {width}"),
+                format!("the last layer must output {action_dim} actions, got {width}"),
             ));
         }
         if let Some(n) = &self.obs_norm {
@@ -198,174 +208,263 @@ impl Mlp {
                     format!("mean/var must have {obs_dim} entries"),
                 ));
             }
-            if n.var.iter().any(|v| !(v.is_finite() && *v >= 0.0))
-                || n.mean.iter().any(|v| !v.is_finite())
-                || n.clip.is_nan()
-                || n.clip <= 0.0
-                || n.epsilon.is_nan()
-                || n.epsilon < 0.0
-            {
+            let finite = n.mean.iter().chain(&n.var).all(|v| v.is_finite());
+            if !finite || n.var.iter().any(|v| *v < 0.0) {
                 return Err(HeadstabError::arg(
                     "obs_norm",
                     "non-finite or negative statistics",
+                ));
+            }
+            if !(n.clip.is_finite() && n.clip > 0.0) {
+                return Err(HeadstabError::arg("obs_norm", "clip must be finite and > 0"));
+            }
+            if !(n.epsilon.is_finite() && n.epsilon >= 0.0) {
+                return Err(HeadstabError::arg(
+                    "obs_norm",
+                    "epsilon must be finite and >= 0",
+                ));
+            }
+            if let Some(i) = n.var.iter().position(|v| v + n.epsilon <= 0.0) {
+                return Err(HeadstabError::arg(
+                    "obs_norm",
+                    format!("var[{i}] + epsilon must be > 0 (the normalization divides by it)"),
                 ));
             }
         }
         Ok(())
     }
 
+    /// The network compiled for evaluation (flat weights, no allocation per call).
+    pub fn compile(&self) -> MlpNet {
+        let (shift, scale, clip) = match &self.obs_norm {
+            Some(n) => (
+                n.mean.clone(),
+                n.var.iter().map(|v| 1.0 / (v + n.epsilon).sqrt()).collect(),
+                n.clip,
+            ),
+            None => (Vec::new(), Vec::new(), f64::INFINITY),
+        };
+        let mut weights = Vec::new();
+        let mut shapes = Vec::new();
+        let mut width = self.layers.first().map_or(0, |l| l.weight[0].len());
+        for l in &self.layers {
+            for (row, b) in l.weight.iter().zip(&l.bias) {
+                weights.extend_from_slice(row);
+                weights.push(*b);
+            }
+            shapes.push((l.bias.len(), width));
+            width = l.bias.len();
+        }
+        MlpNet {
+            weights,
+            shapes,
+            activation: self.activation,
+            output_activation: self.output_activation,
+            shift,
+            scale,
+            clip,
+        }
+    }
+
     /// Network output for one observation (computed in f64).
     pub fn forward(&self, obs: &[f32]) -> Vec<f64> {
-        let mut x: Vec<f64> = obs.iter().map(|&v| v as f64).collect();
-        if let Some(n) = &self.obs_norm {
-            for (i, v) in x.iter_mut().enumerate() {
-                *v = ((*v - n.mean[i]) / (n.var[i] + n.epsilon).sqrt()).clamp(-n.clip, n.clip);
-            }
+        let net = self.compile();
+        let mut out = vec![0.0; self.layers.last().map_or(0, |l| l.bias.len())];
+        net.act(obs, &mut out);
+        out
+    }
+}
+
+/// Widest hidden layer an exported MLP may have.
+pub const MAX_WIDTH: usize = 1024;
+
+/// An [`Mlp`] laid out for fast evaluation: each layer's rows stored contiguously with their
+/// bias last, the observation normalization folded into a shift and a scale.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MlpNet {
+    weights: Vec<f64>,
+    /// (outputs, inputs) per layer.
+    shapes: Vec<(usize, usize)>,
+    activation: Activation,
+    output_activation: Activation,
+    shift: Vec<f64>,
+    scale: Vec<f64>,
+    clip: f64,
+}
+
+thread_local! {
+    /// Two layer buffers per thread (no allocation per evaluation).
+    static SCRATCH: std::cell::RefCell<(Vec<f64>, Vec<f64>)> =
+        std::cell::RefCell::new((vec![0.0; MAX_WIDTH], vec![0.0; MAX_WIDTH]));
+}
+
+impl NeckPolicy for MlpNet {
+    fn act(&self, obs: &[f32], out: &mut [f64]) {
+        SCRATCH.with(|s| {
+            let (a, b) = &mut *s.borrow_mut();
+            self.forward_into(obs, a, b, out);
+        });
+    }
+}
+
+impl MlpNet {
+    fn forward_into(&self, obs: &[f32], a: &mut [f64], b: &mut [f64], out: &mut [f64]) {
+        let n0 = obs.len();
+        for (i, v) in obs.iter().enumerate() {
+            let x = *v as f64;
+            a[i] = if self.shift.is_empty() {
+                x
+            } else {
+                ((x - self.shift[i]) * self.scale[i]).clamp(-self.clip, self.clip)
+            };
         }
-        let last = self.layers.len() - 1;
-        for (k, l) in self.layers.iter().enumerate() {
+        let mut width = n0;
+        let mut off = 0;
+        let last = self.shapes.len() - 1;
+        let (mut src, mut dst) = (a, b);
+        for (k, &(rows, cols)) in self.shapes.iter().enumerate() {
+            debug_assert_eq!(cols, width);
             let act = if k == last {
                 self.output_activation
             } else {
                 self.activation
             };
-            x = l
-                .weight
-                .iter()
-                .zip(&l.bias)
-                .map(|(row, b)| act.apply(row.iter().zip(&x).map(|(w, v)| w * v).sum::<f64>() + b))
-                .collect();
+            for r in 0..rows {
+                let w = &self.weights[off + r * (cols + 1)..off + (r + 1) * (cols + 1)];
+                let mut acc = w[cols];
+                for (wj, xj) in w[..cols].iter().zip(&src[..cols]) {
+                    acc += wj * xj;
+                }
+                dst[r] = act.apply(acc);
+            }
+            off += rows * (cols + 1);
+            width = rows;
+            std::mem::swap(&mut src, &mut dst);
         }
-        x
+        let n = out.len().min(width);
+        out[..n].copy_from_slice(&src[..n]);
     }
 }
 
-impl NeckPolicy for Mlp {
-    fn act(&self, obs: &[f32]) -> [f64; 2] {
-        let y = self.forward(obs);
-        [y[0], y[1]]
-    }
-}
-
-/// How a policy's action drives the neck (the env's `neck_control` for learned controllers).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ActionMode {
-    /// The scaled action replaces the PD torques.
-    Torque,
-    /// The scaled action is added to the paper's PD torques.
-    Residual,
-}
-
-/// The env settings a policy was trained with.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ControlConfig {
-    /// Torque or residual.
-    pub mode: ActionMode,
-    /// Control period (s).
-    pub control_dt: f64,
-    /// Torques (N m) of action +1.
-    pub torque_limits: [f64; 2],
-    /// The observation ends with the next slope.
-    pub observe_next_slope: bool,
-}
-
-impl ControlConfig {
-    /// Observation length.
-    pub fn obs_dim(&self) -> usize {
-        2 * NQ + 2 + usize::from(self.observe_next_slope)
-    }
-
-    /// Check the values; errors name the field.
-    pub fn validate(&self) -> Result<()> {
-        if !(self.control_dt.is_finite() && self.control_dt > 0.0) {
-            return Err(HeadstabError::arg("control_dt", "must be finite and > 0"));
-        }
-        if self
-            .torque_limits
-            .iter()
-            .any(|v| !(v.is_finite() && *v > 0.0))
-        {
-            return Err(HeadstabError::arg(
-                "torque_limits",
-                "must be finite and > 0",
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// An exported learned controller: `{"format": "headstab-policy-v1", "control": {...},
-/// "params": {...}?, "mlp": {...}}` as written by `headstab_gym.policies.export_sb3`.
+/// An exported controller: `{"format": "headstab-policy-v2", "control": {...}, "params":
+/// {...}?, "mlp": {...}?}` as written by `headstab_gym.export`. Without an `mlp` the file is a
+/// fixed neck law (`control.mode == "pd"`, the law in `control.neck_law`), as the tuned PD ships.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PolicyFile {
-    /// Always "headstab-policy-v1".
+    /// "headstab-policy-v2" (or "headstab-policy-v1", read only).
     pub format: String,
     /// Env settings used in training.
-    pub control: ControlConfig,
+    pub control: ControlSpec,
     /// Walker parameters used in training (defaults when absent).
     #[serde(default)]
     pub params: Option<WalkerParams>,
-    /// The network.
-    pub mlp: Mlp,
+    /// The network (absent for a fixed neck law).
+    #[serde(default)]
+    pub mlp: Option<Mlp>,
+    /// Free-form provenance (training command, seeds, scores); not used by the core.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub meta: Option<serde_json::Value>,
 }
 
 impl PolicyFile {
     /// Parse and validate.
     pub fn from_json(text: &str) -> Result<Self> {
-        let f: PolicyFile =
+        let mut f: PolicyFile =
             serde_json::from_str(text).map_err(|e| HeadstabError::Serde(e.to_string()))?;
-        if f.format != "headstab-policy-v1" {
-            return Err(HeadstabError::arg(
-                "format",
-                format!("expected \"headstab-policy-v1\", got {:?}", f.format),
-            ));
+        match f.format.as_str() {
+            POLICY_FORMAT => {}
+            POLICY_FORMAT_V1 => {
+                // v1 had no set-point mode and a 2-entry action in every mode
+                if !matches!(f.control.mode, NeckMode::Torque | NeckMode::Residual) {
+                    return Err(HeadstabError::arg(
+                        "control.mode",
+                        "a headstab-policy-v1 file has mode 'torque' or 'residual'",
+                    ));
+                }
+                f.format = POLICY_FORMAT.into();
+            }
+            other => {
+                return Err(HeadstabError::arg(
+                    "format",
+                    format!("expected \"{POLICY_FORMAT}\" or \"{POLICY_FORMAT_V1}\", got {other:?}"),
+                ))
+            }
         }
         f.control.validate()?;
         if let Some(p) = &f.params {
             p.validate()?;
         }
-        f.mlp.validate(f.control.obs_dim())?;
+        match (&f.mlp, f.control.mode) {
+            (Some(m), mode) if mode.is_actuated() => {
+                m.validate(f.control.obs_dim(), f.control.action_dim())?
+            }
+            (None, NeckMode::Pd) => {}
+            (Some(_), mode) => {
+                return Err(HeadstabError::arg(
+                    "control.mode",
+                    format!(
+                        "a network needs mode 'torque', 'residual' or 'setpoint', got {:?}",
+                        mode.name()
+                    ),
+                ))
+            }
+            (None, mode) => {
+                return Err(HeadstabError::arg(
+                    "mlp",
+                    format!("mode {:?} needs a network (only 'pd' files may omit it)", mode.name()),
+                ))
+            }
+        }
         Ok(f)
+    }
+
+    /// Walker parameters of the file (the defaults when absent).
+    pub fn walker_params(&self) -> WalkerParams {
+        self.params.clone().unwrap_or_default()
+    }
+
+    /// The JSON text.
+    pub fn to_json(&self) -> Result<String> {
+        serde_json::to_string(self).map_err(|e| HeadstabError::Serde(e.to_string()))
     }
 }
 
-/// Model B driven by a [`NeckPolicy`] at the control period, as the env does, as a
-/// [`StepProcess`] for the MFPT estimators.
+/// Model B driven by a [`NeckPolicy`] as the env drives it, as a [`StepProcess`] for the MFPT
+/// estimators.
 #[derive(Debug, Clone)]
 pub struct PolicyProcess {
     walker: Walker,
     policy: Arc<dyn NeckPolicy>,
-    control: ControlConfig,
+    control: ControlSpec,
     sigma: f64,
     terrain: LookaheadSlopes,
     tilt: Tilt,
     state: Option<WalkerState>,
     xi: [f64; NXI],
-    /// Time left in the current control period (s); 0 = decide at the next instant.
-    period_left: f64,
+    held: HeldAction,
     obs: Vec<f32>,
 }
 
 impl PolicyProcess {
-    /// A process for Model B with `params`, driven by `policy` under `control`, on terrain of
-    /// texture `sigma`.
+    /// A process for Model B with `params`, driven by `policy` under `control` (an actuated
+    /// mode), on terrain of texture `sigma`.
     pub fn new(
         params: WalkerParams,
         policy: Arc<dyn NeckPolicy>,
-        control: ControlConfig,
+        control: ControlSpec,
         sigma: f64,
     ) -> Result<Self> {
-        if !sigma.is_finite() || sigma < 0.0 {
+        crate::mfpt::check_sigma(sigma)?;
+        control.validate()?;
+        if !control.mode.is_actuated() {
             return Err(HeadstabError::arg(
-                "sigma",
-                format!("slope std must be finite and >= 0, got {sigma}"),
+                "control.mode",
+                "a policy process needs mode 'torque', 'residual' or 'setpoint'",
             ));
         }
-        control.validate()?;
-        let walker = Walker::new(Model::B, params, NeckControl::External([0.0, 0.0]))?;
+        let neck = control.resting_control(&params);
+        let walker = Walker::new(Model::B, params, neck)?;
         let obs = vec![0.0; control.obs_dim()];
         Ok(PolicyProcess {
             walker,
@@ -376,7 +475,7 @@ impl PolicyProcess {
             tilt: Tilt::IDENTITY,
             state: None,
             xi: [0.0; NXI],
-            period_left: 0.0,
+            held: HeldAction::default(),
             obs,
         })
     }
@@ -386,39 +485,35 @@ impl PolicyProcess {
         &self.walker
     }
 
-    fn observe(&mut self) {
-        let st = self.state.as_ref().expect("reset before observe");
-        for k in 0..NQ {
-            self.obs[k] = st.q[k] as f32;
-            self.obs[NQ + k] = st.qd[k] as f32;
-        }
-        self.obs[2 * NQ] = st.step_time as f32;
-        self.obs[2 * NQ + 1] = st.slope as f32;
-        if self.control.observe_next_slope {
-            self.obs[2 * NQ + 2] = self.terrain.next as f32;
-        }
-    }
-
     fn decide(&mut self) -> Result<()> {
-        self.observe();
-        let a = self.policy.act(&self.obs);
-        if !(a[0].is_finite() && a[1].is_finite()) {
+        let st = self.state.as_ref().expect("reset before decide");
+        self.control
+            .observe(st, self.terrain.next, &self.held.action, &mut self.obs);
+        let k = self.control.action_dim();
+        let mut a = [0.0; MAX_ACTION_DIM];
+        self.policy.act(&self.obs, &mut a[..k]);
+        if a.iter().any(|v| !v.is_finite()) {
             return Err(HeadstabError::arg(
                 "policy",
-                format!("non-finite action {a:?}"),
+                format!("non-finite action {:?}", &a[..k]),
             ));
         }
-        let a = [a[0].clamp(-1.0, 1.0), a[1].clamp(-1.0, 1.0)];
-        let tau = [
-            a[0] * self.control.torque_limits[0],
-            a[1] * self.control.torque_limits[1],
-        ];
-        self.walker.set_neck(match self.control.mode {
-            ActionMode::Torque => NeckControl::External(tau),
-            ActionMode::Residual => NeckControl::Residual(tau),
-        });
-        self.period_left = self.control.control_dt;
+        self.held.set(&a, k);
+        let neck = self
+            .control
+            .neck_control(self.walker.params(), &self.held.action[..k]);
+        self.walker.set_neck(neck);
+        self.held.period_left = self.control.control_dt;
         Ok(())
+    }
+
+    fn finish_step(&mut self) -> StepOutcome {
+        let st = self.state.as_mut().expect("checked");
+        let xi = self.walker.section(st);
+        let next = self.terrain.next_slope();
+        self.walker.heel_strike(st, next);
+        self.xi = xi;
+        StepOutcome::Step(xi)
     }
 }
 
@@ -429,7 +524,7 @@ impl StepProcess for PolicyProcess {
         let first = self.terrain.next_slope();
         self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
         self.xi = *xi;
-        self.period_left = 0.0;
+        self.held = HeldAction::default();
         Ok(())
     }
 
@@ -437,24 +532,27 @@ impl StepProcess for PolicyProcess {
         if self.state.is_none() {
             return Err(HeadstabError::arg("process", "step() before reset()"));
         }
+        if self.control.act_at == ActAt::HeelStrike {
+            self.decide()?;
+            let st = self.state.as_mut().expect("checked");
+            return match self.walker.integrate(st, f64::INFINITY, None)? {
+                Advance::PreImpact => Ok(self.finish_step()),
+                Advance::Fall(f) => Ok(StepOutcome::Fall(f)),
+                Advance::TimeUp => unreachable!("infinite duration"),
+            };
+        }
         loop {
-            if self.period_left <= 1e-15 {
+            if self.held.period_left <= GRID_TOL {
                 self.decide()?;
             }
             let st = self.state.as_mut().expect("checked");
             let t0 = st.time;
-            let adv = self.walker.integrate(st, self.period_left, None)?;
-            self.period_left -= st.time - t0;
+            let adv = self.walker.integrate(st, self.held.period_left, None)?;
+            self.held.period_left -= st.time - t0;
             match adv {
-                Advance::TimeUp => self.period_left = 0.0,
+                Advance::TimeUp => self.held.period_left = 0.0,
                 Advance::Fall(f) => return Ok(StepOutcome::Fall(f)),
-                Advance::PreImpact => {
-                    let xi = self.walker.section(st);
-                    let next = self.terrain.next_slope();
-                    self.walker.heel_strike(st, next);
-                    self.xi = xi;
-                    return Ok(StepOutcome::Step(xi));
-                }
+                Advance::PreImpact => return Ok(self.finish_step()),
             }
         }
     }
@@ -501,57 +599,101 @@ impl StepProcess for PolicyProcess {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::batch::{BatchEnv, EnvConfig, NeckMode};
+    use crate::batch::{BatchEnv, EnvConfig};
     use crate::limit_cycle::paper_limit_cycle;
+    use rand::{Rng, SeedableRng};
 
-    fn control() -> ControlConfig {
-        ControlConfig {
-            mode: ActionMode::Torque,
-            control_dt: 0.01,
-            torque_limits: [50.0, 50.0],
-            observe_next_slope: false,
+    /// A small tanh network with seeded random weights (an arbitrary deterministic policy).
+    fn random_mlp(obs_dim: usize, action_dim: usize, seed: u64) -> Mlp {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut layer = |o: usize, i: usize, s: f64| Dense {
+            weight: (0..o)
+                .map(|_| (0..i).map(|_| s * (rng.random::<f64>() - 0.5)).collect())
+                .collect(),
+            bias: (0..o).map(|_| 0.2 * (rng.random::<f64>() - 0.5)).collect(),
+        };
+        Mlp {
+            layers: vec![layer(8, obs_dim, 1.0), layer(action_dim, 8, 0.3)],
+            activation: Activation::Tanh,
+            output_activation: Activation::Identity,
+            obs_norm: None,
         }
     }
 
-    /// The native process and the env engine agree step for step with the same policy and seed.
+    /// Walking steps (and the end state) of the env engine driven by `policy` for one episode.
+    fn env_episode(cfg: &EnvConfig, policy: &dyn NeckPolicy, seed: u64, cap: u64) -> (u64, bool) {
+        let mut env = BatchEnv::new(cfg.clone(), 1).unwrap();
+        env.reset(0, Some(seed)).unwrap();
+        let d = cfg.obs_dim();
+        let k = cfg.action_dim();
+        let mut obs = vec![0.0f32; d];
+        let mut fin = vec![0.0f32; d];
+        let mut a = vec![0.0; k];
+        env.observe(0, &mut obs);
+        loop {
+            policy.act(&obs, &mut a);
+            let out = env.step(&a, &mut obs, &mut fin).unwrap();
+            if out[0].terminated || out[0].walking_steps >= cap {
+                return (out[0].walking_steps, out[0].terminated);
+            }
+        }
+    }
+
+    fn process_episode(
+        cfg: &EnvConfig,
+        policy: Arc<dyn NeckPolicy>,
+        seed: u64,
+        cap: u64,
+    ) -> (u64, bool) {
+        let xi = paper_limit_cycle(&Walker::paper(Model::B)).unwrap().xi;
+        let mut proc =
+            PolicyProcess::new(cfg.params.clone(), policy, cfg.control.clone(), cfg.terrain_sigma)
+                .unwrap();
+        proc.reset(&xi, Stream::episode(seed, 0)).unwrap();
+        loop {
+            match proc.step().unwrap() {
+                StepOutcome::Step(_) if proc.steps() >= cap => return (proc.steps(), false),
+                StepOutcome::Step(_) => {}
+                StepOutcome::Fall(_) => return (proc.steps(), true),
+            }
+        }
+    }
+
+    /// The native process and the env engine agree on every episode, in every actuated mode, at
+    /// a control period and once per walking step, with the optional observations.
     #[test]
     fn policy_process_matches_the_env_engine() {
         let params = WalkerParams::default();
-        let pd = PdPolicy::paper(&params, [50.0, 50.0]);
-        let xi = paper_limit_cycle(&Walker::paper(Model::B)).unwrap().xi;
-        for seed in [1u64, 2, 3] {
-            let mut proc =
-                PolicyProcess::new(params.clone(), Arc::new(pd), control(), 0.03).unwrap();
-            proc.reset(&xi, Stream::episode(seed, 0)).unwrap();
-            let mut native = 0;
-            while let StepOutcome::Step(_) = proc.step().unwrap() {
-                native += 1;
-                if native > 400 {
-                    break;
-                }
+        let mut cases: Vec<(EnvConfig, Arc<dyn NeckPolicy>)> = Vec::new();
+        let mut torque = EnvConfig::new(NeckMode::Torque);
+        torque.control.control_dt = 0.001;
+        cases.push((torque, Arc::new(PdPolicy::paper(&params, DEFAULT_LIMITS))));
+        for (mode, act_at, gains, extra) in [
+            (NeckMode::Setpoint, ActAt::Period, false, false),
+            (NeckMode::Setpoint, ActAt::Period, true, true),
+            (NeckMode::Residual, ActAt::Period, false, true),
+            (NeckMode::Setpoint, ActAt::HeelStrike, true, true),
+        ] {
+            let mut cfg = EnvConfig::new(mode);
+            cfg.control.act_at = act_at;
+            cfg.control.gain_scales = gains;
+            cfg.control.observe_next_slope = extra;
+            cfg.control.observe_previous_action = extra;
+            cfg.control.control_dt = 0.013;
+            let mlp = random_mlp(cfg.obs_dim(), cfg.action_dim(), 7);
+            cases.push((cfg, Arc::new(mlp.compile())));
+        }
+        for (cfg, policy) in &cases {
+            for seed in [1u64, 2] {
+                let a = env_episode(cfg, policy.as_ref(), seed, 60);
+                let b = process_episode(cfg, policy.clone(), seed, 60);
+                assert_eq!(a, b, "{:?} seed {seed}", cfg.control);
+                assert!(a.0 > 0, "{:?} seed {seed}: the episode should walk", cfg.control);
             }
-            let mut cfg = EnvConfig::new(NeckMode::Torque);
-            cfg.control_dt = 0.01;
-            cfg.terrain_sigma = 0.03;
-            let mut env = BatchEnv::new(cfg.clone(), 1).unwrap();
-            env.reset(0, Some(seed)).unwrap();
-            let d = cfg.obs_dim();
-            let mut obs = vec![0.0f32; d];
-            let mut fin = vec![0.0f32; d];
-            env.observe(0, &mut obs);
-            let mut steps = 0;
-            for _ in 0..100_000 {
-                let a = pd.act(&obs);
-                let out = env.step(&[a], &mut obs, &mut fin).unwrap();
-                steps = out[0].walking_steps;
-                if out[0].terminated || steps > 400 {
-                    break;
-                }
-            }
-            assert_eq!(native, steps, "seed {seed}");
-            assert!(native > 0, "seed {seed}: the episode should walk");
         }
     }
+
+    const DEFAULT_LIMITS: [f64; 2] = crate::env_spec::DEFAULT_TORQUE_LIMITS;
 
     #[test]
     fn mlp_validates_shapes_and_computes() {
@@ -570,13 +712,30 @@ mod tests {
             output_activation: Activation::Identity,
             obs_norm: None,
         };
-        mlp.validate(14).unwrap();
-        assert!(mlp.validate(15).is_err());
+        mlp.validate(14, 2).unwrap();
+        assert!(mlp.validate(15, 2).is_err());
+        assert!(mlp.validate(14, 4).is_err());
         let obs = [1.0f32; 14];
         let h = [1.4f64.tanh(), (-2.8f64 + 0.1).tanh(), (0.7f64 - 0.1).tanh()];
         let y = mlp.forward(&obs);
         assert!((y[0] - (h[0] + 0.5 * h[1] - h[2] + 0.3)).abs() < 1e-12);
         assert!((y[1] - (2.0 * h[1] + h[2] - 0.3)).abs() < 1e-12);
+        // observation normalization: (x - mean) / sqrt(var + eps), clipped
+        let mut normed = mlp.clone();
+        normed.obs_norm = Some(ObsNorm {
+            mean: vec![0.5; 14],
+            var: vec![3.0; 14],
+            clip: 0.25,
+            epsilon: 1.0,
+        });
+        let z = 0.25f64; // (1 - 0.5) / 2 = 0.25, at the clip
+        let h = [
+            (14.0 * 0.1 * z).tanh(),
+            (-14.0 * 0.2 * z + 0.1).tanh(),
+            (14.0 * 0.05 * z - 0.1).tanh(),
+        ];
+        let y = normed.forward(&obs);
+        assert!((y[0] - (h[0] + 0.5 * h[1] - h[2] + 0.3)).abs() < 1e-12);
         let bad = PolicyFile::from_json(r#"{"format": "x"}"#);
         assert!(bad.is_err());
     }

@@ -7,7 +7,8 @@ use crate::control::{JointTorques, NeckControl};
 use crate::dynamics::Dynamics;
 use crate::error::{HeadstabError, Result};
 use crate::events::{
-    apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, Fall, HeelStrikeInfo,
+    apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, within_envelope, Fall, FallReason,
+    HeelStrikeInfo,
 };
 use crate::integrate::{dp_step, error_norm, pi_factor, rk4_step_with_k1, State, NX};
 use crate::model::{
@@ -70,7 +71,19 @@ pub struct WalkerState {
     pub max_extension: f64,
     /// Next trial step of the adaptive integrator (s).
     pub h_adaptive: f64,
+    /// Error norm of the adaptive integrator's last accepted step (its PI controller's memory;
+    /// 1 at the start of each stance).
+    #[serde(default = "one")]
+    pub err_prev: f64,
 }
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Time tolerance (s) of [`Walker::integrate`]: a requested duration counts as elapsed when less
+/// than this is left (1 ns, far above the rounding of sums of 1 ms steps, far below any step).
+pub const GRID_TOL: f64 = 1e-9;
 
 /// A completed walking step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -279,6 +292,7 @@ impl Walker {
             liftoff: false,
             max_extension: 0.0,
             h_adaptive: p.dt,
+            err_prev: 1.0,
         })
     }
 
@@ -326,6 +340,7 @@ impl Walker {
         st.toe_above = swing_toe_height(&st.q, st.slope, p) > 0.0;
         st.liftoff = false;
         st.max_extension = st.q[LP] - p.l_p0;
+        st.err_prev = 1.0;
         info
     }
 
@@ -344,9 +359,15 @@ impl Walker {
         Ok(st)
     }
 
-    /// Integrate single support for at most `duration` seconds. Stops early just before a heel
-    /// strike (located to `heel_strike_tol` on the toe height, by re-integrating the step) or at a
-    /// fall. A non-finite state is an error.
+    /// Integrate single support in whole integrator steps until at least `duration` seconds
+    /// have elapsed (to [`GRID_TOL`]). Stops early just before a heel strike (located to
+    /// `heel_strike_tol` on the toe height, by re-integrating the step) or at a fall (a state
+    /// leaving the physical envelope is the fall `Diverged`, the last state inside kept).
+    ///
+    /// Steps are never shortened to meet `duration`: the integration grid is anchored at the
+    /// last heel strike whatever the caller's period, so a control loop that holds the walker's
+    /// own neck law (the zero action of the `setpoint` and `residual` modes) reproduces the free
+    /// walker bit for bit; the control period ends on the first grid point at or after it.
     pub fn integrate(
         &self,
         st: &mut WalkerState,
@@ -357,10 +378,9 @@ impl Walker {
         let f = |x: &State| self.dynamics.rhs(x);
         let t_end = st.time + duration;
         let mut k1_cache: Option<State> = None;
-        let mut err_prev = 1.0;
         loop {
             let remaining = t_end - st.time;
-            if remaining <= 1e-15 {
+            if remaining <= GRID_TOL {
                 return Ok(Advance::TimeUp);
             }
             let x0 = pack(&st.q, &st.qd);
@@ -370,11 +390,12 @@ impl Walker {
             };
             let (h, x1, k_next) = match p.integrator {
                 Integrator::Rk4 => {
-                    let h = p.dt.min(remaining);
+                    let h = p.dt;
                     (h, rk4_step_with_k1(&f, &x0, &k1, h), None)
                 }
                 Integrator::DormandPrince { rtol, atol, h_max } => {
-                    let mut h = st.h_adaptive.min(h_max).min(remaining);
+                    let mut h = st.h_adaptive.min(h_max);
+                    let err_prev = st.err_prev;
                     let mut tries = 0;
                     loop {
                         let s = dp_step(&f, &x0, &k1, h);
@@ -387,10 +408,8 @@ impl Walker {
                             } else {
                                 0.2
                             };
-                            err_prev = err.max(1e-4);
-                            if remaining > h || st.h_adaptive <= h {
-                                st.h_adaptive = (h * fac).min(h_max);
-                            }
+                            st.err_prev = err.max(1e-4);
+                            st.h_adaptive = (h * fac).min(h_max);
                             break (h, s.x, Some(s.k7));
                         }
                         if !err.is_finite() {
@@ -401,11 +420,13 @@ impl Walker {
                     }
                 }
             };
-            if x1.iter().any(|v| !v.is_finite()) {
-                return Err(HeadstabError::Diverged {
-                    t: st.time,
-                    steps: st.steps,
-                });
+            if !within_envelope(&x1) {
+                // keep the last state inside the envelope: observations stay finite
+                return Ok(Advance::Fall(Fall {
+                    reason: FallReason::Diverged,
+                    forward: st.q[PHI] > 0.0,
+                    step_time: st.step_time,
+                }));
             }
             let (q1, qd1) = unpack(&x1);
             let sk1 = skeleton(&q1, p);
@@ -511,8 +532,8 @@ impl Walker {
         }
     }
 
-    /// Simulate for `duration` seconds through any number of heel strikes (the env's control
-    /// period), stopping early at a fall.
+    /// Simulate for at least `duration` seconds (to the next point of the integration grid)
+    /// through any number of heel strikes (the env's control period), stopping early at a fall.
     pub fn run(
         &self,
         st: &mut WalkerState,
@@ -524,7 +545,7 @@ impl Walker {
         let mut out = RunOutcome::default();
         loop {
             let left = t_end - st.time;
-            if left <= 1e-15 {
+            if left <= GRID_TOL {
                 return Ok(out);
             }
             match self.integrate(st, left, rec.as_deref_mut())? {

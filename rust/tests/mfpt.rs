@@ -284,7 +284,7 @@ fn walker_model_a_estimators_agree() {
             "{:>9} {:7.2} [{:7.2}, {:7.2}] steps {} {:.1}s",
             r.method, r.estimate, r.ci95.0, r.ci95.1, r.total_steps, r.wall_time_s
         );
-        assert_eq!(r.fall_reasons.len(), 3);
+        assert_eq!(r.fall_reasons.len(), headstab::FallReason::ALL.len());
         assert_eq!(r.fall_reasons.values().sum::<u64>(), r.falls);
     }
     assert!(overlap(&d, &rn));

@@ -23,7 +23,7 @@ use crate::mfpt::{
 };
 use crate::model::Model;
 use crate::params::WalkerParams;
-use crate::policy::{NeckPolicy, PolicyFile, PolicyProcess};
+use crate::policy::{MlpNet, NeckPolicy, PolicyFile, PolicyProcess};
 use crate::walker::{Walker, NXI};
 use pyo3::types::PyDict;
 
@@ -36,8 +36,8 @@ enum Target {
     Policy(PolicyProcess),
 }
 
-/// Resolve `target` ("A", "B", "zero" or a NativePolicy) into a process source and the
-/// pre-impact state the episodes start from (the paper-PD limit cycle of the model).
+/// Resolve `target` ("A", "B", "zero", a neck-law dict or a NativePolicy) into a process source
+/// and the pre-impact state the episodes start from (the paper-PD limit cycle of the model).
 fn target_arg(
     py: Python<'_>,
     target: &Bound<'_, PyAny>,
@@ -51,17 +51,39 @@ fn target_arg(
             (Some(fp), _) => fp.clone(),
             (None, _) => WalkerParams::default(),
         };
-        let policy: Arc<dyn NeckPolicy> = Arc::new(file.mlp.clone());
         let control = file.control.clone();
-        let (proc_, xi) = guarded(py, move || {
+        let (t, xi) = guarded(py, move || {
             let xi = cached_limit_cycle(Model::B, &wp)?.xi;
-            Ok((PolicyProcess::new(wp, policy, control, sigma)?, xi))
+            let t = match &file.mlp {
+                Some(mlp) => {
+                    let policy: Arc<dyn NeckPolicy> = Arc::new(mlp.compile());
+                    Target::Policy(PolicyProcess::new(wp, policy, control, sigma)?)
+                }
+                None => {
+                    let neck = control.resting_control(&wp);
+                    Target::Walker(Walker::new(Model::B, wp, neck)?)
+                }
+            };
+            Ok((t, xi))
         })?;
-        return Ok((Target::Policy(proc_), xi, "native_policy".into()));
+        return Ok((t, xi, "native_policy".into()));
     }
-    let name: String = target
-        .extract()
-        .map_err(|_| arg_err(py, "target", "must be 'A', 'B', 'zero' or a NativePolicy"))?;
+    if let Ok(d) = target.cast::<PyDict>() {
+        let law = super::env::neck_law_arg(py, d.as_any())?.expect("a dict is not None");
+        let wp = params_arg(py, params)?;
+        let (walker, xi) = guarded(py, move || {
+            let xi = cached_limit_cycle(Model::B, &wp)?.xi;
+            Ok((Walker::new(Model::B, wp, NeckControl::Law(law))?, xi))
+        })?;
+        return Ok((Target::Walker(walker), xi, "neck_law".into()));
+    }
+    let name: String = target.extract().map_err(|_| {
+        arg_err(
+            py,
+            "target",
+            "must be 'A', 'B', 'zero', a neck-law dict or a NativePolicy",
+        )
+    })?;
     let wp = params_arg(py, params)?;
     let (model, neck) = match name.trim().to_ascii_lowercase().as_str() {
         "a" | "rigid" => (Model::A, NeckControl::PaperPd),
@@ -71,7 +93,7 @@ fn target_arg(
             return Err(arg_err(
                 py,
                 "target",
-                format!("expected 'A', 'B', 'zero' or a NativePolicy, got {name:?}"),
+                format!("expected 'A', 'B', 'zero', a neck-law dict or a NativePolicy, got {name:?}"),
             ))
         }
     };
@@ -184,12 +206,14 @@ fn summarize_direct(
     guarded(py, move || result_json(&summarize(&eps, seed, sigma)))
 }
 
-/// A learned neck controller exported by `headstab_gym.export.export_sb3`, evaluated in Rust.
+/// A neck controller exported by `headstab_gym.export`, evaluated in Rust: a learned network, or
+/// a fixed neck law (a file without a network).
 ///
-/// :param json: the policy file's text (format ``headstab-policy-v1``).
+/// :param json: the policy file's text (format ``headstab-policy-v2``, or ``-v1``).
 #[pyclass(name = "NativePolicy", module = "headstab_gym._core", frozen)]
 pub struct PyNativePolicy {
     pub(crate) file: Arc<PolicyFile>,
+    pub(crate) net: Option<Arc<MlpNet>>,
     pub(crate) text: String,
 }
 
@@ -199,10 +223,23 @@ impl PyNativePolicy {
     fn new(py: Python<'_>, json: String) -> PyResult<Self> {
         let text = json.clone();
         let file = guarded(py, move || PolicyFile::from_json(&json))?;
+        let net = file.mlp.as_ref().map(|m| Arc::new(m.compile()));
         Ok(PyNativePolicy {
             file: Arc::new(file),
+            net,
             text,
         })
+    }
+
+    /// Length of the action the policy outputs.
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.file.control.action_dim()
+    }
+
+    /// The ``control`` section (the env settings it was trained with) as JSON.
+    fn control_json(&self, py: Python<'_>) -> PyResult<String> {
+        serde_json::to_string(&self.file.control).map_err(|e| arg_err(py, "control", e.to_string()))
     }
 
     /// Length of the observation the policy expects.
@@ -217,7 +254,8 @@ impl PyNativePolicy {
     }
 
     /// Raw network outputs (before clipping to [-1, 1]) for a batch ``(N, obs_dim)`` or one
-    /// observation ``(obs_dim,)``; always returns ``(N, 2)`` float64.
+    /// observation ``(obs_dim,)``; always returns ``(N, action_dim)`` float64 (zeros for a fixed
+    /// neck law).
     fn act<'py>(
         &self,
         py: Python<'py>,
@@ -240,13 +278,18 @@ impl PyNativePolicy {
         if flat.iter().any(|v| !v.is_finite()) {
             return Err(arg_err(py, "obs", "observations must be finite"));
         }
-        let file = self.file.clone();
+        let net = self.net.clone();
+        let k = self.file.control.action_dim();
         let out = guarded(py, move || {
-            let mut out = Array2::<f64>::zeros((rows, 2));
-            for (i, row) in flat.chunks(d).enumerate() {
-                let a = file.mlp.act(row);
-                out[(i, 0)] = a[0];
-                out[(i, 1)] = a[1];
+            let mut out = Array2::<f64>::zeros((rows, k));
+            if let Some(net) = net {
+                let mut a = vec![0.0; k];
+                for (i, row) in flat.chunks(d).enumerate() {
+                    net.act(row, &mut a);
+                    for j in 0..k {
+                        out[(i, j)] = a[j];
+                    }
+                }
             }
             Ok(out)
         })?;
