@@ -8,6 +8,9 @@
     records as CSV and an optional video (.gif with Pillow, .mp4 with imageio[ffmpeg]).
 ``headstab mfpt ...``, ``headstab mfpt-curve ...``
     robustness on rough terrain (see :mod:`headstab_gym.cli_mfpt`).
+``headstab compare --policies P.json --sigmas 0.02,0.03``
+    the leaderboard: policies against the baselines on the same terrain
+    (see :mod:`headstab_gym.leaderboard`).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from headstab_gym import cli_mfpt
+from headstab_gym import cli_compare, cli_mfpt
 from headstab_gym._core import (
     SECTION_NAMES,
     HeadstabError,
@@ -165,6 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--video", default=None, help="write a video here (.gif or .mp4)")
     sim.add_argument("--fps", type=float, default=30.0)
     cli_mfpt.add_parsers(sub)
+    cli_compare.add_parser(sub)
     args = ap.parse_args(argv)
     try:
         if args.cmd == "limit-cycle":
@@ -173,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
             return cli_mfpt.run_mfpt(args)
         if args.cmd == "mfpt-curve":
             return cli_mfpt.run_curve(args)
+        if args.cmd == "compare":
+            return cli_compare.run(args)
         return _simulate(args)
     except (HeadstabError, ValueError) as e:
         print(f"headstab: error: {e}", file=sys.stderr)

@@ -132,6 +132,8 @@ def _resolve(target: Any) -> tuple[Any, str]:
     a Python callable."""
     if isinstance(target, NativePolicy):
         return target._core, "native_policy"
+    if isinstance(target, dict):
+        return target, "neck_law"
     law = getattr(target, "neck_law", None)
     if isinstance(law, dict):
         return law, getattr(target, "name", "neck_law")
@@ -173,27 +175,47 @@ def _direct_native(
     params: Any,
     progress: bool,
     chunk: int | None = None,
+    falls_needed: int | None = None,
+    budget_s: float | None = None,
 ) -> tuple[MfptResult, np.ndarray, list[str | None]]:
+    """Direct episodes ``0, 1, ...`` (episode ``j`` on stream ``(seed, j)``) in parallel chunks,
+    until ``episodes`` ran, or (when given) ``falls_needed`` falls were seen or ``budget_s``
+    seconds passed, whichever comes first. The estimate depends only on the episodes run."""
     t0 = time.perf_counter()
     steps: list[np.ndarray] = []
     reasons: list[str | None] = []
     bar = _progress(episodes, f"MFPT {name} sigma={sigma:g}", progress)
     chunk = chunk or max(8, min(256, episodes // 20 or 8))
     done = 0
+    falls = 0
     while done < episodes:
         n = min(chunk, episodes - done)
         s, r = _core.direct_episodes(core_target, sigma, seed, done, n, max_steps, params)
         steps.append(np.asarray(s))
         reasons.extend(r)
+        falls += sum(x is not None for x in r)
         done += n
         if bar is not None:
             bar.update(n)
+            bar.set_postfix(falls=falls, refresh=False)
+        if falls_needed is not None and falls >= falls_needed:
+            break
+        if budget_s is not None:
+            spent = time.perf_counter() - t0
+            if spent >= budget_s:
+                break
+            # keep a chunk to about a tenth of the budget
+            per_episode = spent / done
+            chunk = int(max(2, min(4 * chunk, 0.1 * budget_s / max(per_episode, 1e-9))))
     if bar is not None:
         bar.close()
     all_steps = np.concatenate(steps)
     res = MfptResult._from_core(
         _core.summarize_direct(all_steps, reasons, seed, sigma), name, time.perf_counter() - t0
     )
+    if done < episodes:
+        why = "falls reached" if falls_needed is not None and falls >= falls_needed else "budget"
+        res = replace(res, notes=[*res.notes, f"direct: stopped after {done} episodes ({why})"])
     return res, all_steps, reasons
 
 
@@ -277,6 +299,7 @@ def mfpt(
     budget_steps: float = 2e7,
     rare_method: str = "is",
     max_wall_s: float = 600.0,
+    budget_s: float | None = None,
     progress: bool = False,
     num_envs: int = 64,
     env_kwargs: dict[str, Any] | None = None,
@@ -297,6 +320,9 @@ def mfpt(
     :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
     :param rare_method: ``"is"`` (importance sampling) or ``"ams"`` (multilevel splitting).
     :param max_wall_s: ``"auto"`` stops enlarging a rare-event sample after this much time.
+    :param budget_s: ``"direct"`` without ``episodes``: run episodes until the falls needed for
+        ``rel_ci`` were seen or this many seconds passed (at most ``100 * falls needed``
+        episodes); the estimate then rests on the episodes run (reported in ``episodes``).
     :param progress: show a progress bar.
     :param num_envs: vector-env width for Python callables.
     :param env_kwargs: extra env arguments for Python callables (``neck_control`` etc.).
@@ -331,6 +357,20 @@ def mfpt(
             progress,
         )
     if method == "direct":
+        if episodes is None and budget_s is not None:
+            return _direct_native(
+                core_target,
+                name,
+                sigma,
+                seed,
+                100 * falls_needed,
+                max_steps,
+                params,
+                progress,
+                chunk=16,
+                falls_needed=falls_needed,
+                budget_s=budget_s,
+            )[0]
         return _direct_native(
             core_target, name, sigma, seed, episodes or falls_needed, max_steps, params, progress
         )[0]

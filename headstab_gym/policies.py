@@ -6,6 +6,8 @@ the result is ``(N, 2)`` (or ``(2,)``) float32 in [-1, 1], the env's normalized 
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -111,4 +113,53 @@ class ZeroTorque:
         return np.zeros((*o.shape[:-1], 2), dtype=np.float32)
 
 
-__all__ = ["PDHeadStabilization", "Policy", "ZeroTorque"]
+#: The tuned PD's policy file, written by ``agents/tune_pd.py`` (its ``meta`` holds the search
+#: command, the objective, the number of trials and the held-out scores).
+TUNED_PD_FILE = Path(__file__).resolve().parent / "data" / "tuned_pd.json"
+
+
+class TunedPD:
+    """The tuned-PD baseline: the best linear neck law found by a documented search.
+
+    ``tau = bias - K x`` on ``x = (alpha, gamma, beta, alpha', gamma', beta')`` at the physics
+    rate, like the paper's PD, with the gains found by ``agents/tune_pd.py`` (Optuna, on the
+    tuning streams of :mod:`headstab_gym.streams`, scored on the held-out leaderboard streams);
+    the numbers and the commands are in :data:`TUNED_PD_FILE` (``TunedPD().meta``).
+
+    As a policy it plays in the env of ``env_kwargs`` (``neck_control="pd"`` with this law), where
+    the action is ignored; :func:`headstab_gym.mfpt.mfpt` evaluates it natively. The law also
+    serves as the base of the ``"setpoint"`` and ``"residual"`` modes
+    (``gym.make(..., neck_law=TunedPD().neck_law)``).
+    """
+
+    name = "tuned_pd"
+
+    def __init__(self, neck_law: dict[str, Any] | None = None) -> None:
+        if neck_law is None:
+            doc = json.loads(TUNED_PD_FILE.read_text())
+            neck_law = doc["control"]["neck_law"]
+            self.meta: dict[str, Any] = dict(doc.get("meta") or {})
+        else:
+            self.meta = {}
+        self.neck_law: dict[str, Any] = {
+            "neck": [float(v) for v in neck_law["neck"]],
+            "head": [float(v) for v in neck_law["head"]],
+            "bias": [float(v) for v in neck_law.get("bias", (0.0, 0.0))],
+        }
+        if len(self.neck_law["neck"]) != 6 or len(self.neck_law["head"]) != 6:
+            raise ValueError("a neck law has 6 neck gains and 6 head gains")
+        self.env_kwargs: dict[str, Any] = {"neck_control": "pd", "neck_law": self.neck_law}
+
+    def torques(self, obs: np.ndarray) -> np.ndarray:
+        """The law's neck and head torques (N m) at the observed state, shape ``(..., 2)``."""
+        o = np.asarray(obs, dtype=np.float64)
+        x = np.stack([o[..., i] for i in (3, 4, 5, 9, 10, 11)], axis=-1)
+        k = np.array([self.neck_law["neck"], self.neck_law["head"]])
+        return np.asarray(self.neck_law["bias"]) - x @ k.T
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs)
+        return np.zeros((*o.shape[:-1], 2), dtype=np.float32)
+
+
+__all__ = ["TUNED_PD_FILE", "PDHeadStabilization", "Policy", "TunedPD", "ZeroTorque"]

@@ -69,9 +69,9 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     sub-env fell), Gymnasium's vector convention. The masks of the always-present keys are one
     shared read-only all-True array.
 
-    ``step`` hands a float32/float64 action array of shape ``(num_envs, action_dim)`` to the core as is
-    (read in place, NaN/inf rejected there with ``InvalidArgumentError``, a ``ValueError``); any
-    other input is converted and checked in Python first.
+    ``step`` hands a float32/float64 action array of shape ``(num_envs, action_dim)`` to the core
+    as is (read in place, NaN/inf rejected there with ``InvalidArgumentError``, a ``ValueError``);
+    any other input is converted and checked in Python first.
     """
 
     metadata: dict[str, Any] = {
@@ -266,6 +266,16 @@ def _sb3_class() -> type:
 
         def close(self) -> None:
             return None
+
+        @property
+        def terrain_sigma(self) -> float:
+            """Terrain texture (rad) of the episodes that start from now on (settable: a
+            curriculum changes it between episodes)."""
+            return float(self._core.terrain_sigma)
+
+        @terrain_sigma.setter
+        def terrain_sigma(self, value: float) -> None:
+            self._core.terrain_sigma = value
 
         def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
             return [getattr(self, attr_name) for _ in self._get_indices(indices)]

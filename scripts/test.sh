@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -m pip install --quiet --upgrade pip
-python3 -m pip install --quiet -e ".[test]"
+python3 -m pip install --quiet -e ".[test]" -c constraints.txt
 cargo fmt --all --check
 cargo clippy --all-targets -p headstab -- -D warnings
 cargo clippy -p headstab --features python -- -D warnings

@@ -1,4 +1,4 @@
-"""The agents/ scripts: train a tiny PPO on the native vector env, export it, compare MFPTs."""
+"""The agents/ tooling: train on the native vector env, export, reload, score; the leaderboard."""
 
 from __future__ import annotations
 
@@ -6,12 +6,18 @@ import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("yaml")
 
-AGENTS = Path(__file__).resolve().parents[1] / "agents"
+from headstab_gym import streams  # noqa: E402
+from headstab_gym.export import NativePolicy  # noqa: E402
+from headstab_gym.mfpt import mfpt  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+AGENTS = ROOT / "agents"
 
 
 def _load(name: str):
@@ -22,29 +28,107 @@ def _load(name: str):
     return mod
 
 
-def test_train_export_and_compare(tmp_path) -> None:
+@pytest.mark.parametrize(
+    "algo, env_kwargs",
+    [
+        ("ppo", ["act_at=heel_strike", "gain_scales=True", "observe_next_slope=True"]),
+        ("sac", ["observe_previous_action=True"]),
+    ],
+)
+def test_train_save_reload_export_and_score(tmp_path, algo, env_kwargs) -> None:
+    """A few thousand steps on the vector env; the exported native policy acts as SB3's
+    deterministic policy (two implementations, f32 vs torch), reloads, and walks."""
     run = tmp_path / "run"
-    assert _load("train").main(["--timesteps", "512", "--num-envs", "4", "--out", str(run)]) == 0
-    policy = json.loads((run / "policy.json").read_text())
-    assert policy["format"] == "headstab-policy-v2"
-    assert policy["control"]["mode"] == "residual"
-    assert policy["mlp"]["obs_norm"] is not None
-    out = tmp_path / "cmp"
     args = [
-        "--policies",
-        str(run / "policy.json"),
-        "--baselines",
-        "B",
-        "--sigmas",
-        "0.05",
-        "--method",
-        "direct",
-        "--rel-ci",
-        "0.5",
-        "--out",
-        str(out),
-    ]
-    assert _load("compare").main(args) == 0
-    rows = json.loads((out / "compare.json").read_text())
-    assert [r["target"] for r in rows] == ["B", "policy"]
-    assert all(r["falls"] > 0 for r in rows)
+        "--algo", algo, "--timesteps", "3000", "--num-envs", "4", "--out", str(run),
+        "--eval-freq", "1500", "--eval-episodes", "16", "--save-freq", "1000", "--quiet",
+        "--env-kwargs", *env_kwargs,
+    ]  # fmt: skip
+    if algo == "sac":
+        args += ["--hyperparams", "learning_starts=200", "batch_size=64"]
+    assert _load("train").main(args) == 0
+    rec = json.loads((run / "train.json").read_text())
+    lo, hi = rec["training_terrain_keys"]
+    assert streams.is_training_key(lo) and streams.is_training_key(hi)
+    assert rec["selection_seed"] == streams.SELECTION_SEED
+    assert len(rec["evaluations"]) >= 2 and rec["package_version"]
+    for name in ("policy.json", "final_policy.json", "model.zip", "vecnormalize.pkl", "best"):
+        assert (run / name).exists(), name
+    assert list((run / "checkpoints").glob("model_*_steps.zip"))
+    pol = NativePolicy.load(run / "final_policy.json")
+    assert pol.control["act_at"] == ("heel_strike" if algo == "ppo" else "period")
+    # the native policy computes what SB3 computes
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    model = {"ppo": PPO, "sac": SAC}[algo].load(run / "model.zip", device="cpu")
+    from headstab_gym.vector import make_sb3_vec_env
+
+    venv = VecNormalize.load(str(run / "vecnormalize.pkl"), make_sb3_vec_env(4, **pol.env_kwargs))
+    venv.training = False
+    rng = np.random.default_rng(0)
+    obs = venv.venv.reset() + rng.normal(0, 0.05, (4, pol.obs_dim)).astype(np.float32)
+    want, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+    got = pol(obs)
+    np.testing.assert_allclose(got, np.clip(want, -1, 1), atol=2e-5)
+    r = mfpt(pol, 0.05, "direct", episodes=8)
+    assert r.episodes == 8 and r.falls + r.censored == 8
+
+
+def test_resume_continues_from_the_last_checkpoint(tmp_path) -> None:
+    run = tmp_path / "run"
+    base = ["--timesteps", "2048", "--num-envs", "4", "--out", str(run), "--no-eval",
+            "--save-freq", "1024", "--quiet"]  # fmt: skip
+    train = _load("train")
+    assert train.main(base) == 0
+    assert train.main([*base[:1], "4096", *base[2:], "--resume"]) == 0
+    rec = json.loads((run / "train.json").read_text())
+    assert rec["resumed_from"] is not None and rec["timesteps"] >= 4096
+
+
+def test_overrides_parse_like_rl_zoo() -> None:
+    train = _load("train")
+    assert train.parse_overrides(["gamma=0.999", "n_steps:64", "policy_kwargs=dict(a=1)"]) == {
+        "gamma": 0.999,
+        "n_steps": 64,
+        "policy_kwargs": "dict(a=1)",
+    }
+    hp = train.load_hyperparams("ppo")
+    run = train.resolve(hp, {"observe_next_slope": True})
+    assert run["env_kwargs"]["observe_next_slope"] is True
+    assert isinstance(run["algo_kwargs"]["policy_kwargs"], dict)
+    with pytest.raises(ValueError):
+        train.parse_overrides(["gamma"])
+
+
+def test_leaderboard_tiny_budget(tmp_path) -> None:
+    from headstab_gym.cli import main
+
+    pol = tmp_path / "law.json"
+    from headstab_gym.export import export_neck_law
+    from headstab_gym.policies import TunedPD
+
+    export_neck_law(TunedPD().neck_law, pol)
+    out = tmp_path / "lb"
+    rc = main(
+        ["compare", "--baselines", "B,A", "--policies", str(pol), "--sigmas", "0.05",
+         "--budget-s", "1", "--rel-ci", "0.5", "--out", str(out), "--quiet"]
+    )  # fmt: skip
+    assert rc == 0
+    rows = json.loads((out / "leaderboard.json").read_text())
+    assert [r["controller"] for r in rows] == ["B", "A", "law"]
+    assert len({r["method"] for r in rows}) == 1  # one estimator per texture
+    assert all(r["seed"] == streams.LEADERBOARD_SEED for r in rows)
+    for name in ("leaderboard.md", "leaderboard.csv", "leaderboard.png"):
+        assert (out / name).stat().st_size > 0
+    assert "Model B (paper PD)" in (out / "leaderboard.md").read_text()
+
+
+def test_champion_loads_and_walks() -> None:
+    """The shipped champion walks further than Model B at sigma 0.03 (intervals separated)."""
+    path = AGENTS / "champion" / "policy.json"
+    pol = NativePolicy.load(path)
+    assert pol.meta.get("name") == "champion"
+    a = mfpt(pol, 0.03, "direct", episodes=150, seed=7)
+    b = mfpt("B", 0.03, "direct", episodes=150, seed=7)
+    assert a.ci95[0] > b.ci95[1], (a.ci95, b.ci95)

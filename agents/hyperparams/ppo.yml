@@ -1,11 +1,13 @@
-# RL-Zoo3-style hyperparameters for HeadStabWalker-v0 (neck controllers).
+# RL-Zoo3 hyperparameters of PPO for HeadStabWalker-v0 (neck controllers); also readable by
+# `python -m rl_zoo3.train --algo ppo --env HeadStabWalker-v0 --conf-file agents/hyperparams/ppo.yml`
+# (with `--gym-packages headstab_gym`).
 HeadStabWalker-v0:
   n_envs: 16
-  n_timesteps: 1000000
+  n_timesteps: 2000000
   policy: MlpPolicy
   normalize: true            # VecNormalize on observations and rewards
   n_steps: 256
-  batch_size: 512
+  batch_size: 1024
   gae_lambda: 0.95
   gamma: 0.995
   n_epochs: 10
@@ -14,5 +16,5 @@ HeadStabWalker-v0:
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
   env_kwargs:
-    neck_control: residual   # the action is added to the paper's PD
+    neck_control: setpoint   # the action moves the paper's PD set-points
     terrain_sigma: 0.03

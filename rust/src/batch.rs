@@ -283,6 +283,16 @@ impl BatchEnv {
         self.slots.is_empty()
     }
 
+    /// Change the terrain texture (rad) from each slot's next reset on (a training curriculum);
+    /// validated like the configuration.
+    pub fn set_terrain_sigma(&mut self, sigma: f64) -> Result<()> {
+        let mut cfg = self.cfg.clone();
+        cfg.terrain_sigma = sigma;
+        cfg.validate()?;
+        self.cfg = cfg;
+        Ok(())
+    }
+
     /// The pre-impact limit-cycle state the episodes start from.
     pub fn cycle_xi(&self) -> [f64; NXI] {
         self.cycle_xi
@@ -448,9 +458,10 @@ fn step_slot(
     slot.last_torques = applied;
     let t0 = slot.state.time;
     let out = match spec.act_at {
-        ActAt::Period => slot
-            .walker
-            .run(&mut slot.state, &mut slot.terrain, spec.control_dt, None)?,
+        ActAt::Period => {
+            slot.walker
+                .run(&mut slot.state, &mut slot.terrain, spec.control_dt, None)?
+        }
         ActAt::HeelStrike => {
             let mut out = RunOutcome::default();
             match slot

@@ -93,7 +93,10 @@ impl NeckLaw {
             }
             s
         };
-        [self.bias[0] - dot(&self.neck), self.bias[1] - dot(&self.head)]
+        [
+            self.bias[0] - dot(&self.neck),
+            self.bias[1] - dot(&self.head),
+        ]
     }
 }
 

@@ -282,10 +282,9 @@ impl ControlSpec {
         let a = |i: usize| action.get(i).copied().unwrap_or(0.0).clamp(-1.0, 1.0);
         let law = self.law(p);
         match self.mode {
-            NeckMode::Torque => NeckControl::External([
-                a(0) * self.torque_limits[0],
-                a(1) * self.torque_limits[1],
-            ]),
+            NeckMode::Torque => {
+                NeckControl::External([a(0) * self.torque_limits[0], a(1) * self.torque_limits[1]])
+            }
             NeckMode::Residual => NeckControl::Residual(
                 law,
                 [a(0) * self.torque_limits[0], a(1) * self.torque_limits[1]],
@@ -301,10 +300,7 @@ impl ControlSpec {
                 NeckControl::SetPoint(
                     law,
                     SetPoint {
-                        reference: [
-                            a(0) * self.setpoint_range[0],
-                            a(1) * self.setpoint_range[1],
-                        ],
+                        reference: [a(0) * self.setpoint_range[0], a(1) * self.setpoint_range[1]],
                         gain_scale: [scale(a(2)), scale(a(3))],
                     },
                 )
@@ -387,8 +383,10 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let mut s = ControlSpec::default();
-        s.control_dt = 1e-16;
+        let mut s = ControlSpec {
+            control_dt: 1e-16,
+            ..ControlSpec::default()
+        };
         assert!(format!("{}", s.validate().unwrap_err()).contains("control_dt"));
         s.control_dt = 0.01;
         s.setpoint_range = [0.3, f64::NAN];

@@ -1,4 +1,5 @@
-//! A branch-light `sin_cos` for the hot path (the dynamics evaluate five per call).
+//! A branch-light `sin_cos` for the hot path (the dynamics evaluate five per call), and a
+//! single-precision `tanh` for the native policy networks.
 //!
 //! Cody-Waite reduction by pi/2 followed by fdlibm's minimax kernels on [-pi/4, pi/4]; accurate
 //! to about 1 ulp for |x| < 1e5 (tested against the platform's libm on dense grids), falling back
@@ -89,5 +90,49 @@ mod tests {
             assert!((c - c0).abs() <= 2.3e-16, "{x}");
         }
         assert!(sin_cos(f64::NAN).0.is_nan());
+    }
+}
+
+/// `tanh` in single precision by a [13/6] rational approximation on [-7.9053, 7.9053] (beyond,
+/// the result rounds to +-1 in f32), branch-free so that a loop over a layer vectorizes.
+/// Maximum error 2.6e-8 in exact arithmetic and 4e-7 evaluated in f32 (a few f32 ulps, below the
+/// rounding of a 64-term f32 dot product), tested on a dense grid against `f64::tanh`.
+#[inline(always)]
+pub fn tanh_f32(x: f32) -> f32 {
+    const A1: f32 = 4.893_524_6e-3;
+    const A3: f32 = 6.372_619_3e-4;
+    const A5: f32 = 1.485_722_4e-5;
+    const A7: f32 = 5.122_297e-8;
+    const A9: f32 = -8.604_672e-11;
+    const A11: f32 = 2.000_188e-13;
+    const A13: f32 = -2.760_768_5e-16;
+    const B0: f32 = 4.893_525e-3;
+    const B2: f32 = 2.268_434_6e-3;
+    const B4: f32 = 1.185_347e-4;
+    const B6: f32 = 1.198_258_4e-6;
+    let x = x.clamp(-7.905_311, 7.905_311);
+    let x2 = x * x;
+    let p = x * (A1 + x2 * (A3 + x2 * (A5 + x2 * (A7 + x2 * (A9 + x2 * (A11 + x2 * A13))))));
+    let q = B0 + x2 * (B2 + x2 * (B4 + x2 * B6));
+    p / q
+}
+
+#[cfg(test)]
+mod tanh_tests {
+    use super::tanh_f32;
+
+    #[test]
+    fn tanh_f32_matches_libm_to_a_few_ulps() {
+        let mut worst: f64 = 0.0;
+        let n = 400_000;
+        for i in 0..=n {
+            let x = -12.0 + 24.0 * i as f64 / n as f64;
+            let e = (tanh_f32(x as f32) as f64 - (x as f32 as f64).tanh()).abs();
+            worst = worst.max(e);
+        }
+        assert!(worst < 5e-7, "max error {worst:e}");
+        assert_eq!(tanh_f32(0.0), 0.0);
+        assert_eq!(tanh_f32(-0.3), -tanh_f32(0.3));
+        assert_eq!(tanh_f32(f32::INFINITY), tanh_f32(100.0));
     }
 }

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env_spec::{ActAt, ControlSpec, HeldAction, NeckMode, MAX_ACTION_DIM};
 use crate::error::{HeadstabError, Result};
+use crate::fastmath::tanh_f32;
 use crate::mfpt::process::{LookaheadSlopes, NoiseStats, StepOutcome, StepProcess, Stream, Tilt};
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
@@ -91,20 +92,19 @@ pub enum Activation {
 }
 
 impl Activation {
-    #[inline]
-    fn apply(self, x: f64) -> f64 {
+    /// Apply to every entry of `v` (single precision, as the trained network computes).
+    #[inline(always)]
+    fn apply_all(self, v: &mut [f32]) {
         match self {
-            Activation::Identity => x,
-            Activation::Tanh => x.tanh(),
-            Activation::Relu => x.max(0.0),
-            Activation::Elu => {
-                if x > 0.0 {
-                    x
-                } else {
-                    x.exp_m1()
+            Activation::Identity => {}
+            Activation::Tanh => v.iter_mut().for_each(|x| *x = tanh_f32(*x)),
+            Activation::Relu => v.iter_mut().for_each(|x| *x = x.max(0.0)),
+            Activation::Elu => v.iter_mut().for_each(|x| {
+                if *x <= 0.0 {
+                    *x = x.exp_m1()
                 }
-            }
-            Activation::Sigmoid => 1.0 / (1.0 + (-x).exp()),
+            }),
+            Activation::Sigmoid => v.iter_mut().for_each(|x| *x = 1.0 / (1.0 + (-*x).exp())),
         }
     }
 }
@@ -216,7 +216,10 @@ impl Mlp {
                 ));
             }
             if !(n.clip.is_finite() && n.clip > 0.0) {
-                return Err(HeadstabError::arg("obs_norm", "clip must be finite and > 0"));
+                return Err(HeadstabError::arg(
+                    "obs_norm",
+                    "clip must be finite and > 0",
+                ));
             }
             if !(n.epsilon.is_finite() && n.epsilon >= 0.0) {
                 return Err(HeadstabError::arg(
@@ -234,7 +237,8 @@ impl Mlp {
         Ok(())
     }
 
-    /// The network compiled for evaluation (flat weights, no allocation per call).
+    /// The network compiled for evaluation (single-precision column-major weights, no
+    /// allocation per call).
     pub fn compile(&self) -> MlpNet {
         let (shift, scale, clip) = match &self.obs_norm {
             Some(n) => (
@@ -244,20 +248,27 @@ impl Mlp {
             ),
             None => (Vec::new(), Vec::new(), f64::INFINITY),
         };
-        let mut weights = Vec::new();
-        let mut shapes = Vec::new();
-        let mut width = self.layers.first().map_or(0, |l| l.weight[0].len());
-        for l in &self.layers {
-            for (row, b) in l.weight.iter().zip(&l.bias) {
-                weights.extend_from_slice(row);
-                weights.push(*b);
-            }
-            shapes.push((l.bias.len(), width));
-            width = l.bias.len();
-        }
+        let layers = self
+            .layers
+            .iter()
+            .map(|l| {
+                let (rows, cols) = (l.bias.len(), l.weight[0].len());
+                let mut w = vec![0.0f32; rows * cols];
+                for (i, row) in l.weight.iter().enumerate() {
+                    for (j, v) in row.iter().enumerate() {
+                        w[j * rows + i] = *v as f32;
+                    }
+                }
+                DenseF32 {
+                    w,
+                    b: l.bias.iter().map(|v| *v as f32).collect(),
+                    rows,
+                    cols,
+                }
+            })
+            .collect();
         MlpNet {
-            weights,
-            shapes,
+            layers,
             activation: self.activation,
             output_activation: self.output_activation,
             shift,
@@ -266,7 +277,7 @@ impl Mlp {
         }
     }
 
-    /// Network output for one observation (computed in f64).
+    /// Network output for one observation.
     pub fn forward(&self, obs: &[f32]) -> Vec<f64> {
         let net = self.compile();
         let mut out = vec![0.0; self.layers.last().map_or(0, |l| l.bias.len())];
@@ -275,16 +286,26 @@ impl Mlp {
     }
 }
 
-/// Widest hidden layer an exported MLP may have.
+/// Widest layer an exported MLP may have.
 pub const MAX_WIDTH: usize = 1024;
 
-/// An [`Mlp`] laid out for fast evaluation: each layer's rows stored contiguously with their
-/// bias last, the observation normalization folded into a shift and a scale.
+#[derive(Debug, Clone, PartialEq)]
+struct DenseF32 {
+    /// Column-major `rows x cols` weights: column `j` is `w[j * rows..(j + 1) * rows]`.
+    w: Vec<f32>,
+    b: Vec<f32>,
+    rows: usize,
+    cols: usize,
+}
+
+/// An [`Mlp`] laid out for fast evaluation in single precision, as the trained network runs
+/// (float32 weights and activations; `tanh` by [`tanh_f32`]): each layer is
+/// `y = b + sum_j W[:, j] x_j`, accumulated column by column so that the loop over outputs
+/// vectorizes. The observation normalization (VecNormalize) is computed in double precision,
+/// then rounded to f32, as VecNormalize and SB3 do.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MlpNet {
-    weights: Vec<f64>,
-    /// (outputs, inputs) per layer.
-    shapes: Vec<(usize, usize)>,
+    layers: Vec<DenseF32>,
     activation: Activation,
     output_activation: Activation,
     shift: Vec<f64>,
@@ -294,8 +315,40 @@ pub struct MlpNet {
 
 thread_local! {
     /// Two layer buffers per thread (no allocation per evaluation).
-    static SCRATCH: std::cell::RefCell<(Vec<f64>, Vec<f64>)> =
+    static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<f32>)> =
         std::cell::RefCell::new((vec![0.0; MAX_WIDTH], vec![0.0; MAX_WIDTH]));
+}
+
+/// One layer `y = act(b + W x)`; the same arithmetic in every instruction set (no fused
+/// multiply-add), so results do not depend on the CPU, only the speed does.
+#[inline]
+fn layer(l: &DenseF32, x: &[f32], y: &mut [f32], act: Activation) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above)
+            unsafe { layer_avx2(l, x, y, act) };
+            return;
+        }
+    }
+    layer_generic(l, x, y, act);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn layer_avx2(l: &DenseF32, x: &[f32], y: &mut [f32], act: Activation) {
+    layer_generic(l, x, y, act);
+}
+
+#[inline(always)]
+fn layer_generic(l: &DenseF32, x: &[f32], y: &mut [f32], act: Activation) {
+    y.copy_from_slice(&l.b);
+    for (col, xj) in l.w.chunks_exact(l.rows).zip(x) {
+        for (yi, wi) in y.iter_mut().zip(col) {
+            *yi += wi * xj;
+        }
+    }
+    act.apply_all(y);
 }
 
 impl NeckPolicy for MlpNet {
@@ -308,41 +361,31 @@ impl NeckPolicy for MlpNet {
 }
 
 impl MlpNet {
-    fn forward_into(&self, obs: &[f32], a: &mut [f64], b: &mut [f64], out: &mut [f64]) {
-        let n0 = obs.len();
+    fn forward_into(&self, obs: &[f32], a: &mut [f32], b: &mut [f32], out: &mut [f64]) {
         for (i, v) in obs.iter().enumerate() {
-            let x = *v as f64;
             a[i] = if self.shift.is_empty() {
-                x
+                *v
             } else {
-                ((x - self.shift[i]) * self.scale[i]).clamp(-self.clip, self.clip)
+                ((*v as f64 - self.shift[i]) * self.scale[i]).clamp(-self.clip, self.clip) as f32
             };
         }
-        let mut width = n0;
-        let mut off = 0;
-        let last = self.shapes.len() - 1;
+        let last = self.layers.len() - 1;
         let (mut src, mut dst) = (a, b);
-        for (k, &(rows, cols)) in self.shapes.iter().enumerate() {
-            debug_assert_eq!(cols, width);
+        let mut width = obs.len();
+        for (k, l) in self.layers.iter().enumerate() {
+            debug_assert_eq!(l.cols, width);
             let act = if k == last {
                 self.output_activation
             } else {
                 self.activation
             };
-            for r in 0..rows {
-                let w = &self.weights[off + r * (cols + 1)..off + (r + 1) * (cols + 1)];
-                let mut acc = w[cols];
-                for (wj, xj) in w[..cols].iter().zip(&src[..cols]) {
-                    acc += wj * xj;
-                }
-                dst[r] = act.apply(acc);
-            }
-            off += rows * (cols + 1);
-            width = rows;
+            layer(l, &src[..l.cols], &mut dst[..l.rows], act);
+            width = l.rows;
             std::mem::swap(&mut src, &mut dst);
         }
-        let n = out.len().min(width);
-        out[..n].copy_from_slice(&src[..n]);
+        for (o, v) in out.iter_mut().zip(&src[..width]) {
+            *o = *v as f64;
+        }
     }
 }
 
@@ -387,7 +430,9 @@ impl PolicyFile {
             other => {
                 return Err(HeadstabError::arg(
                     "format",
-                    format!("expected \"{POLICY_FORMAT}\" or \"{POLICY_FORMAT_V1}\", got {other:?}"),
+                    format!(
+                        "expected \"{POLICY_FORMAT}\" or \"{POLICY_FORMAT_V1}\", got {other:?}"
+                    ),
                 ))
             }
         }
@@ -412,7 +457,10 @@ impl PolicyFile {
             (None, mode) => {
                 return Err(HeadstabError::arg(
                     "mlp",
-                    format!("mode {:?} needs a network (only 'pd' files may omit it)", mode.name()),
+                    format!(
+                        "mode {:?} needs a network (only 'pd' files may omit it)",
+                        mode.name()
+                    ),
                 ))
             }
         }
@@ -646,9 +694,13 @@ mod tests {
         cap: u64,
     ) -> (u64, bool) {
         let xi = paper_limit_cycle(&Walker::paper(Model::B)).unwrap().xi;
-        let mut proc =
-            PolicyProcess::new(cfg.params.clone(), policy, cfg.control.clone(), cfg.terrain_sigma)
-                .unwrap();
+        let mut proc = PolicyProcess::new(
+            cfg.params.clone(),
+            policy,
+            cfg.control.clone(),
+            cfg.terrain_sigma,
+        )
+        .unwrap();
         proc.reset(&xi, Stream::episode(seed, 0)).unwrap();
         loop {
             match proc.step().unwrap() {
@@ -688,7 +740,11 @@ mod tests {
                 let a = env_episode(cfg, policy.as_ref(), seed, 60);
                 let b = process_episode(cfg, policy.clone(), seed, 60);
                 assert_eq!(a, b, "{:?} seed {seed}", cfg.control);
-                assert!(a.0 > 0, "{:?} seed {seed}: the episode should walk", cfg.control);
+                assert!(
+                    a.0 > 0,
+                    "{:?} seed {seed}: the episode should walk",
+                    cfg.control
+                );
             }
         }
     }
@@ -715,11 +771,12 @@ mod tests {
         mlp.validate(14, 2).unwrap();
         assert!(mlp.validate(15, 2).is_err());
         assert!(mlp.validate(14, 4).is_err());
+        // single precision: a few f32 ulps from the double-precision hand computation
         let obs = [1.0f32; 14];
         let h = [1.4f64.tanh(), (-2.8f64 + 0.1).tanh(), (0.7f64 - 0.1).tanh()];
         let y = mlp.forward(&obs);
-        assert!((y[0] - (h[0] + 0.5 * h[1] - h[2] + 0.3)).abs() < 1e-12);
-        assert!((y[1] - (2.0 * h[1] + h[2] - 0.3)).abs() < 1e-12);
+        assert!((y[0] - (h[0] + 0.5 * h[1] - h[2] + 0.3)).abs() < 2e-6);
+        assert!((y[1] - (2.0 * h[1] + h[2] - 0.3)).abs() < 2e-6);
         // observation normalization: (x - mean) / sqrt(var + eps), clipped
         let mut normed = mlp.clone();
         normed.obs_norm = Some(ObsNorm {
@@ -735,7 +792,7 @@ mod tests {
             (14.0 * 0.05 * z - 0.1).tanh(),
         ];
         let y = normed.forward(&obs);
-        assert!((y[0] - (h[0] + 0.5 * h[1] - h[2] + 0.3)).abs() < 1e-12);
+        assert!((y[0] - (h[0] + 0.5 * h[1] - h[2] + 0.3)).abs() < 2e-6);
         let bad = PolicyFile::from_json(r#"{"format": "x"}"#);
         assert!(bad.is_err());
     }

@@ -7,8 +7,8 @@ use crate::control::{JointTorques, NeckControl};
 use crate::dynamics::Dynamics;
 use crate::error::{HeadstabError, Result};
 use crate::events::{
-    apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, within_envelope, Fall, FallReason,
-    HeelStrikeInfo,
+    apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, within_envelope, Fall,
+    FallReason, HeelStrikeInfo,
 };
 use crate::integrate::{dp_step, error_norm, pi_factor, rk4_step_with_k1, State, NX};
 use crate::model::{

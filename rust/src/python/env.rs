@@ -8,8 +8,8 @@ use numpy::{
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyTuple};
 
-use super::{arg_err, fall_name, guarded, guarded_gil, mat, model_name, params_arg, to_py};
 use super::PyWalkerParams;
+use super::{arg_err, fall_name, guarded, guarded_gil, mat, model_name, params_arg, to_py};
 use crate::batch::{AutoReset, BatchEnv, EnvConfig, StepOut};
 use crate::control::NeckLaw;
 use crate::env_spec::{ActAt, NeckMode, DEFAULT_NECK_MODE};
@@ -33,7 +33,7 @@ pub(super) fn flag(py: Python<'_>, name: &str, v: &Bound<'_, PyAny>) -> PyResult
     let is_bool = v.is_instance_of::<PyBool>()
         || v.get_type()
             .name()
-            .map(|n| n.to_string() == "bool" || n.to_string() == "bool_")
+            .map(|n| n == "bool" || n == "bool_")
             .unwrap_or(false);
     if !is_bool {
         return Err(arg_err(py, name, format!("must be True or False, got {v}")));
@@ -178,9 +178,9 @@ pub(super) fn env_config(py: Python<'_>, kw: Option<&Bound<'_, PyDict>>) -> PyRe
         let c = &mut cfg.control;
         match key.as_str() {
             "neck_control" => {
-                let s: String = v
-                    .extract()
-                    .map_err(|_| arg_err(py, "neck_control", format!("must be a string, got {v}")))?;
+                let s: String = v.extract().map_err(|_| {
+                    arg_err(py, "neck_control", format!("must be a string, got {v}"))
+                })?;
                 c.mode = NeckMode::parse(&s).map_err(|e| to_py(py, e))?;
             }
             "control_dt" => c.control_dt = real(py, &key, &v)?,
@@ -209,7 +209,10 @@ pub(super) fn env_config(py: Python<'_>, kw: Option<&Bound<'_, PyDict>>) -> PyRe
                 return Err(arg_err(
                     py,
                     &key,
-                    format!("unknown env argument (accepted: {})", CONFIG_KEYS.join(", ")),
+                    format!(
+                        "unknown env argument (accepted: {})",
+                        CONFIG_KEYS.join(", ")
+                    ),
                 ))
             }
         }
@@ -444,6 +447,19 @@ impl PyBatchEnv {
     fn control_json(&self, py: Python<'_>) -> PyResult<String> {
         serde_json::to_string(&self.inner.config().control)
             .map_err(|e| arg_err(py, "control", e.to_string()))
+    }
+
+    /// The terrain texture (rad) of the episodes that start from now on.
+    #[getter]
+    fn terrain_sigma(&self) -> f64 {
+        self.inner.config().terrain_sigma
+    }
+
+    /// Change the terrain texture (rad) from each env's next reset on (a curriculum).
+    #[setter]
+    fn set_terrain_sigma(&mut self, py: Python<'_>, sigma: &Bound<'_, PyAny>) -> PyResult<()> {
+        let s = real(py, "terrain_sigma", sigma)?;
+        self.inner.set_terrain_sigma(s).map_err(|e| to_py(py, e))
     }
 
     /// The pre-impact limit-cycle state episodes start from.

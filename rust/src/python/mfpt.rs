@@ -85,18 +85,19 @@ fn target_arg(
         )
     })?;
     let wp = params_arg(py, params)?;
-    let (model, neck) = match name.trim().to_ascii_lowercase().as_str() {
-        "a" | "rigid" => (Model::A, NeckControl::PaperPd),
-        "b" | "pd" => (Model::B, NeckControl::PaperPd),
-        "zero" => (Model::B, NeckControl::External([0.0, 0.0])),
-        _ => {
-            return Err(arg_err(
+    let (model, neck) =
+        match name.trim().to_ascii_lowercase().as_str() {
+            "a" | "rigid" => (Model::A, NeckControl::PaperPd),
+            "b" | "pd" => (Model::B, NeckControl::PaperPd),
+            "zero" => (Model::B, NeckControl::External([0.0, 0.0])),
+            _ => return Err(arg_err(
                 py,
                 "target",
-                format!("expected 'A', 'B', 'zero', a neck-law dict or a NativePolicy, got {name:?}"),
-            ))
-        }
-    };
+                format!(
+                    "expected 'A', 'B', 'zero', a neck-law dict or a NativePolicy, got {name:?}"
+                ),
+            )),
+        };
     let (walker, xi) = guarded(py, move || {
         let xi = cached_limit_cycle(model, &wp)?.xi;
         Ok((Walker::new(model, wp, neck)?, xi))
