@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import time
 from pathlib import Path
 from typing import Any
 
@@ -154,9 +153,13 @@ def main(argv: list[str] | None = None) -> int:
         )
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     left = max(0, args.trials - len([t for t in study.trials if t.state.is_finished()]))
-    t0 = time.perf_counter()
     study.optimize(objective, n_trials=left, show_progress_bar=True)
-    wall = time.perf_counter() - t0
+    # search time: the trials' own durations (a resumed study counts every trial once)
+    wall = sum(
+        (t.datetime_complete - t.datetime_start).total_seconds()
+        for t in study.trials
+        if t.datetime_complete is not None and t.datetime_start is not None
+    )
 
     with open(out / f"trials_{args.stage}.csv", "w", newline="") as f:
         keys = sorted({k for t in study.trials for k in t.params})

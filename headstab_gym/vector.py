@@ -61,8 +61,15 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     Accepts the single env's arguments (``max_episode_steps`` is the per-sub-env TimeLimit,
     applied in Rust). Observations come back as one ``(num_envs, obs_dim)`` float32 array.
-    Autoreset is ``NEXT_STEP``: the step after a sub-env's episode ended resets it (its action is
-    ignored, reward 0, ``terminated = truncated = False``).
+    ``autoreset_mode`` (``metadata["autoreset_mode"]``): ``NEXT_STEP`` (default) resets a sub-env
+    on the step after its episode ended (its action ignored, reward 0, ``terminated = truncated
+    = False``); ``SAME_STEP`` (what CleanRL expects) resets it within the ending step and puts the
+    last observation and info in ``infos["final_obs"]`` and ``infos["final_info"]`` (masked by
+    ``_final_obs``, ``_final_info``); ``DISABLED`` never resets: ``reset(options={"reset_mask":
+    mask})`` does. ``reset`` returns infos ``seed``, ``episode`` and ``slope`` per sub-env.
+    Per-sub-env Gymnasium wrappers need ``gym.make_vec(..., vectorization_mode="sync",
+    wrappers=[...])``; on the native vector env use the vector wrappers
+    (``gymnasium.wrappers.vector``).
 
     ``infos`` holds arrays ``walking_steps``, ``slope``, ``neck_torques`` (num_envs, 2) and
     ``fall_reason`` (object array, masked by ``_fall_reason``, present only on steps where some
@@ -85,11 +92,27 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         num_envs: int = 1,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (240, 320),
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **config: Any,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self._core = BatchEnv(num_envs, autoreset="next_step", **config)
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            mode = {m.name: m for m in AutoresetMode}.get(str(autoreset_mode).upper())  # type: ignore[assignment]
+            if mode is None:
+                raise ValueError(
+                    f"autoreset_mode must be one of {[m.name for m in AutoresetMode]}, "
+                    f"got {autoreset_mode!r}"
+                ) from None
+        self.autoreset_mode = mode
+        core_mode = {
+            AutoresetMode.NEXT_STEP: "next_step",
+            AutoresetMode.SAME_STEP: "same_step",
+            AutoresetMode.DISABLED: "disabled",
+        }[mode]
+        self._core = BatchEnv(num_envs, autoreset=core_mode, **config)
         self.num_envs = self._core.num_envs
         self.config: dict[str, Any] = self._core.config()
         self.neck_control: str = self._core.neck_control
@@ -106,6 +129,8 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._seeded = False
         self._action_shape = (self.num_envs, self._core.action_dim)
         self._all = _readonly_ones(self.num_envs)  # the info masks of always-present keys
+        self._ended = np.zeros(self.num_envs, dtype=bool)  # DISABLED: waiting for reset_mask
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
 
     @property
     def core(self) -> BatchEnv:
@@ -118,6 +143,13 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         seed: int | Sequence[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-env (``seed``: one int for all, sub-env ``i`` gets ``seed + i``, or one
+        per sub-env). ``options={"reset_mask": mask}`` resets only the masked sub-envs (the
+        ``DISABLED`` autoreset protocol) and returns every observation."""
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)} (only 'reset_mask')")
         if isinstance(seed, (int, np.integer)):
             super().reset(seed=int(seed))
         seeds = _seeds(seed, self.num_envs)
@@ -126,14 +158,40 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             seeds = _seeds(base, self.num_envs)
         if any(s is not None for s in seeds):
             self._seeded = True
-        obs = self._core.reset(seeds)
-        return obs, {}
+        if mask is None:
+            obs = self._core.reset(seeds)
+            which = self._all
+        else:
+            which = np.asarray(mask, dtype=bool)
+            if which.shape != (self.num_envs,):
+                raise ValueError(
+                    f"reset_mask must have shape ({self.num_envs},), got {which.shape}"
+                )
+            for i in np.flatnonzero(which):
+                self._core.reset_one(int(i), seeds[i])
+            obs = self._core.observations()
+        self._ended[which] = False
+        states = [self._core.state(i) for i in range(self.num_envs)]
+        infos: dict[str, Any] = {
+            "seed": np.array([st["seed"] for st in states], dtype=np.uint64),
+            "_seed": which,
+            "episode": np.array([st["episode"] for st in states], dtype=np.int64),
+            "_episode": which,
+            "slope": np.array([st["slope"] for st in states]),
+            "_slope": which,
+        }
+        return obs, infos
 
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if self.autoreset_mode == AutoresetMode.DISABLED and self._ended.any():
+            raise ValueError(
+                f"sub-envs {np.flatnonzero(self._ended).tolist()} ended; with autoreset DISABLED, "
+                "reset them first: reset(options={'reset_mask': mask})"
+            )
         a = _fast_actions(actions, self._action_shape)
-        obs, reward, terminated, truncated, steps, slope, torques, fall, _reset, _final = (
+        obs, reward, terminated, truncated, steps, slope, torques, fall, _reset, final = (
             self._core.step(a)
         )
         mask = self._all
@@ -149,6 +207,25 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             fell = fall >= 0
             infos["fall_reason"] = _FALLS[fall]
             infos["_fall_reason"] = fell
+        done = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            # the ended episodes' last observations and infos; `obs` already starts the next
+            final_obs = np.empty(self.num_envs, dtype=object)
+            for i in np.flatnonzero(done):
+                final_obs[i] = final[i]
+            final_info = {
+                "walking_steps": steps,
+                "_walking_steps": done,
+                "slope": slope,
+                "_slope": done,
+            }
+            if "fall_reason" in infos:
+                final_info["fall_reason"] = infos["fall_reason"]
+                final_info["_fall_reason"] = infos["_fall_reason"]
+            infos.update(final_obs=final_obs, _final_obs=done, final_info=final_info)
+            infos["_final_info"] = done
+        elif self.autoreset_mode == AutoresetMode.DISABLED:
+            self._ended |= done
         return obs, reward, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -302,6 +379,9 @@ def _sb3_class() -> type:
                 for i in range(self.num_envs)
             ]
 
+    # picklable by name: `headstab_gym.vector.SB3VecEnv` resolves to this class
+    SB3VecEnv.__qualname__ = "SB3VecEnv"
+    SB3VecEnv.__module__ = __name__
     _SB3_CLASS = SB3VecEnv
     return SB3VecEnv
 

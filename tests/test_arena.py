@@ -99,12 +99,12 @@ def test_random_actions_never_give_inf_observations(mode):
 def test_observation_flags():
     """`next_slope` is the slope the next stance gets; `previous_action` is the clipped action."""
     env = hg.envs.walker.HeadStabWalkerEnv(
-        observe_next_slope=True, observe_previous_action=True, gain_scales=True
+        observe_next_slope=True, observe_previous_action=True, gain_scales=True, terrain_sigma=0.01
     )
     assert env.obs_names[14:] == ["next_slope"] + [f"previous_action_{i}" for i in range(4)]
     obs, _ = env.reset(seed=3)
     assert np.all(obs[15:] == 0)
-    a = np.array([0.5, -2.0, 0.25, 3.0], np.float32)
+    a = np.array([0.2, -1.5, 0.25, -3.0], np.float32)
     steps = 0
     while steps < 3:
         pending = obs[14]

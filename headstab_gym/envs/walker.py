@@ -256,3 +256,10 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the engine pickles through its snapshot (walker state, terrain position, counters); a
+        # render window does not travel
+        state = dict(self.__dict__)
+        state["_viewer"] = None
+        return state

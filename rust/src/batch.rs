@@ -18,9 +18,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::control::NeckControl;
-use crate::env_spec::{ActAt, ControlSpec, HeldAction, NeckMode};
+use crate::env_spec::{ActAt, ControlSpec, HeldAction, NeckMode, MAX_ACTION_DIM};
 use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 use crate::limit_cycle::{paper_limit_cycle, LimitCycle};
@@ -36,7 +37,8 @@ const NOISE_STREAM: u64 = 1 << 62;
 const FOOTHOLDS: usize = 32;
 
 /// What happens to a slot whose episode ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum AutoReset {
     /// Nothing: the caller resets (single env).
     Disabled,
@@ -49,7 +51,8 @@ pub enum AutoReset {
 }
 
 /// Configuration shared by all slots of a batch.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EnvConfig {
     /// Action mode, decision timing, neck law and observation layout.
     pub control: ControlSpec,
@@ -201,6 +204,40 @@ impl EnvSlot {
     }
 }
 
+/// Everything of a slot that is not a function of the configuration: enough to continue exactly
+/// where it stopped (the terrain stream is replayed from `(seed, episode)` and the walking steps
+/// of the episode, since each heel strike draws one slope).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlotSnapshot {
+    /// The walker's state.
+    pub state: WalkerState,
+    /// Seed of the last seeded reset.
+    pub seed: u64,
+    /// Resets since then.
+    pub episode: u64,
+    /// Env steps in the episode.
+    pub elapsed: u64,
+    /// Waiting for a NEXT_STEP reset.
+    pub needs_reset: bool,
+    /// Torques applied at the start of the last env step (N m).
+    pub last_torques: [f64; 2],
+    /// The held action.
+    pub action: [f64; MAX_ACTION_DIM],
+    /// Recent stance toes and slopes.
+    pub footholds: Vec<([f64; 2], f64)>,
+}
+
+/// A whole batch: configuration and slots (`BatchEnv::snapshot` / `BatchEnv::restore`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchSnapshot {
+    /// The configuration.
+    pub config: EnvConfig,
+    /// One entry per slot.
+    pub slots: Vec<SlotSnapshot>,
+}
+
 /// What one env step of one slot produced.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepOut {
@@ -281,6 +318,60 @@ impl BatchEnv {
     /// Always false (a batch has at least one environment).
     pub fn is_empty(&self) -> bool {
         self.slots.is_empty()
+    }
+
+    /// The batch's state: its configuration and every slot's walker, counters and held action.
+    pub fn snapshot(&self) -> BatchSnapshot {
+        BatchSnapshot {
+            config: self.cfg.clone(),
+            slots: self
+                .slots
+                .iter()
+                .map(|s| SlotSnapshot {
+                    state: s.state.clone(),
+                    seed: s.seed,
+                    episode: s.episode,
+                    elapsed: s.elapsed,
+                    needs_reset: s.needs_reset,
+                    last_torques: s.last_torques,
+                    action: s.held.action,
+                    footholds: s.footholds.iter().copied().collect(),
+                })
+                .collect(),
+        }
+    }
+
+    /// A batch that continues exactly where `snap` was taken: the same observations, and the
+    /// same future of every slot (its terrain replayed to the same draw).
+    pub fn restore(snap: &BatchSnapshot) -> Result<Self> {
+        let mut b = BatchEnv::new(snap.config.clone(), snap.slots.len())?;
+        let spec = b.cfg.control.clone();
+        let k = spec.action_dim();
+        for (slot, s) in b.slots.iter_mut().zip(&snap.slots) {
+            if s.state.q.iter().chain(&s.state.qd).any(|v| !v.is_finite()) {
+                return Err(HeadstabError::arg("snapshot", "non-finite walker state"));
+            }
+            slot.seed = s.seed;
+            slot.episode = s.episode;
+            slot.terrain = LookaheadSlopes::episode(b.cfg.terrain_sigma, s.seed, s.episode);
+            // one draw at the reset (the first stance) and one per heel strike since
+            for _ in 0..=s.state.steps {
+                slot.terrain.next_slope();
+            }
+            slot.state = s.state.clone();
+            slot.elapsed = s.elapsed;
+            slot.needs_reset = s.needs_reset;
+            slot.last_torques = s.last_torques;
+            slot.held.set(&s.action, k);
+            let neck = if spec.mode.is_actuated() {
+                spec.neck_control(&b.cfg.params, &slot.held.action[..k])
+            } else {
+                spec.resting_control(&b.cfg.params)
+            };
+            slot.walker.set_neck(neck);
+            slot.footholds = s.footholds.iter().copied().collect();
+        }
+        Ok(b)
     }
 
     /// Change the terrain texture (rad) from each slot's next reset on (a training curriculum);
@@ -521,6 +612,7 @@ fn step_slot(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::terrain::SlopeSource;
 
     fn run(b: &mut BatchEnv, k: usize, a: [f64; 2]) -> Vec<Vec<StepOut>> {
         let n = b.len();
@@ -557,5 +649,100 @@ mod tests {
         let out = run(&mut b, 200, [0.0, 0.0]);
         let steps: u32 = out.iter().map(|r| r[0].new_steps).sum();
         assert!(steps >= 2, "{steps}");
+    }
+
+    /// The zero action of the set-point and residual modes is the paper's Model B bit for bit,
+    /// at any control period and with per-step decisions: the integration grid does not depend
+    /// on the control loop. Checked at the fall, where both stop on the same grid point.
+    #[test]
+    fn zero_action_reproduces_the_free_walker() {
+        let walker = Walker::paper(Model::B);
+        let xi = cached_limit_cycle(Model::B, walker.params()).unwrap().xi;
+        for seed in [0u64, 1] {
+            let mut terrain = LookaheadSlopes::episode(0.03, seed, 0);
+            let first = terrain.next_slope();
+            let mut free = walker.start_after_heel_strike(&xi, first).unwrap();
+            let out = walker.walk(&mut free, &mut terrain, 10_000, None).unwrap();
+            assert!(out.fall.is_some());
+            for (mode, dt, act_at) in [
+                (NeckMode::Setpoint, 0.01, ActAt::Period),
+                (NeckMode::Setpoint, 0.0137, ActAt::Period),
+                (NeckMode::Residual, 0.003, ActAt::Period),
+                (NeckMode::Setpoint, 0.01, ActAt::HeelStrike),
+            ] {
+                let mut cfg = EnvConfig::new(mode);
+                cfg.control.control_dt = dt;
+                cfg.control.act_at = act_at;
+                cfg.control.gain_scales = act_at == ActAt::HeelStrike;
+                let k = cfg.action_dim();
+                let mut env = BatchEnv::new(cfg, 1).unwrap();
+                env.reset(0, Some(seed)).unwrap();
+                let d = env.config().obs_dim();
+                let (mut obs, mut fo) = (vec![0.0; d], vec![0.0; d]);
+                let zero = vec![0.0; k];
+                let fall = loop {
+                    let o = env.step(&zero, &mut obs, &mut fo).unwrap();
+                    if o[0].terminated {
+                        break o[0].fall;
+                    }
+                };
+                assert_eq!(fall, out.fall.map(|f| f.reason), "{mode:?} {dt}");
+                let st = &env.slots[0].state;
+                assert_eq!(
+                    (st.time, st.q, st.qd, st.steps),
+                    (free.time, free.q, free.qd, free.steps)
+                );
+            }
+        }
+    }
+
+    /// Extreme torques end the episode as the fall `Diverged` with a finite last state.
+    #[test]
+    fn blow_ups_are_falls_with_finite_states() {
+        let mut cfg = EnvConfig::new(NeckMode::Torque);
+        cfg.control.torque_limits = [5000.0, 5000.0];
+        let mut env = BatchEnv::new(cfg, 1).unwrap();
+        let d = env.config().obs_dim();
+        let (mut obs, mut fo) = (vec![0.0; d], vec![0.0; d]);
+        let mut fall = None;
+        for _ in 0..1000 {
+            let out = env.step(&[1.0, -1.0], &mut obs, &mut fo).unwrap();
+            if out[0].terminated {
+                fall = out[0].fall;
+                break;
+            }
+        }
+        assert_eq!(fall, Some(FallReason::Diverged));
+        assert!(obs.iter().all(|v| v.is_finite()));
+        let st = &env.slots[0].state;
+        assert!(st.qd.iter().all(|v| v.abs() <= crate::events::MAX_RATE));
+    }
+
+    /// A restored snapshot steps exactly as the original (terrain, held action, counters).
+    #[test]
+    fn snapshot_restores_the_future() {
+        let mut cfg = EnvConfig::new(NeckMode::Setpoint);
+        cfg.control.observe_next_slope = true;
+        cfg.control.observe_previous_action = true;
+        cfg.autoreset = AutoReset::NextStep;
+        let mut a = BatchEnv::new(cfg, 3).unwrap();
+        let d = a.config().obs_dim();
+        let (mut oa, mut fa) = (vec![0.0; 3 * d], vec![0.0; 3 * d]);
+        let act = [0.3, -0.2, 0.1, 0.4, -0.5, 0.0];
+        for _ in 0..250 {
+            a.step(&act, &mut oa, &mut fa).unwrap();
+        }
+        let text = serde_json::to_string(&a.snapshot()).unwrap();
+        let mut b = BatchEnv::restore(&serde_json::from_str(&text).unwrap()).unwrap();
+        let (mut ob, mut fb) = (vec![0.0; 3 * d], vec![0.0; 3 * d]);
+        b.observe_all(&mut ob);
+        a.observe_all(&mut oa);
+        assert_eq!(oa, ob);
+        for t in 0..400 {
+            let ra = a.step(&act, &mut oa, &mut fa).unwrap();
+            let rb = b.step(&act, &mut ob, &mut fb).unwrap();
+            assert_eq!(ra, rb, "step {t}");
+            assert_eq!(oa, ob, "step {t}");
+        }
     }
 }

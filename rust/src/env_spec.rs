@@ -19,7 +19,8 @@ use crate::walker::WalkerState;
 
 /// Torques (N m) of action +1 on the neck and head joints in `"torque"` and `"residual"` modes.
 /// Chosen from the built-in PD's torques on rough terrain (`python -m headstab_gym.calibrate
-/// torque-limits`: largest 30.7 and 18.7 N m over 3.86 million 1 ms samples at sigma = 0.03).
+/// torque-limits`: largest 13.6 and 5.8 N m over 3.5 million 1 ms samples at sigma = 0.03,
+/// falls included; docs/ARENA.md), so the limits represent the PD with a margin of four.
 pub const DEFAULT_TORQUE_LIMITS: [f64; 2] = [50.0, 50.0];
 /// Control period (s) of the environment: the policy decides every 10 ms (100 Hz) while the
 /// physics (and, in `"setpoint"` and `"residual"` modes, the PD) runs at `params.dt`.
@@ -29,7 +30,8 @@ pub const DEFAULT_SETPOINT_RANGE: [f64; 2] = [0.3, 0.3];
 /// Gain multiplier of action +1 in `"setpoint"` mode with gain scales (action -1 divides).
 pub const DEFAULT_GAIN_SCALE_RANGE: f64 = 4.0;
 /// Default action mode: set-points of the paper's PD, so that the zero action is exactly Model B
-/// at any control period (see the arena calibration in `docs/ARENA.md`).
+/// at any control period (the arena calibration in `docs/ARENA.md`: the PD played as a policy in
+/// torque mode diverges at 5 ms and beyond).
 pub const DEFAULT_NECK_MODE: NeckMode = NeckMode::Setpoint;
 /// Shortest admissible control period (s): one physics step of 10 microseconds.
 pub const MIN_CONTROL_DT: f64 = 1e-5;

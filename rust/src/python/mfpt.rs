@@ -69,7 +69,7 @@ fn target_arg(
         return Ok((t, xi, "native_policy".into()));
     }
     if let Ok(d) = target.cast::<PyDict>() {
-        let law = super::env::neck_law_arg(py, d.as_any())?.expect("a dict is not None");
+        let law = super::convert::neck_law_arg(py, d.as_any())?.expect("a dict is not None");
         let wp = params_arg(py, params)?;
         let (walker, xi) = guarded(py, move || {
             let xi = cached_limit_cycle(Model::B, &wp)?.xi;
@@ -85,19 +85,20 @@ fn target_arg(
         )
     })?;
     let wp = params_arg(py, params)?;
-    let (model, neck) =
-        match name.trim().to_ascii_lowercase().as_str() {
-            "a" | "rigid" => (Model::A, NeckControl::PaperPd),
-            "b" | "pd" => (Model::B, NeckControl::PaperPd),
-            "zero" => (Model::B, NeckControl::External([0.0, 0.0])),
-            _ => return Err(arg_err(
+    let (model, neck) = match name.trim().to_ascii_lowercase().as_str() {
+        "a" | "rigid" => (Model::A, NeckControl::PaperPd),
+        "b" | "pd" => (Model::B, NeckControl::PaperPd),
+        "zero" => (Model::B, NeckControl::External([0.0, 0.0])),
+        _ => {
+            return Err(arg_err(
                 py,
                 "target",
                 format!(
                     "expected 'A', 'B', 'zero', a neck-law dict or a NativePolicy, got {name:?}"
                 ),
-            )),
-        };
+            ))
+        }
+    };
     let (walker, xi) = guarded(py, move || {
         let xi = cached_limit_cycle(model, &wp)?.xi;
         Ok((Walker::new(model, wp, neck)?, xi))

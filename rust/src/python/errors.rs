@@ -1,0 +1,190 @@
+//! Exceptions: the core's errors as Python exception classes, and the guards that release the GIL
+//! around Rust work and turn a panic into `HeadstabError` instead of a crash.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyTuple, PyType};
+use pyo3::IntoPyObjectExt;
+
+use crate::error::{HeadstabError, Result};
+
+// ---------------------------------------------------------------------------------------------
+// Exceptions
+
+pub(crate) struct ErrorTypes {
+    pub(crate) base: Py<PyType>,
+    pub(crate) param: Py<PyType>,
+    pub(crate) arg: Py<PyType>,
+    pub(crate) diverged: Py<PyType>,
+    pub(crate) no_fixed_point: Py<PyType>,
+}
+
+pub(crate) static ERRORS: PyOnceLock<ErrorTypes> = PyOnceLock::new();
+
+pub(crate) fn make_type<'py>(
+    py: Python<'py>,
+    name: &str,
+    bases: Vec<Bound<'py, PyAny>>,
+    doc: &str,
+) -> PyResult<Py<PyType>> {
+    let ns = PyDict::new(py);
+    ns.set_item("__module__", "headstab_gym._core")?;
+    ns.set_item("__doc__", doc)?;
+    let t = py
+        .import("builtins")?
+        .getattr("type")?
+        .call1((name, PyTuple::new(py, bases)?, ns))?;
+    Ok(t.cast_into::<PyType>()?.unbind())
+}
+
+pub(crate) fn errors(py: Python<'_>) -> &ErrorTypes {
+    ERRORS.get_or_init(py, || {
+        let build = || -> PyResult<ErrorTypes> {
+            let exc = py.get_type::<PyException>().into_any();
+            let value = py.get_type::<PyValueError>().into_any();
+            let base = make_type(
+                py,
+                "HeadstabError",
+                vec![exc],
+                "Base class of every error raised by headstab.",
+            )?;
+            let b = base.bind(py).clone().into_any();
+            let param = make_type(
+                py,
+                "InvalidParameterError",
+                vec![b.clone(), value.clone()],
+                "A walker parameter is out of range; `field` names it, `reason` says why.",
+            )?;
+            let arg = make_type(
+                py,
+                "InvalidArgumentError",
+                vec![b.clone(), value],
+                "An argument (state vector, action, option) is unusable; `name` names it.",
+            )?;
+            let diverged = make_type(
+                py,
+                "SimulationDivergedError",
+                vec![b.clone()],
+                "The state became non-finite during integration (`t`, `steps` say where).",
+            )?;
+            let no_fixed_point = make_type(
+                py,
+                "NoFixedPointError",
+                vec![b],
+                "The limit-cycle Newton solver did not converge.",
+            )?;
+            Ok(ErrorTypes {
+                base,
+                param,
+                arg,
+                diverged,
+                no_fixed_point,
+            })
+        };
+        build().expect("creating the exception classes cannot fail")
+    })
+}
+
+pub(crate) fn instance(
+    py: Python<'_>,
+    ty: &Py<PyType>,
+    msg: String,
+    attrs: &[(&str, PyObject)],
+) -> PyErr {
+    let make = || -> PyResult<PyErr> {
+        let inst = ty.bind(py).call1((msg,))?;
+        for (k, v) in attrs {
+            inst.setattr(*k, v)?;
+        }
+        Ok(PyErr::from_value(inst))
+    };
+    make().unwrap_or_else(|e| e)
+}
+
+pub(crate) type PyObject = Py<PyAny>;
+
+pub(crate) fn obj<'py, T: IntoPyObject<'py>>(py: Python<'py>, v: T) -> PyObject {
+    match v.into_bound_py_any(py) {
+        Ok(b) => b.unbind(),
+        Err(_) => py.None(),
+    }
+}
+
+/// Map a core error to its Python exception class.
+pub(crate) fn to_py(py: Python<'_>, e: HeadstabError) -> PyErr {
+    let t = errors(py);
+    let msg = e.to_string();
+    match e {
+        HeadstabError::InvalidParameter { field, reason } => instance(
+            py,
+            &t.param,
+            msg,
+            &[("field", obj(py, field)), ("reason", obj(py, reason))],
+        ),
+        HeadstabError::InvalidArgument { name, reason } => instance(
+            py,
+            &t.arg,
+            msg,
+            &[("name", obj(py, name)), ("reason", obj(py, reason))],
+        ),
+        HeadstabError::Diverged { t: time, steps } => instance(
+            py,
+            &t.diverged,
+            msg,
+            &[("t", obj(py, time)), ("steps", obj(py, steps))],
+        ),
+        HeadstabError::NoFixedPoint(_) => instance(py, &t.no_fixed_point, msg, &[]),
+        HeadstabError::StepMap(_) | HeadstabError::Serde(_) => instance(py, &t.base, msg, &[]),
+    }
+}
+
+pub(crate) fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
+    if let Some(s) = p.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = p.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "unknown panic payload".to_string()
+    }
+}
+
+/// Run `f` with the GIL released; errors become Python exceptions and panics `HeadstabError`.
+pub(crate) fn guarded<T: Send, F: FnOnce() -> Result<T> + Send>(
+    py: Python<'_>,
+    f: F,
+) -> PyResult<T> {
+    match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(to_py(py, e)),
+        Err(p) => Err(instance(
+            py,
+            &errors(py).base,
+            format!("internal error (Rust panic): {}", panic_message(p)),
+            &[],
+        )),
+    }
+}
+
+/// Like [`guarded`] but keeping the GIL (for short calls that touch Python objects).
+pub(crate) fn guarded_gil<T, F: FnOnce() -> PyResult<T>>(py: Python<'_>, f: F) -> PyResult<T> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(p) => Err(instance(
+            py,
+            &errors(py).base,
+            format!("internal error (Rust panic): {}", panic_message(p)),
+            &[],
+        )),
+    }
+}
+
+pub(crate) fn arg_err(py: Python<'_>, name: &str, reason: impl Into<String>) -> PyErr {
+    to_py(py, HeadstabError::arg(name, reason))
+}
+
+pub(crate) fn param_err(py: Python<'_>, field: &str, reason: impl Into<String>) -> PyErr {
+    to_py(py, HeadstabError::param(field, reason))
+}
