@@ -33,6 +33,7 @@ pub mod model;
 pub mod params;
 pub mod policy;
 pub mod terrain;
+pub mod upper_body;
 pub mod walker;
 
 #[cfg(feature = "python")]
