@@ -32,8 +32,10 @@ pub mod mfpt;
 pub mod model;
 pub mod params;
 pub mod policy;
+pub mod sweep;
 pub mod terrain;
 pub mod upper_body;
+pub mod variants;
 pub mod walker;
 
 #[cfg(feature = "python")]
