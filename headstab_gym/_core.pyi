@@ -11,6 +11,8 @@ SECTION_NAMES: list[str]
 COORD_NAMES: list[str]
 NUMERIC_FIELDS: list[str]
 FALL_REASONS: list[str]
+SWEEP_GAINS: list[str]
+SWEEP_V_REF_SPLIT: float
 
 class HeadstabError(Exception): ...
 
@@ -265,3 +267,69 @@ def mfpt_kernel_method(
     params: WalkerParams | dict[str, Any] | None = None,
 ) -> str:
     """Renewal (``"renewal"``), AMS (``"ams"``) or importance-sampling (``"is"``) MFPT, as JSON."""
+
+# paper reproduction (rust/src/python/reproduce.rs)
+def sweep_evaluate(
+    first: int,
+    count: int,
+    options: dict[str, Any] | None = None,
+    params: WalkerParams | dict[str, Any] | None = None,
+    indices: ArrayLike | None = None,
+) -> dict[str, NDArray[Any]]:
+    """Random-gain samples ``first .. first + count`` (or ``indices``): a dict of columns."""
+
+def sweep_gain_ranges() -> list[tuple[str, float, float]]:
+    """The sampled gains ``(name, min, max)`` (the paper's appendix table)."""
+
+def cart_linear_model(
+    model: str, method: str = "nonlinear", params: WalkerParams | dict[str, Any] | None = None
+) -> dict[str, NDArray[Any]]:
+    """The linear cart upper-body model: ``A``, ``B``, ``C``, ``D``, ``eigenvalues``."""
+
+def cart_appendix_typos() -> list[str]:
+    """The typos of the appendix matrices, one sentence each."""
+
+def cart_bode(
+    model: str,
+    omega: ArrayLike,
+    method: str = "nonlinear",
+    params: WalkerParams | dict[str, Any] | None = None,
+) -> dict[str, NDArray[np.float64]]:
+    """Bode diagram of the head angle and the cart force over ``omega`` (rad/s)."""
+
+def cart_head_pd_crossover(
+    method: str = "nonlinear",
+    params: WalkerParams | dict[str, Any] | None = None,
+    lo: float = 0.1,
+    hi: float = 1e4,
+) -> float | None:
+    """Lowest frequency (rad/s) where the head PD stops beating the rigid trunk."""
+
+def cart_impulse_response(
+    model: str,
+    v0: float = 1.2,
+    v1: float = 1.0,
+    duration: float = 3.0,
+    dt: float = 1e-4,
+    method: str = "linear",
+    linear_method: str = "nonlinear",
+    params: WalkerParams | dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Response to a cart velocity jump ``v0 -> v1``: time series and the cart's work."""
+
+def limit_cycle_record(
+    model: str, params: WalkerParams | dict[str, Any] | None = None, stride: int = 1
+) -> dict[str, Any]:
+    """One recorded step of the flat-ground limit cycle with the impact energies."""
+
+def liftoff_fall_mfpt(
+    model: str,
+    sigma: float,
+    method: str = "direct",
+    seed: int = 0,
+    episodes: int = 1000,
+    max_steps: int = 1000000,
+    excursions: int = 10000,
+    params: WalkerParams | dict[str, Any] | None = None,
+) -> str:
+    """MFPT with lift-off counted as a fall, as JSON (``"direct"`` or ``"is"``)."""

@@ -6,6 +6,7 @@
 
 mod env;
 mod mfpt;
+mod reproduce;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -986,6 +987,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLimitCycle>()?;
     env::register(m)?;
     mfpt::register(m)?;
+    reproduce::register(m)?;
     m.add_function(wrap_pyfunction!(paper_limit_cycle_table, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     m.add_function(wrap_pyfunction!(skeleton_points, m)?)?;
