@@ -11,6 +11,8 @@
 ``headstab compare --policies P.json --sigmas 0.02,0.03``
     the leaderboard: policies against the baselines on the same terrain
     (see :mod:`headstab_gym.leaderboard`).
+``headstab reproduce [--quick|--full] --out DIR [--backend local|ray] [--address A] [--resume]``
+    every table and figure of the paper beside ours (see :mod:`headstab_gym.reproduce`).
 """
 
 from __future__ import annotations
@@ -169,6 +171,16 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--fps", type=float, default=30.0)
     cli_mfpt.add_parsers(sub)
     cli_compare.add_parser(sub)
+    rep = sub.add_parser("reproduce", help="the paper's tables and figures beside ours")
+    size = rep.add_mutually_exclusive_group()
+    for name in ("smoke", "quick", "full"):
+        size.add_argument(f"--{name}", dest="preset", action="store_const", const=name)
+    rep.add_argument("--out", required=True, help="output directory")
+    rep.add_argument("--backend", choices=["local", "ray"], default="local")
+    rep.add_argument("--address", default=None, help="Ray cluster address (default: local)")
+    rep.add_argument("--workers", type=int, default=None, help="CPUs of a local Ray instance")
+    rep.add_argument("--resume", action="store_true", help="continue a run in --out")
+    rep.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "limit-cycle":
@@ -179,6 +191,21 @@ def main(argv: list[str] | None = None) -> int:
             return cli_mfpt.run_curve(args)
         if args.cmd == "compare":
             return cli_compare.run(args)
+        if args.cmd == "reproduce":
+            from headstab_gym import reproduce
+
+            rows = reproduce.run(
+                args.out,
+                args.preset or "quick",
+                backend=args.backend,
+                address=args.address,
+                workers=args.workers,
+                resume=args.resume,
+                progress=not args.quiet,
+            )
+            agree = sum(r["verdict"] == "agree" for r in rows)
+            print(f"wrote {args.out}/REPORT.md and results.json ({len(rows)} rows, {agree} agree)")
+            return 0
         return _simulate(args)
     except (HeadstabError, ValueError) as e:
         print(f"headstab: error: {e}", file=sys.stderr)
