@@ -77,7 +77,7 @@ PRESETS: dict[str, Preset] = {
     "smoke": Preset(
         "smoke", 48, 16, 300, 1, 0.5, 5.0, 300, sensitivity_sigmas=(0.03,), mfpt_sigmas=(0.03,)
     ),
-    "quick": Preset("quick", 3000, 600, 5000, 1, 0.25, 30.0, 2000),
+    "quick": Preset("quick", 3000, 600, 5000, 1, 0.25, 10.0, 1000),
     "full": Preset("full", 2_270_600, 45_600, 100_000, 4, 0.1, 600.0, 10_000),
 }
 
@@ -262,7 +262,7 @@ LC_EXPLAIN = {
     "theta_dot": (
         "opposite sign in both models. With MODEL.md's convention (theta > 0 when the swing leg "
         "is ahead) the inter-leg angle is still opening at heel strike for A and closing for B; "
-        "the paper's column may use another sign or angle definition (MODEL.md section 0 notes "
+        "the paper's column may use another sign or angle definition (MODEL.md's preamble notes "
         "the same)"
     ),
     "alpha": (
@@ -802,8 +802,12 @@ def _variants() -> list[tuple[str, str, dict[str, Any]]]:
         ),
         (
             "renewal_d0_1000",
-            "renewal with d0 = 1000 in stationary-covariance units at σ (the paper's d0 literally)",
-            {"method": "renewal", "options": {"q": 1000.0}},
+            "the paper's Procedure MFPT literally: d0 = 1000 (in stationary-covariance units at "
+            "σ) and a return counted at the first heel strike inside the kernel",
+            {
+                "method": "renewal",
+                "options": {"q": 1000.0, "require_exit": False, "max_excursion_steps": 10_000},
+            },
         ),
     ]
 
@@ -846,7 +850,7 @@ def _sensitivity(ctx: Context, curve: dict[tuple[str, float], dict[str, Any]]) -
         cells = []
         for c in cols:
             d = table[name][c]
-            cells.append(how.get("skip", "—") if d is None else _mfpt_text(d))
+            cells.append("—" if d is None else _mfpt_text(d))
             if d is not None:
                 e = d["estimate"]
                 csv_rows.append(
@@ -860,6 +864,8 @@ def _sensitivity(ctx: Context, curve: dict[tuple[str, float], dict[str, Any]]) -
         near_b = rb is not None and SEVERAL_MILLION[0] <= rb <= SEVERAL_MILLION[1]
         if near_a and near_b:
             close.append(name)
+        if "skip" in how:
+            desc += f" — {how['skip']}"
         lines.append(
             f"| {name}: {desc} | "
             + " | ".join(cells)
@@ -1016,9 +1022,9 @@ def _sweeps(ctx: Context) -> dict[str, Any]:
         )
     a_only_v = vref[groups["A_only"]]
     b_v = vref[vb]
-    for rid, paper, vals in (
-        ("viability.A_only.mean_v_ref", 2.31, a_only_v),
-        ("viability.B.mean_v_ref", 1.68, b_v),
+    for rid, paper, vals, who in (
+        ("viability.A_only.mean_v_ref", 2.31, a_only_v, "viable only for A"),
+        ("viability.B.mean_v_ref", 1.68, b_v, "viable for B"),
     ):
         m, ci = _mean_ci(vals)
         ctx.row(
@@ -1027,7 +1033,8 @@ def _sweeps(ctx: Context) -> dict[str, Any]:
             m,
             "m/s",
             "rel10",
-            "mean impulse velocity of the samples viable only for A / viable for B",
+            f"mean toe-off velocity v_ref of the {len(vals)} samples {who} (paper: A-only "
+            "viability comes with stronger impulses)",
             ci,
         )
     # bar chart
