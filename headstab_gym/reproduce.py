@@ -846,6 +846,7 @@ def _sensitivity(ctx: Context, curve: dict[tuple[str, float], dict[str, Any]]) -
     lines.append("|---|" + "---|" * (len(cols) + 2))
     csv_rows = []
     close: list[str] = []
+    near: dict[str, list[str]] = {"A": [], "B": []}
     for name, desc, how in variants:
         cells = []
         for c in cols:
@@ -864,6 +865,10 @@ def _sensitivity(ctx: Context, curve: dict[tuple[str, float], dict[str, Any]]) -
         near_b = rb is not None and SEVERAL_MILLION[0] <= rb <= SEVERAL_MILLION[1]
         if near_a and near_b:
             close.append(name)
+        if near_a:
+            near["A"].append(name)
+        if near_b:
+            near["B"].append(name)
         if "skip" in how:
             desc += f" — {how['skip']}"
         lines.append(
@@ -902,6 +907,16 @@ def _sensitivity(ctx: Context, curve: dict[tuple[str, float], dict[str, Any]]) -
     ctx.notes.append(
         "sensitivity: choices close to the paper at σ = 0.01: " + (", ".join(close) or "none")
     )
+    if 0.01 in sig:
+        for r in ctx.rows:
+            for m in "AB":
+                if r.id == f"mfpt.{m}.0.01":
+                    r.explanation += (
+                        "; choices of the sensitivity table that bring it to the paper's value: "
+                        + (", ".join(near[m]) or "none")
+                        + "; both at once: "
+                        + (", ".join(close) or "none")
+                    )
 
 
 def _est(d: dict[str, Any] | None) -> float | None:

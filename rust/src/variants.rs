@@ -22,8 +22,8 @@ use crate::walker::{Walker, WalkerState, NXI};
 pub const LIFTOFF_FALL: &str = "liftoff";
 
 /// The walker with lift-off counted as a fall. A lift-off fall is reported to the estimators as
-/// [`FallReason::Toppled`] with `step_time = -1` as a marker; [`LiftoffFallProcess::liftoff_falls`]
-/// counts them per episode.
+/// [`FallReason::Toppled`] with `step_time = -1` as a marker ([`LiftoffFallProcess::is_liftoff`]
+/// tells it apart).
 #[derive(Debug, Clone)]
 pub struct LiftoffFallProcess<'w> {
     walker: &'w Walker,
