@@ -9,6 +9,7 @@ mod env;
 mod errors;
 mod mfpt;
 mod params;
+mod reproduce;
 mod walker;
 
 use numpy::{AllowTypeChange, PyArray1, PyArrayLike1};
@@ -89,6 +90,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLimitCycle>()?;
     env::register(m)?;
     mfpt::register(m)?;
+    reproduce::register(m)?;
     m.add_function(wrap_pyfunction!(paper_limit_cycle_table, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     m.add_function(wrap_pyfunction!(skeleton_points, m)?)?;
