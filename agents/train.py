@@ -1,11 +1,12 @@
 """Train a neck controller for HeadStabWalker-v0 with Stable-Baselines3 and export it natively.
 
     python agents/train.py --algo ppo --timesteps 2000000 --seed 0 --out runs/ppo
-    python agents/train.py --algo sac --conf-file agents/hyperparams/sac.yml \\
+    python agents/train.py --algo sac --conf-file headstab_gym/hyperparams/sac.yml \\
         --hyperparams learning_rate=1e-4 --env-kwargs observe_next_slope=True
 
-Hyperparameters come from an RL-Zoo3 file (``agents/hyperparams/<algo>.yml`` by default, keyed by
-the env id; the same file works with ``python -m rl_zoo3.train --conf-file``), overridden by
+Hyperparameters come from an RL-Zoo3 file (``headstab_gym/hyperparams/<algo>.yml`` by default,
+keyed by the env id; the same file works with ``python -m rl_zoo3.train --conf-file``; a2c has no
+file of its own: pass ``--conf-file``), overridden by
 ``--hyperparams key=value`` (or ``key:value``) and ``--env-kwargs key=value``.
 
 Training runs on the native vector env (``make_sb3_vec_env``) with terrain keys from the training
@@ -35,6 +36,7 @@ import numpy as np
 import yaml
 
 import headstab_gym
+from headstab_gym import hyperparams
 from headstab_gym.envs.walker import HeadStabWalkerEnv
 from headstab_gym.export import NativePolicy, export_sb3
 from headstab_gym.mfpt import mfpt
@@ -52,7 +54,7 @@ ALGOS = ("ppo", "sac", "td3", "a2c")
 
 def load_hyperparams(algo: str, conf_file: str | Path | None = None) -> dict[str, Any]:
     """The RL-Zoo3 entry of ``ENV_ID`` in ``conf_file`` (default ``hyperparams/<algo>.yml``)."""
-    path = Path(conf_file) if conf_file else HERE / "hyperparams" / f"{algo}.yml"
+    path = Path(conf_file) if conf_file else hyperparams.path(algo)
     doc = yaml.safe_load(path.read_text())
     if ENV_ID not in doc:
         raise ValueError(f"{path} has no entry for {ENV_ID!r}")
@@ -329,7 +331,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     ap.add_argument("--algo", default="ppo", choices=ALGOS)
-    ap.add_argument("--conf-file", default=None, help="RL-Zoo3 yml (default hyperparams/ALGO.yml)")
+    ap.add_argument(
+        "--conf-file", default=None, help="RL-Zoo3 yml (default headstab_gym/hyperparams/ALGO.yml)"
+    )
     ap.add_argument("--hyperparams", nargs="*", default=[], help="key=value overrides")
     ap.add_argument("--env-kwargs", nargs="*", default=[], help="key=value env overrides")
     ap.add_argument("--timesteps", type=int, default=None, help="override n_timesteps")

@@ -24,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from headstab_gym import cli_compare, cli_mfpt
+from headstab_gym import __version__, cli_compare, cli_mfpt
+from headstab_gym import cli_types as ct
 from headstab_gym._core import (
     SECTION_NAMES,
     HeadstabError,
@@ -156,60 +157,101 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="headstab", description=__doc__.split("\n\n")[0])
+def build_parser() -> argparse.ArgumentParser:
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    ap = argparse.ArgumentParser(
+        prog="headstab", description=__doc__.split("\n\n")[0], formatter_class=fmt
+    )
+    ap.add_argument("--version", action="version", version=f"headstab {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    lc = sub.add_parser("limit-cycle", help="fixed point beside the paper's table")
+    lc = sub.add_parser(
+        "limit-cycle", help="fixed point beside the paper's table", formatter_class=fmt
+    )
     lc.add_argument("--model", choices=["A", "B"], default="B")
-    sim = sub.add_parser("simulate", help="walk on rough terrain")
+    sim = sub.add_parser("simulate", help="walk on rough terrain", formatter_class=fmt)
     sim.add_argument("--model", choices=["A", "B"], default="B")
-    sim.add_argument("--sigma", type=float, default=0.02, help="terrain texture (rad)")
-    sim.add_argument("--steps", type=int, default=100)
-    sim.add_argument("--seed", type=int, default=0)
-    sim.add_argument("--csv", default=None, help="write per-step records here")
-    sim.add_argument("--video", default=None, help="write a video here (.gif or .mp4)")
-    sim.add_argument("--fps", type=float, default=30.0)
+    sim.add_argument("--sigma", type=ct.sigma, default=0.02, help="terrain texture (rad)")
+    sim.add_argument(
+        "--steps",
+        type=positive_steps,
+        default=100,
+        help=f"walking steps (at most {ct.MAX_SIMULATE_STEPS})",
+    )
+    sim.add_argument("--seed", type=ct.nonneg_int, default=0)
+    sim.add_argument("--csv", type=ct.out_file, default=None, help="write per-step records here")
+    sim.add_argument(
+        "--video", type=ct.out_file, default=None, help="write a video here (.gif or .mp4)"
+    )
+    sim.add_argument("--fps", type=ct.positive_float, default=30.0)
     cli_mfpt.add_parsers(sub)
     cli_compare.add_parser(sub)
-    rep = sub.add_parser("reproduce", help="the paper's tables and figures beside ours")
+    rep = sub.add_parser(
+        "reproduce", help="the paper's tables and figures beside ours", formatter_class=fmt
+    )
     size = rep.add_mutually_exclusive_group()
     for name in ("smoke", "quick", "full"):
         size.add_argument(f"--{name}", dest="preset", action="store_const", const=name)
-    rep.add_argument("--out", required=True, help="output directory")
+    rep.add_argument("--out", type=ct.out_dir, required=True, help="output directory")
     rep.add_argument("--backend", choices=["local", "ray"], default="local")
     rep.add_argument("--address", default=None, help="Ray cluster address (default: local)")
-    rep.add_argument("--workers", type=int, default=None, help="CPUs of a local Ray instance")
+    rep.add_argument(
+        "--workers", type=ct.positive_int, default=None, help="CPUs of a local Ray instance"
+    )
     rep.add_argument("--resume", action="store_true", help="continue a run in --out")
     rep.add_argument("--quiet", action="store_true", help="no progress bars")
+    return ap
+
+
+def positive_steps(text: str) -> int:
+    v = ct.positive_int(text)
+    if v > ct.MAX_SIMULATE_STEPS:
+        raise argparse.ArgumentTypeError(
+            f"at most {ct.MAX_SIMULATE_STEPS} steps are kept in memory, got {v}; "
+            "use `headstab mfpt` for long runs"
+        )
+    return v
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command; exit code 0 on success, 2 on bad input (with ``headstab: error: ...``),
+    130 on Ctrl-C (no traceback)."""
+    ap = build_parser()
     args = ap.parse_args(argv)
     try:
-        if args.cmd == "limit-cycle":
-            return _limit_cycle(args)
-        if args.cmd == "mfpt":
-            return cli_mfpt.run_mfpt(args)
-        if args.cmd == "mfpt-curve":
-            return cli_mfpt.run_curve(args)
-        if args.cmd == "compare":
-            return cli_compare.run(args)
-        if args.cmd == "reproduce":
-            from headstab_gym import reproduce
-
-            rows = reproduce.run(
-                args.out,
-                args.preset or "quick",
-                backend=args.backend,
-                address=args.address,
-                workers=args.workers,
-                resume=args.resume,
-                progress=not args.quiet,
-            )
-            agree = sum(r["verdict"] == "agree" for r in rows)
-            print(f"wrote {args.out}/REPORT.md and results.json ({len(rows)} rows, {agree} agree)")
-            return 0
-        return _simulate(args)
-    except (HeadstabError, ValueError) as e:
+        return _dispatch(args)
+    except KeyboardInterrupt:
+        print("headstab: interrupted", file=sys.stderr)
+        return 130
+    except (HeadstabError, ValueError, OSError) as e:
         print(f"headstab: error: {e}", file=sys.stderr)
-        return 1
+        return 2
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.cmd == "limit-cycle":
+        return _limit_cycle(args)
+    if args.cmd == "mfpt":
+        return cli_mfpt.run_mfpt(args)
+    if args.cmd == "mfpt-curve":
+        return cli_mfpt.run_curve(args)
+    if args.cmd == "compare":
+        return cli_compare.run(args)
+    if args.cmd == "reproduce":
+        from headstab_gym import reproduce
+
+        rows = reproduce.run(
+            args.out,
+            args.preset or "quick",
+            backend=args.backend,
+            address=args.address,
+            workers=args.workers,
+            resume=args.resume,
+            progress=not args.quiet,
+        )
+        agree = sum(r["verdict"] == "agree" for r in rows)
+        print(f"wrote {args.out}/REPORT.md and results.json ({len(rows)} rows, {agree} agree)")
+        return 0
+    return _simulate(args)
 
 
 if __name__ == "__main__":

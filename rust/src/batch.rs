@@ -85,6 +85,8 @@ pub const DEFAULT_CTRL_COST_WEIGHT: f64 = 0.1;
 pub const DEFAULT_FALL_PENALTY: f64 = 0.0;
 /// Default terrain texture (rad): the paper's robustness texture (MODEL.md section 11).
 pub const DEFAULT_TERRAIN_SIGMA: f64 = 0.03;
+/// Largest admissible start-state noise (standard deviation, SI units of each entry).
+pub const MAX_RESET_NOISE: f64 = 0.2;
 /// Largest admissible terrain texture (rad): a slope standard deviation of 0.5 rad (29 degrees)
 /// already makes every first step a fall.
 pub const MAX_TERRAIN_SIGMA: f64 = 0.5;
@@ -138,6 +140,16 @@ impl EnvConfig {
             }
         };
         nonneg("reset_noise_scale", self.reset_noise_scale)?;
+        if self.reset_noise_scale > MAX_RESET_NOISE {
+            return Err(HeadstabError::arg(
+                "reset_noise_scale",
+                format!(
+                    "must be <= {MAX_RESET_NOISE} (rad, rad/s, m: a perturbation of the limit \
+                     cycle, not a random state), got {}",
+                    self.reset_noise_scale
+                ),
+            ));
+        }
         nonneg("ctrl_cost_weight", self.ctrl_cost_weight)?;
         nonneg("fall_penalty", self.fall_penalty)?;
         if !self.step_reward.is_finite() {
@@ -501,7 +513,23 @@ fn reset_slot(
         xi[XI_ETA] = 0.0;
     }
     let first = slot.terrain.next_slope();
-    slot.state = slot.walker.start_after_heel_strike(&xi, first)?;
+    slot.state = slot
+        .walker
+        .start_after_heel_strike(&xi, first)
+        .map_err(|e| {
+            if cfg.reset_noise_scale > 0.0 {
+                HeadstabError::arg(
+                    "reset_noise_scale",
+                    format!(
+                        "the perturbed start of episode {} of seed {} is not a walking state \
+                         ({e}); use a smaller noise",
+                        slot.episode, slot.seed
+                    ),
+                )
+            } else {
+                e
+            }
+        })?;
     slot.elapsed = 0;
     slot.needs_reset = false;
     slot.last_torques = [0.0, 0.0];

@@ -40,6 +40,9 @@ pub enum HeadstabError {
     /// Reading or writing a JSON file failed.
     #[error("serialization error: {0}")]
     Serde(String),
+    /// The computation stopped because an interruption was requested ([`crate::cancel`]).
+    #[error("interrupted")]
+    Interrupted,
 }
 
 /// Result alias of the crate.

@@ -20,6 +20,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod batch;
+pub mod cancel;
 pub mod control;
 pub mod dynamics;
 pub mod env_spec;

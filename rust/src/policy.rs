@@ -186,11 +186,14 @@ impl Mlp {
                 .iter()
                 .flatten()
                 .chain(&l.bias)
-                .any(|v| !v.is_finite())
+                .any(|v| !(v.is_finite() && v.abs() <= MAX_WEIGHT))
             {
                 return Err(HeadstabError::arg(
                     "layers",
-                    format!("layer {i} has non-finite values"),
+                    format!(
+                        "layer {i} has non-finite values or values beyond {MAX_WEIGHT:e} in \
+                         magnitude (the network runs in single precision)"
+                    ),
                 ));
             }
             width = l.bias.len();
@@ -285,6 +288,10 @@ impl Mlp {
         out
     }
 }
+
+/// Largest magnitude of a weight, bias or normalization clip: far beyond any trained network,
+/// and small enough that single-precision layers cannot overflow on clipped inputs.
+pub const MAX_WEIGHT: f64 = 1e6;
 
 /// Widest layer an exported MLP may have.
 pub const MAX_WIDTH: usize = 1024;

@@ -137,6 +137,7 @@ pub(crate) fn to_py(py: Python<'_>, e: HeadstabError) -> PyErr {
             &[("t", obj(py, time)), ("steps", obj(py, steps))],
         ),
         HeadstabError::NoFixedPoint(_) => instance(py, &t.no_fixed_point, msg, &[]),
+        HeadstabError::Interrupted => pyo3::exceptions::PyKeyboardInterrupt::new_err(msg),
         HeadstabError::StepMap(_) | HeadstabError::Serde(_) => instance(py, &t.base, msg, &[]),
     }
 }
@@ -157,6 +158,47 @@ pub(crate) fn guarded<T: Send, F: FnOnce() -> Result<T> + Send>(
     f: F,
 ) -> PyResult<T> {
     match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(to_py(py, e)),
+        Err(p) => Err(instance(
+            py,
+            &errors(py).base,
+            format!("internal error (Rust panic): {}", panic_message(p)),
+            &[],
+        )),
+    }
+}
+
+/// Like [`guarded`], for calls that may run long: the work runs on a scoped thread while this
+/// thread polls Python's signal handlers every 20 ms; a pending `KeyboardInterrupt` (Ctrl-C)
+/// asks the core to stop ([`crate::cancel`]) and is raised once the work has unwound, within a
+/// walking step or a few thousand integration steps.
+pub(crate) fn guarded_interruptible<T: Send, F: FnOnce() -> Result<T> + Send>(
+    py: Python<'_>,
+    f: F,
+) -> PyResult<T> {
+    crate::cancel::clear();
+    let mut pending: Option<PyErr> = None;
+    let out = py.detach(|| {
+        std::thread::scope(|s| {
+            let h = s.spawn(|| catch_unwind(AssertUnwindSafe(f)));
+            while !h.is_finished() {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+                if pending.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        pending = Some(e);
+                        crate::cancel::request();
+                    }
+                }
+            }
+            h.join().unwrap_or_else(Err)
+        })
+    });
+    crate::cancel::clear();
+    if let Some(e) = pending {
+        return Err(e);
+    }
+    match out {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(e)) => Err(to_py(py, e)),
         Err(p) => Err(instance(

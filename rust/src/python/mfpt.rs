@@ -10,7 +10,7 @@ use numpy::{PyArray1, PyArrayLike1};
 use pyo3::types::PyList;
 use rayon::prelude::*;
 
-use super::{arg_err, guarded, guarded_gil, params_arg};
+use super::{arg_err, guarded, guarded_gil, guarded_interruptible, params_arg};
 use crate::batch::cached_limit_cycle;
 use crate::control::NeckControl;
 use crate::error::{HeadstabError, Result};
@@ -155,7 +155,7 @@ fn direct_episodes<'py>(
         return Err(arg_err(py, "max_steps", "must be >= 1"));
     }
     let (target, xi, _) = target_arg(py, target, params, sigma)?;
-    let eps: Vec<Episode> = guarded(py, move || {
+    let eps: Vec<Episode> = guarded_interruptible(py, move || {
         with_process!(&target, sigma, |p| (first..first + count)
             .into_par_iter()
             .map(|i| run_one(&p, &xi, Stream::episode(seed, i), max_steps))
@@ -415,7 +415,7 @@ fn mfpt_kernel_method(
     let opts = kernel_options(py, seed, options)?;
     let (target, xi, _) = target_arg(py, target, params, sigma)?;
     let which = which.to_string();
-    guarded(py, move || {
+    guarded_interruptible(py, move || {
         let (model, wp) = match &target {
             Target::Walker(w) => (w.model(), w.params().clone()),
             Target::Policy(p) => (Model::B, p.walker().params().clone()),

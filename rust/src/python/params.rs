@@ -1,6 +1,8 @@
 //! `WalkerParams`: every number of the model, validated on assignment.
 
 use pyo3::prelude::*;
+
+use crate::error::HeadstabError;
 use pyo3::types::PyDict;
 
 use super::*;
@@ -94,6 +96,20 @@ pub(crate) fn apply_field(
     }
 }
 
+/// A validation error caused by assigning `field`: when it names another field (a constraint
+/// between two fields), name the assigned one and say which constraint it broke.
+pub(crate) fn blame(e: HeadstabError, field: &str) -> HeadstabError {
+    match e {
+        HeadstabError::InvalidParameter {
+            field: other,
+            reason,
+        } if other != field => {
+            HeadstabError::param(field, format!("conflicts with `{other}`: {other} {reason}"))
+        }
+        e => e,
+    }
+}
+
 pub(crate) fn params_with(
     py: Python<'_>,
     base: &WalkerParams,
@@ -125,7 +141,7 @@ macro_rules! params_class {
                 fn $set(&mut self, py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<()> {
                     let mut p = self.inner.clone();
                     apply_field(py, &mut p, stringify!($f), v)?;
-                    p.validate().map_err(|e| to_py(py, e))?;
+                    p.validate().map_err(|e| to_py(py, blame(e, stringify!($f))))?;
                     self.inner = p;
                     Ok(())
                 }

@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rayon::prelude::*;
 
-use super::{arg_err, guarded, model_arg, params_arg, trajectory_dict};
+use super::{arg_err, guarded, guarded_interruptible, model_arg, params_arg, trajectory_dict};
 use crate::batch::cached_limit_cycle;
 use crate::control::NeckControl;
 use crate::error::{HeadstabError, Result};
@@ -140,7 +140,7 @@ fn sweep_evaluate<'py>(
     let opts = sweep_options(py, options)?;
     let base = params_arg(py, params)?;
     let idx: Option<Vec<u64>> = indices.map(|a| a.as_array().iter().copied().collect());
-    let rows = guarded(py, move || {
+    let rows = guarded_interruptible(py, move || {
         let sweep = Sweep::new(base, opts)?;
         match idx {
             Some(v) => sweep.evaluate_indices(&v),
@@ -369,7 +369,7 @@ fn limit_cycle_record<'py>(
     if stride == 0 {
         return Err(arg_err(py, "stride", "must be >= 1"));
     }
-    let out = guarded(py, move || {
+    let out = guarded_interruptible(py, move || {
         let xi = cached_limit_cycle(m, &p)?.xi;
         let walker = Walker::new(m, p, NeckControl::PaperPd)?;
         let mut st = walker.state_from_section(&xi)?;
@@ -478,7 +478,7 @@ fn liftoff_fall_mfpt(
     if method == "is" && sigma == 0.0 {
         return Err(arg_err(py, "sigma", "importance sampling needs sigma > 0"));
     }
-    guarded(py, move || {
+    guarded_interruptible(py, move || {
         let t0 = std::time::Instant::now();
         let cycle = cached_limit_cycle(m, &p)?;
         let walker = Walker::new(m, p, NeckControl::PaperPd)?;

@@ -261,7 +261,7 @@ impl PyWalker {
     /// The limit cycle (Newton from the paper's table), cached per (model, params) in the process.
     fn limit_cycle(&self, py: Python<'_>) -> PyResult<PyLimitCycle> {
         let (m, p) = (self.model, &self.params);
-        let inner = guarded(py, || cached_limit_cycle(m, p))?;
+        let inner = guarded_interruptible(py, || cached_limit_cycle(m, p))?;
         Ok(PyLimitCycle { inner })
     }
 
@@ -307,7 +307,7 @@ impl PyWalker {
             }
         };
         let (model, params) = (self.model, self.params.clone());
-        let (out, traj, st0) = guarded(py, move || {
+        let (out, traj, st0) = guarded_interruptible(py, move || {
             let xi = match start {
                 Some(x) => x,
                 None => cached_limit_cycle(model, &params)?.xi,

@@ -1,6 +1,6 @@
 # RL-Zoo3 hyperparameters of PPO for HeadStabWalker-v0 (neck controllers); also readable by
-# `python -m rl_zoo3.train --algo ppo --env HeadStabWalker-v0 --conf-file agents/hyperparams/ppo.yml`
-# (with `--gym-packages headstab_gym`).
+# `python -m rl_zoo3.train --algo ppo --env HeadStabWalker-v0 --gym-packages headstab_gym`
+# `--conf-file "$(python -m headstab_gym.hyperparams ppo)"`.
 HeadStabWalker-v0:
   n_envs: 16
   n_timesteps: 2000000
