@@ -80,6 +80,9 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
       at the physics rate, so the zero action is exactly Model B at any control period.
     - ``"residual"``: ``a * torque_limits`` (N m, default 50) is added to the PD torques; the
       zero action is also exactly Model B.
+
+    In every actuated mode the applied neck and head torques saturate at ``torque_limits`` (the
+    actuators' strength; the paper's PD stays far below it).
     - ``"torque"``: ``a * torque_limits`` replaces the neck and head torques, held over the
       control period.
     - ``"pd"``: Model B (or ``neck_law``); the action is ignored.

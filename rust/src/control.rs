@@ -100,14 +100,30 @@ impl NeckLaw {
     }
 }
 
-/// What a set-point action asks of a [`NeckLaw`]: new references for the absolute neck and head
-/// angles, and scales of each joint's gains (1 = unchanged).
+/// What a policy asks of a [`NeckLaw`] (the `setpoint` and `residual` actions): new references
+/// for the absolute neck and head angles, scales of each joint's torque (1 = unchanged), a
+/// torque added to it, and the actuator's strength that saturates the result:
+/// `tau = clamp(gain_scale * law(q, q'; reference) + offset, -limit, limit)` per joint (N m).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SetPoint {
     /// `(gamma_ref, beta_ref)` (rad).
     pub reference: [f64; 2],
     /// Multipliers of the neck law's and the head law's torques `(s_n, s_h)` (> 0).
     pub gain_scale: [f64; 2],
+    /// Torques added after scaling `(tau_n, tau_h)` (N m).
+    pub offset: [f64; 2],
+    /// Largest magnitude of the applied torques `(tau_n, tau_h)` (N m; infinite: none).
+    pub limit: [f64; 2],
+}
+
+impl SetPoint {
+    /// The law unchanged (and unsaturated).
+    pub const NONE: SetPoint = SetPoint {
+        reference: [0.0, 0.0],
+        gain_scale: [1.0, 1.0],
+        offset: [0.0, 0.0],
+        limit: [f64::INFINITY, f64::INFINITY],
+    };
 }
 
 /// Who sets the neck torque `tau_n` (torso-neck joint) and head torque `tau_h` (neck-head joint).
@@ -122,10 +138,8 @@ pub enum NeckControl {
     /// Constant external torques `(tau_n, tau_h)` (N m) replacing the law (the RL action in
     /// torque mode, held over a control period).
     External([f64; 2]),
-    /// A law plus a constant residual `(tau_n, tau_h)` (N m).
-    Residual(NeckLaw, [f64; 2]),
-    /// A law with moved set-points and scaled gains:
-    /// `tau = gain_scale * law(q, q'; reference)`, per joint.
+    /// A law with moved set-points, scaled gains, an added torque and a saturation
+    /// ([`SetPoint`]).
     SetPoint(NeckLaw, SetPoint),
     /// A state feedback replacing the PD, evaluated at every dynamics evaluation.
     Feedback(NeckFeedback),
@@ -137,7 +151,6 @@ impl fmt::Debug for NeckControl {
             NeckControl::PaperPd => write!(f, "PaperPd"),
             NeckControl::Law(l) => write!(f, "Law({l:?})"),
             NeckControl::External(t) => write!(f, "External({t:?})"),
-            NeckControl::Residual(l, t) => write!(f, "Residual({l:?}, {t:?})"),
             NeckControl::SetPoint(l, s) => write!(f, "SetPoint({l:?}, {s:?})"),
             NeckControl::Feedback(_) => write!(f, "Feedback(<fn>)"),
         }
@@ -158,13 +171,12 @@ impl NeckControl {
             NeckControl::PaperPd => paper_neck_pd(q, qd, p),
             NeckControl::Law(l) => l.torques(q, qd, [0.0, 0.0]),
             NeckControl::External(t) => *t,
-            NeckControl::Residual(l, r) => {
-                let pd = l.torques(q, qd, [0.0, 0.0]);
-                [pd[0] + r[0], pd[1] + r[1]]
-            }
             NeckControl::SetPoint(l, s) => {
                 let t = l.torques(q, qd, s.reference);
-                [s.gain_scale[0] * t[0], s.gain_scale[1] * t[1]]
+                let j = |i: usize| {
+                    (s.gain_scale[i] * t[i] + s.offset[i]).clamp(-s.limit[i], s.limit[i])
+                };
+                [j(0), j(1)]
             }
             NeckControl::Feedback(f) => f(q, qd),
         }
@@ -277,7 +289,11 @@ mod tests {
         let q = [0.0, 1.0, 0.3, 0.01, 0.02, 0.03];
         let qd = [0.0, 0.0, 0.0, 0.1, 0.2, 0.3];
         let pd = NeckControl::PaperPd.torques(&q, &qd, &p);
-        let r = NeckControl::Residual(NeckLaw::paper(&p), [1.0, -2.0]).torques(&q, &qd, &p);
+        let residual = SetPoint {
+            offset: [1.0, -2.0],
+            ..SetPoint::NONE
+        };
+        let r = NeckControl::SetPoint(NeckLaw::paper(&p), residual).torques(&q, &qd, &p);
         assert!((r[0] - pd[0] - 1.0).abs() < 1e-12 && (r[1] - pd[1] + 2.0).abs() < 1e-12);
         assert_eq!(
             NeckControl::External([4.0, 5.0]).torques(&q, &qd, &p),
@@ -299,18 +315,28 @@ mod tests {
         assert_eq!(paper_neck_pd(&q, &qd, &p), hand);
         let law = NeckLaw::paper(&p);
         let zero = SetPoint {
-            reference: [0.0, 0.0],
-            gain_scale: [1.0, 1.0],
+            limit: [50.0, 50.0],
+            ..SetPoint::NONE
         };
         assert_eq!(NeckControl::SetPoint(law, zero).torques(&q, &qd, &p), hand);
         let sp = SetPoint {
             reference: [0.2, -0.1],
             gain_scale: [2.0, 0.5],
+            offset: [1.0, -2.0],
+            limit: [50.0, 50.0],
         };
         let t = NeckControl::SetPoint(law, sp).torques(&q, &qd, &p);
-        let want_n = 2.0 * (-50.0 * (0.027 - 0.2) - 0.6 * -17.3);
-        let want_h = 0.5 * (-150.0 * (-0.0043 + 0.1) - 1.0 * 0.6);
+        let want_n = 2.0 * (-50.0 * (0.027 - 0.2) - 0.6 * -17.3) + 1.0;
+        let want_h = 0.5 * (-150.0 * (-0.0043 + 0.1) - 1.0 * 0.6) - 2.0;
         assert!((t[0] - want_n).abs() < 1e-12 && (t[1] - want_h).abs() < 1e-12);
+        // the actuator saturates
+        let strong = SetPoint {
+            gain_scale: [4.0, 4.0],
+            reference: [0.6, 0.6],
+            ..sp
+        };
+        let t = NeckControl::SetPoint(law, strong).torques(&q, &qd, &p);
+        assert_eq!(t, [50.0, 50.0]);
         // a cross term: tau_n on the torso angle
         let mut cross = law;
         cross.neck[0] = 10.0;

@@ -17,7 +17,10 @@ use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
 use crate::walker::WalkerState;
 
-/// Torques (N m) of action +1 on the neck and head joints in `"torque"` and `"residual"` modes.
+/// Torques (N m) of action +1 on the neck and head joints in `"torque"` and `"residual"` modes,
+/// and the strength of the neck and head actuators in every actuated mode: the applied torques
+/// saturate there (the built-in `"pd"` mode, the paper's Model B, is not saturated; its PD never
+/// comes near the limits).
 /// Chosen from the built-in PD's torques on rough terrain (`python -m headstab_gym.calibrate
 /// torque-limits`: largest 13.6 and 5.8 N m over 3.5 million 1 ms samples at sigma = 0.03,
 /// falls included; docs/ARENA.md), so the limits represent the PD with a margin of four.
@@ -153,7 +156,8 @@ pub struct ControlSpec {
     pub control_dt: f64,
     /// When the policy decides.
     pub act_at: ActAt,
-    /// Torques (N m) of action +1 (`torque` and `residual` modes).
+    /// Torques (N m) of action +1 (`torque` and `residual` modes), and the saturation of the
+    /// applied neck and head torques in every actuated mode.
     pub torque_limits: [f64; 2],
     /// Set-points (rad) of action +1 (`setpoint` mode).
     pub setpoint_range: [f64; 2],
@@ -287,9 +291,13 @@ impl ControlSpec {
             NeckMode::Torque => {
                 NeckControl::External([a(0) * self.torque_limits[0], a(1) * self.torque_limits[1]])
             }
-            NeckMode::Residual => NeckControl::Residual(
+            NeckMode::Residual => NeckControl::SetPoint(
                 law,
-                [a(0) * self.torque_limits[0], a(1) * self.torque_limits[1]],
+                SetPoint {
+                    offset: [a(0) * self.torque_limits[0], a(1) * self.torque_limits[1]],
+                    limit: self.torque_limits,
+                    ..SetPoint::NONE
+                },
             ),
             NeckMode::Setpoint => {
                 let scale = |x: f64| {
@@ -304,6 +312,8 @@ impl ControlSpec {
                     SetPoint {
                         reference: [a(0) * self.setpoint_range[0], a(1) * self.setpoint_range[1]],
                         gain_scale: [scale(a(2)), scale(a(3))],
+                        offset: [0.0, 0.0],
+                        limit: self.torque_limits,
                     },
                 )
             }
