@@ -37,6 +37,44 @@ from headstab_gym._core import FALL_REASONS
 from headstab_gym.export import NativePolicy
 
 METHODS = ("auto", "direct", "renewal", "rare")
+#: Largest terrain texture (rad) accepted (the core's bound).
+MAX_SIGMA = 0.5
+
+
+def _real(
+    name: str,
+    v: Any,
+    low: float,
+    high: float,
+    open_low: bool = False,
+    open_high: bool = False,
+) -> float:
+    """``v`` as a float in the stated range (any real type: int, float, numpy scalars)."""
+    import numbers
+
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise ValueError(f"{name} must be a real number, got {v!r}")
+    x = float(v)
+    ok = math.isfinite(x) and (x > low if open_low else x >= low)
+    ok = ok and (x < high if open_high else x <= high)
+    if not ok:
+        lo, hi = ("(" if open_low else "[") + f"{low:g}", f"{high:g}" + (")" if open_high else "]")
+        raise ValueError(f"{name} must lie in {lo}, {hi}, got {v!r}")
+    return x
+
+
+def _count(name: str, v: Any, low: int = 1) -> int:
+    """``v`` as an integer >= ``low`` (and < 2**64); never a bool or a float."""
+    import numbers
+
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+        raise ValueError(f"{name} must be an integer, got {v!r}")
+    x = int(v)
+    if not (low <= x < 2**64):
+        raise ValueError(f"{name} must lie in [{low}, 2**64), got {v!r}")
+    return x
+
+
 #: Importance-sampling estimates with fewer effective falls than this are flagged unreliable
 #: (measured: at ESS 5-12 the run-to-run spread exceeds the reported intervals).
 MIN_ESS = 30.0
@@ -332,14 +370,28 @@ def mfpt(
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    if not (isinstance(sigma, (int, float)) and math.isfinite(sigma) and sigma >= 0):
-        raise ValueError(f"sigma must be a finite number >= 0, got {sigma!r}")
-    if not (0 < rel_ci < 1):
-        raise ValueError(f"rel_ci must lie in (0, 1), got {rel_ci!r}")
-    if episodes is not None and episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes!r}")
-    if max_steps < 1:
-        raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
+    sigma = _real("sigma", sigma, 0.0, MAX_SIGMA)
+    if method in ("renewal", "rare", "auto") and sigma <= 0:
+        raise ValueError(
+            f"the {method} estimator needs sigma > 0 (rough terrain), got {sigma}; on flat ground "
+            "the walkers never fall (use method='direct' to confirm: every episode is censored)"
+        )
+    rel_ci = _real("rel_ci", rel_ci, 0.0, 1.0, open_low=True, open_high=True)
+    if episodes is not None:
+        episodes = _count("episodes", episodes)
+    max_steps = _count("max_steps", max_steps)
+    seed = _count("seed", seed, low=0)
+    num_envs = _count("num_envs", num_envs)
+    if budget_s is not None:
+        budget_s = _real("budget_s", budget_s, 0.0, math.inf, open_low=True)
+    max_wall_s = _real("max_wall_s", max_wall_s, 0.0, math.inf, open_low=True)
+    if method in ("direct",) and options:
+        raise ValueError(
+            f"unknown options for the direct estimator: {sorted(options)} (options go to the "
+            "renewal and rare-event estimators)"
+        )
+    if rare_method not in ("is", "ams"):
+        raise ValueError(f"rare_method must be 'is' or 'ams', got {rare_method!r}")
     core_target, name = _resolve(target)
     falls_needed = math.ceil((1.96 / rel_ci) ** 2)
     if core_target is None:

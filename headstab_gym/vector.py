@@ -358,15 +358,24 @@ def _sb3_class() -> type:
             return [getattr(self, attr_name) for _ in self._get_indices(indices)]
 
         def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+            """Attributes belong to the one native engine, shared by every sub-env: setting one
+            for a strict subset of the sub-envs is refused."""
+            if len(self._get_indices(indices)) != self.num_envs:
+                raise ValueError(
+                    f"{attr_name!r} is shared by all {self.num_envs} sub-envs of the native "
+                    "engine; set it for all of them (indices=None)"
+                )
             setattr(self, attr_name, value)
 
         def env_method(
             self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any
         ) -> list[Any]:
-            return [
-                getattr(self, method_name)(*method_args, **method_kwargs)
-                for _ in self._get_indices(indices)
-            ]
+            """Per-sub-env methods: ``state(i)`` and ``render_data(i)`` of the engine are called
+            with each index; any other method of the adapter once per index."""
+            idx = list(self._get_indices(indices))
+            if method_name in ("state", "render_data"):
+                return [getattr(self._core, method_name)(int(i)) for i in idx]
+            return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in idx]
 
         def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
             return [False for _ in self._get_indices(indices)]

@@ -107,3 +107,44 @@ def test_single_env_human_render_is_optional():
     env = HeadStabWalkerEnv(render_mode="rgb_array")
     env.reset(seed=0)
     assert env.render().dtype == np.uint8
+
+
+def test_vector_env_truncates_on_the_time_limit_step_like_gymnasium():
+    """A fall on the TimeLimit's last step is terminated and truncated, as TimeLimit reports."""
+    kw = {"neck_control": "torque", "torque_limits": (1e4, 1e4), "max_episode_steps": 1}
+    v = HeadStabVectorEnv(1, **kw)
+    v.reset(seed=0)
+    _, _, term, trunc, info = v.step(np.ones((1, 2)))
+    assert term[0] and trunc[0] and info["fall_reason"][0] == "diverged"
+    single = gym.wrappers.TimeLimit(
+        HeadStabWalkerEnv(neck_control="torque", torque_limits=(1e4, 1e4)), max_episode_steps=1
+    )
+    single.reset(seed=0)
+    assert single.step(np.ones(2))[2:4] == (True, True)
+
+
+def test_sb3_adapter_attributes_and_methods_by_index():
+    s = make_sb3_vec_env(3, seed=0)
+    s.reset()
+    assert len(s.get_attr("control_dt", indices=[0, 2])) == 2
+    states = s.env_method("state", indices=[1, 2])
+    assert [st["seed"] for st in states] == [1, 2]
+    with pytest.raises(ValueError, match="shared"):
+        s.set_attr("terrain_sigma", 0.02, indices=[0])
+    s.set_attr("terrain_sigma", 0.02)
+    assert s.get_attr("terrain_sigma") == [0.02] * 3
+
+
+def test_sb3_video_recorder(tmp_path):
+    from stable_baselines3.common.vec_env import VecVideoRecorder
+
+    s = make_sb3_vec_env(2, seed=0, render_mode="rgb_array")
+    rec = VecVideoRecorder(
+        s, str(tmp_path), record_video_trigger=lambda t: t == 0, video_length=5, name_prefix="w"
+    )
+    rec.reset()
+    for _ in range(6):
+        rec.step(np.zeros((2, 2), np.float32))
+    rec.close()
+    videos = list(tmp_path.glob("w*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 0

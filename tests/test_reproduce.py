@@ -198,7 +198,7 @@ def test_reproduce_smoke_writes_every_artifact(
     report = (out / "REPORT.md").read_text()
     assert "Paper vs headstab" in report and "Sensitivity" in report
     # a second run refuses the directory; with --resume it reuses every finished result
-    assert main(["reproduce", "--smoke", "--out", str(out), "--quiet"]) == 1
+    assert main(["reproduce", "--smoke", "--out", str(out), "--quiet"]) == 2
     kept = {p: p.stat().st_mtime_ns for p in (out / "cache").iterdir()}
     kept |= {p: p.stat().st_mtime_ns for p in (out / "sweeps").rglob("part-*.parquet")}
     assert main(["reproduce", "--smoke", "--out", str(out), "--quiet", "--resume"]) == 0

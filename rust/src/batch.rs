@@ -257,7 +257,8 @@ pub struct StepOut {
     pub reward: f64,
     /// The walker fell.
     pub terminated: bool,
-    /// The episode was cut (walking-step or env-step limit).
+    /// A limit was reached (walking steps or env steps), also on the step of a fall, as
+    /// Gymnasium's TimeLimit reports it.
     pub truncated: bool,
     /// Why it fell.
     pub fall: Option<FallReason>,
@@ -607,9 +608,9 @@ fn step_slot(
     let cost = duration * slot.held.action.iter().map(|a| a * a).sum::<f64>();
     let new_steps = out.steps.len() as u32;
     let terminated = out.fall.is_some();
-    let truncated = !terminated
-        && (cfg.max_walking_steps.is_some_and(|m| slot.state.steps >= m)
-            || cfg.max_episode_steps.is_some_and(|m| slot.elapsed >= m));
+    // as Gymnasium's TimeLimit: a limit reached on the step of a fall truncates too
+    let truncated = cfg.max_walking_steps.is_some_and(|m| slot.state.steps >= m)
+        || cfg.max_episode_steps.is_some_and(|m| slot.elapsed >= m);
     let penalty = if terminated { cfg.fall_penalty } else { 0.0 };
     let res = StepOut {
         reward: cfg.step_reward * f64::from(new_steps) - cfg.ctrl_cost_weight * cost - penalty,
