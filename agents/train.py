@@ -323,6 +323,8 @@ def git_commit() -> str | None:
 # main
 
 T0 = time.perf_counter()
+#: CPU seconds of this process (all its threads) at start: train.json reports core time too.
+C0 = time.process_time()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -495,6 +497,8 @@ def main(argv: list[str] | None = None) -> int:
         },
         "hyperparams": {k: str(v) for k, v in hp.items()},
         "wall_time_s": wall,
+        # core-seconds of training, selection and export (all threads), comparable across loads
+        "cpu_time_s": time.process_time() - C0,
         "resumed_from": resumed_from,
         "evaluations": evaluator.curve if evaluator else [],
         "final_evaluation": final_row,

@@ -7,8 +7,15 @@ episode ``j`` of every controller runs on the slopes of stream ``(seed, j)``, wi
 leaderboard's held-out key (:data:`headstab_gym.streams.LEADERBOARD_SEED`) unless told otherwise.
 At a texture, ``--method auto`` runs a short direct pilot of every controller and then uses the
 direct estimator for all of them if each fits the time budget per cell, else the rare-event one
-for all. Outputs: ``leaderboard.md`` (Markdown table), ``leaderboard.csv``, ``leaderboard.json``
-and ``leaderboard.png`` (log-scale MFPT against texture, one line per controller).
+for all, unless a controller other than the built-in walkers takes part: the rare-event
+estimators regenerate in the limit kernel of the paper's PD, which a learned gait seldom visits,
+so their cost has no bound there, and ``auto`` stays direct. The direct estimator holds the budget
+per cell: episodes are capped at ``max_steps`` walking steps (chosen from the pilot's speed so that
+one chunk of episodes takes at most a quarter of the budget; capped episodes are censored, and the
+estimate is the geometric MLE, total steps over falls, with its chi-square interval: with no fall
+it is a lower bound, ``[lo, inf)``). Outputs: ``leaderboard.md`` (Markdown table),
+``leaderboard.csv``, ``leaderboard.json`` and ``leaderboard.png`` (log-scale MFPT against
+texture, one line per controller).
 
 Controllers: ``B`` (the paper's PD head stabilization), ``A`` (rigid neck), ``zero`` (no neck
 torque), ``tuned_pd`` (:class:`headstab_gym.policies.TunedPD`), and policy files
@@ -67,12 +74,25 @@ def controller(spec: str) -> Controller:
     return Controller(name, str(pol.meta.get("label") or name), pol)
 
 
+#: Built-in walkers, the only controllers the rare-event estimators are used for by ``auto``.
+KERNEL_WALKERS = ("A", "B", "zero")
+#: Episodes of the first direct chunk (run in parallel).
+DIRECT_CHUNK = 16
+
+
 def _pilot(c: Controller, sigma: float, seed: int) -> tuple[float, float]:
     """(MFPT estimate, seconds per walking step) from 64 direct episodes capped at 500 steps."""
     r = mfpt(c.target, sigma, "direct", episodes=64, max_steps=500, seed=seed)
     per_step = r.wall_time_s / max(r.total_steps, 1)
     est = r.estimate if math.isfinite(r.estimate) else math.inf
     return est, per_step
+
+
+def direct_cap(budget_s: float, per_step: float) -> int:
+    """Walking-step cap per direct episode so that a chunk of :data:`DIRECT_CHUNK` episodes takes
+    at most a quarter of ``budget_s`` at ``per_step`` seconds per step (between 1000 and 10**6)."""
+    cap = budget_s / (4 * DIRECT_CHUNK * max(per_step, 1e-9))
+    return int(min(1_000_000, max(1000, cap)))
 
 
 def score(
@@ -93,17 +113,17 @@ def score(
     rows: list[dict[str, Any]] = []
     for sigma in sigmas:
         chosen = method
+        pilots = {c.key: _pilot(c, sigma, seed) for c in controllers} if method != "rare" else {}
         if method == "auto":
-            fits = True
-            for c in controllers:
-                est, per_step = _pilot(c, sigma, seed)
-                if not (est * falls_needed * per_step <= budget_s):
-                    fits = False
-            chosen = "direct" if fits else "rare"
+            fits = all(est * falls_needed * per <= budget_s for est, per in pilots.values())
+            walkers_only = all(c.key in KERNEL_WALKERS for c in controllers)
+            chosen = "direct" if fits or not walkers_only else "rare"
         results: dict[str, MfptResult] = {}
+        caps: dict[str, int | None] = {}
         for c in controllers:
             t0 = time.perf_counter()
             if chosen == "direct":
+                caps[c.key] = direct_cap(budget_s, pilots[c.key][1])
                 r = mfpt(
                     c.target,
                     sigma,
@@ -111,9 +131,11 @@ def score(
                     rel_ci=rel_ci,
                     seed=seed,
                     budget_s=budget_s,
+                    max_steps=caps[c.key],
                     progress=progress,
                 )
             else:
+                caps[c.key] = None
                 r = mfpt(c.target, sigma, "rare", rel_ci=rel_ci, seed=seed, progress=progress)
             results[c.key] = r
             row = {
@@ -127,6 +149,7 @@ def score(
                 "episodes": r.episodes,
                 "falls": r.falls,
                 "censored": r.censored,
+                "max_steps": caps[c.key],
                 "reliable": r.reliable,
                 "wall_s": time.perf_counter() - t0,
                 "seed": seed,
@@ -151,6 +174,14 @@ def score(
     return rows
 
 
+def _ref(rows: list[dict[str, Any]], sigma: float) -> float | None:
+    """Model B's MFPT at ``sigma`` among ``rows``, if present and finite."""
+    for r in rows:
+        if r["controller"] == "B" and r["sigma"] == sigma and math.isfinite(r["mfpt"]):
+            return float(r["mfpt"])
+    return None
+
+
 def markdown(rows: list[dict[str, Any]]) -> str:
     """Controllers as rows, textures as columns: MFPT [95 % CI] (x Model B)."""
     sigmas = sorted({r["sigma"] for r in rows})
@@ -171,7 +202,11 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                 continue
             ratio = f" (x{r['vs_B']:.2f})" if r.get("vs_B") is not None and k != "B" else ""
             flag = "" if r["reliable"] else " (unreliable)"
-            parts.append(f"{r['mfpt']:.4g} [{r['ci_lo']:.4g}, {r['ci_hi']:.4g}]{ratio}{flag}")
+            if math.isfinite(r["mfpt"]):
+                parts.append(f"{r['mfpt']:.4g} [{r['ci_lo']:.4g}, {r['ci_hi']:.4g}]{ratio}{flag}")
+            else:  # no fall within the budget: the interval's lower end is what is known
+                lo_ratio = f" (> x{r['ci_lo'] / ref:.1f})" if (ref := _ref(rows, s)) else ""
+                parts.append(f"> {r['ci_lo']:.4g} (no fall in {r['episodes']} ep){lo_ratio}")
         lines.append(f"| {label[k]} | " + " | ".join(parts) + " |")
     methods = sorted({(r["sigma"], r["method"]) for r in rows})
     lines.append("")
@@ -196,15 +231,28 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
             keys.append(r["controller"])
     for k in keys:
         pts = sorted((r for r in rows if r["controller"] == k), key=lambda r: r["sigma"])
-        s = np.array([p["sigma"] for p in pts])
-        m = np.array([p["mfpt"] for p in pts])
-        lo = np.array([p["ci_lo"] for p in pts])
-        hi = np.array([min(p["ci_hi"], 1e300) for p in pts])
-        ax.errorbar(s, m, yerr=[m - lo, hi - m], marker="o", capsize=3, label=pts[0]["label"])
+        fin = [p for p in pts if math.isfinite(p["mfpt"])]
+        s = np.array([p["sigma"] for p in fin])
+        m = np.array([p["mfpt"] for p in fin])
+        lo = np.array([p["ci_lo"] for p in fin])
+        hi = np.array([min(p["ci_hi"], 1e300) for p in fin])
+        line = ax.errorbar(
+            s, m, yerr=[m - lo, hi - m], marker="o", capsize=3, label=pts[0]["label"]
+        )
+        bounds = [p for p in pts if not math.isfinite(p["mfpt"])]
+        if bounds:  # no fall seen: the lower end of the interval, drawn as an upward triangle
+            ax.plot(
+                [p["sigma"] for p in bounds],
+                [p["ci_lo"] for p in bounds],
+                linestyle="none",
+                marker="^",
+                markersize=9,
+                color=line[0].get_color(),
+            )
     ax.set_yscale("log")
     ax.set_xlabel("terrain texture sigma (rad)")
     ax.set_ylabel("MFPT (walking steps)")
-    ax.set_title("Neck controllers on rough terrain (95 % intervals)")
+    ax.set_title("Neck controllers on rough terrain (95 % intervals; ^: lower bound)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -132,3 +133,24 @@ def test_champion_loads_and_walks() -> None:
     a = mfpt(pol, 0.03, "direct", episodes=150, seed=7)
     b = mfpt("B", 0.03, "direct", episodes=150, seed=7)
     assert a.ci95[0] > b.ci95[1], (a.ci95, b.ci95)
+
+
+def test_leaderboard_budget_bounds_a_controller_that_never_falls(tmp_path) -> None:
+    """At sigma 0.005 Model B does not fall: direct episodes are capped from the budget and the
+    row is a lower bound, reported as such, instead of running 10**6-step episodes."""
+    from headstab_gym.cli import main
+
+    out = tmp_path / "lb"
+    rc = main(
+        ["compare", "--baselines", "B", "--sigmas", "0.005", "--method", "direct",
+         "--budget-s", "1", "--out", str(out), "--quiet"]
+    )  # fmt: skip
+    assert rc == 0
+    (row,) = json.loads((out / "leaderboard.json").read_text())
+    assert row["falls"] == 0 and row["censored"] == row["episodes"] >= 16
+    assert math.isinf(row["mfpt"]) and 1000 <= row["max_steps"] < 1_000_000
+    # the interval's lower end is total steps over the chi-square quantile of one fall (3.689)
+    total = row["episodes"] * row["max_steps"]
+    assert row["ci_lo"] == pytest.approx(total / 3.6889, rel=1e-3)
+    assert row["wall_s"] < 30  # the cell ends; a 10**6-step cap would take ~30 min here
+    assert "> " in (out / "leaderboard.md").read_text()
