@@ -30,7 +30,10 @@ def pd_torque_range(
     episodes: int = 200, max_steps: int = 100, sigma: float = DEFAULT_TERRAIN_SIGMA, seed: int = 0
 ) -> dict[str, Any]:
     """Neck/head torques of the built-in PD (``neck_control="pd"``) at every physics step of
-    ``episodes`` rough episodes (control period = physics step, so every sample is seen)."""
+    ``episodes`` rough episodes (control period = physics step), and at the instant just after
+    every heel strike (a second pass with one decision per walking step, whose reported torque is
+    the PD's at the post-impact state: the impact's jump of the neck and head rates makes these
+    the PD's largest torques, and a period that straddles the impact starts before it)."""
     from headstab_gym.vector import HeadStabVectorEnv
 
     probe = HeadStabVectorEnv(1)
@@ -64,6 +67,8 @@ def pd_torque_range(
     # samples of the step that ended in the fall (the fall itself) vs completed walking steps
     in_fall = fell[e] & (k >= final[e])
     w = t[~in_fall]
+    post = _post_impact_torques(episodes, max_steps, sigma, seed)
+    both = np.concatenate([t, post])
     return {
         "samples": int(len(t)),
         "max_all": t.max(axis=0).tolist(),
@@ -71,7 +76,36 @@ def pd_torque_range(
         "p999": np.percentile(w, 99.9, axis=0).tolist(),
         "p99": np.percentile(w, 99.0, axis=0).tolist(),
         "falls": int(fell.sum()),
+        "post_impact_samples": int(len(post)),
+        "max_post_impact": post.max(axis=0).tolist(),
+        "p99_post_impact": np.percentile(post, 99.0, axis=0).tolist(),
+        "max_with_impacts": both.max(axis=0).tolist(),
     }
+
+
+def _post_impact_torques(episodes: int, max_steps: int, sigma: float, seed: int) -> np.ndarray:
+    """|tau_n|, |tau_h| of the PD at the post-impact state of every heel strike (and at the
+    start state) of the same episodes: the zero set-point action decided once per walking step,
+    which is the built-in PD exactly."""
+    from headstab_gym.vector import HeadStabVectorEnv
+
+    venv = HeadStabVectorEnv(
+        episodes,
+        act_at="heel_strike",
+        terrain_sigma=sigma,
+        max_walking_steps=max_steps,
+    )
+    core = venv.core
+    for i in range(episodes):
+        core.reset_episode(i, seed, i)
+    alive = np.ones(episodes, dtype=bool)
+    zero = np.zeros((episodes, core.action_dim))
+    tqs = []
+    while alive.any():
+        _, _, term, trunc, _, _, tq, _, _, _ = core.step(zero)
+        tqs.append(np.abs(tq[alive]))
+        alive &= ~(term | trunc)
+    return np.concatenate(tqs)
 
 
 def arena_table(
@@ -144,6 +178,9 @@ def main(argv: list[str] | None = None) -> int:
         print("  (max_all includes the falls; the others only completed walking steps)")
         for k in ("max_all", "max", "p999", "p99"):
             print(f"  {k:7s} {r[k][0]:8.3f} {r[k][1]:8.3f}")
+        print(f"just after the {r['post_impact_samples']} heel strikes (and starts):")
+        for k in ("max_post_impact", "p99_post_impact", "max_with_impacts"):
+            print(f"  {k:16s} {r[k][0]:8.3f} {r[k][1]:8.3f}")
     else:
         r = arena_table(episodes=args.episodes, sigma=args.sigma, seed=args.seed)
         b = r["model_b"]

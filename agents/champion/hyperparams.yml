@@ -1,6 +1,6 @@
 # The champion's configuration (RL-Zoo3 format; docs/EXPERIMENTS.md says how it was chosen).
-#   python agents/multi_seed.py --seeds 0,1,2 --jobs 2 --out runs/champion -- \
-#       --conf-file agents/champion/hyperparams.yml
+#   python agents/multi_seed.py --seeds 0,1,2 --jobs 3 --no-score --out runs/champion -- \
+#       --conf-file agents/champion/hyperparams.yml --eval-freq 250000
 # One env step is one walking step (act_at: heel_strike): the policy moves the set-points and
 # scales the gains of the paper's neck PD once per stance, from the post-impact state and the
 # slopes of this and the next stance; the PD runs at the physics rate and its torques saturate
@@ -13,7 +13,7 @@ HeadStabWalker-v0:
   n_steps: 128
   batch_size: 512
   gae_lambda: 0.95
-  gamma: 0.995
+  gamma: 0.999
   n_epochs: 10
   ent_coef: 0.0
   learning_rate: 3.0e-4
@@ -23,7 +23,7 @@ HeadStabWalker-v0:
     neck_control: setpoint
     act_at: heel_strike
     gain_scales: true
-    setpoint_range: [0.6, 0.6]
+    setpoint_range: [1.0, 1.0]
     observe_next_slope: true
     fall_penalty: 100.0
     terrain_sigma: 0.03

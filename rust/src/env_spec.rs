@@ -22,8 +22,9 @@ use crate::walker::WalkerState;
 /// saturate there (the built-in `"pd"` mode, the paper's Model B, is not saturated; its PD never
 /// comes near the limits).
 /// Chosen from the built-in PD's torques on rough terrain (`python -m headstab_gym.calibrate
-/// torque-limits`: largest 13.6 and 5.8 N m over 3.5 million 1 ms samples at sigma = 0.03,
-/// falls included; docs/ARENA.md), so the limits represent the PD with a margin of four.
+/// torque-limits`, sigma = 0.03, docs/ARENA.md): largest 38.0 (neck) and 24.8 (head) N m, just
+/// after a heel strike (the impact's jump of the neck and head rates), 13.6 and 5.8 N m during
+/// the stance; so the limits hold the PD whole, with a margin of 1.3 on its impact peak.
 pub const DEFAULT_TORQUE_LIMITS: [f64; 2] = [50.0, 50.0];
 /// Control period (s) of the environment: the policy decides every 10 ms (100 Hz) while the
 /// physics (and, in `"setpoint"` and `"residual"` modes, the PD) runs at `params.dt`.
