@@ -154,3 +154,15 @@ def test_leaderboard_budget_bounds_a_controller_that_never_falls(tmp_path) -> No
     assert row["ci_lo"] == pytest.approx(total / 3.6889, rel=1e-3)
     assert row["wall_s"] < 30  # the cell ends; a 10**6-step cap would take ~30 min here
     assert "> " in (out / "leaderboard.md").read_text()
+
+
+def test_default_ppo_file_is_the_champion_configuration() -> None:
+    """``agents/train.py`` without options trains the champion's configuration (one definition
+    of the measured best settings, shipped where RL-Zoo3 finds it)."""
+    import yaml
+
+    from headstab_gym.hyperparams import path as hp_path
+
+    shipped = yaml.safe_load(Path(hp_path("ppo")).read_text())
+    champion = yaml.safe_load((AGENTS / "champion" / "hyperparams.yml").read_text())
+    assert shipped == champion
