@@ -3,42 +3,52 @@
 ``headstab mfpt --model A|B|zero|PATH --sigma 0.02 [--method auto|direct|renewal|rare]
 [--rel-ci 0.1] [--seed 0] [--json F]``
     one MFPT estimate with its 95 % interval, episodes, falls, censoring, steps and wall time.
-``headstab mfpt-curve --sigmas 0.005:0.05:10 --models A,B [--out DIR]``
+``headstab mfpt-curve --sigmas 0.005:0.05:10 --models A,B,POLICY.json [--out DIR]``
     MFPT against the terrain texture for several walkers: ``mfpt_curve.csv``, ``.json`` and a
     log-scale plot with interval bars (the paper's Fig. PlotIdeal). Finished points are kept in
-    the JSON file, so an interrupted run resumes where it stopped.
+    the JSON file under a key of every setting that changes a result (target as given and, for
+    a policy file, the SHA-256 of its contents; sigma, method, rel-ci, seed, episodes,
+    max-steps), so an interrupted run resumes where it stopped and a run with other settings
+    computes its own points; the CSV and the plot show the points of the current settings only
+    (a policy file labelled by its file name).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from headstab_gym import cli_types as ct
 from headstab_gym.mfpt import METHODS, MfptResult, mfpt
 
 
 def parse_sigmas(text: str) -> list[float]:
-    """``"a:b:n"`` (n values from a to b, log-spaced when ``--log``) or a comma list."""
+    """``"a:b:n"`` (n evenly spaced values from a to b) or a comma list, each in
+    ``[0, MAX_SIGMA]`` rad."""
     if ":" in text:
         parts = text.split(":")
         if len(parts) != 3:
             raise argparse.ArgumentTypeError(f"expected START:STOP:COUNT, got {text!r}")
         a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
-        if not (0 <= a < b and n >= 2):
-            raise argparse.ArgumentTypeError(f"need 0 <= START < STOP and COUNT >= 2: {text!r}")
+        if not (0 <= a < b <= ct.MAX_SIGMA and n >= 2):
+            raise argparse.ArgumentTypeError(
+                f"need 0 <= START < STOP <= {ct.MAX_SIGMA} and COUNT >= 2: {text!r}"
+            )
         return [float(x) for x in np.linspace(a, b, n)]
     try:
         vals = [float(x) for x in text.split(",") if x.strip()]
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from e
-    if not vals or any(not (math.isfinite(v) and v >= 0) for v in vals):
-        raise argparse.ArgumentTypeError(f"sigmas must be finite and >= 0: {text!r}")
+    if not vals or any(not (math.isfinite(v) and 0 <= v <= ct.MAX_SIGMA) for v in vals):
+        raise argparse.ArgumentTypeError(f"sigmas must lie in [0, {ct.MAX_SIGMA}] rad: {text!r}")
     return vals
 
 
@@ -84,13 +94,15 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for model in sorted({r["target"] for r in rows}):
-        pts = sorted((r for r in rows if r["target"] == model), key=lambda r: r["sigma"])
+    # one line per target as given (two policy files may share a file name)
+    for model in dict.fromkeys(r["key"]["target"] for r in rows):
+        pts = sorted((r for r in rows if r["key"]["target"] == model), key=lambda r: r["sigma"])
         s = np.array([p["sigma"] for p in pts])
         m = np.array([p["estimate"] for p in pts])
         lo = np.array([p["ci95"][0] for p in pts])
         hi = np.array([p["ci95"][1] for p in pts])
-        label = {"A": "Model A (rigid neck)", "B": "Model B (head stabilization)"}.get(model, model)
+        name = pts[0]["label"]
+        label = {"A": "Model A (rigid neck)", "B": "Model B (head stabilization)"}.get(name, name)
         bars = ax.errorbar(s, m, yerr=[m - lo, hi - m], marker="o", capsize=3, label=label)
         bad = np.array([not p.get("reliable", True) for p in pts])
         if bad.any():  # hollow markers: the estimator's diagnostics flag the interval
@@ -106,33 +118,110 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+#: Built-in walkers ``mfpt`` accepts by name (any other target is a policy file).
+BUILTIN_TARGETS = ("a", "b", "zero", "rigid", "pd")
+
+
+def _curve_target(text: str) -> dict[str, Any]:
+    """What identifies a target of ``mfpt-curve``: the name as given on the command line, for a
+    policy file the SHA-256 of its contents (a retrained file at the same path is another
+    target), and the label shown in the CSV and the plot (the file name)."""
+    if text.lower() in BUILTIN_TARGETS:
+        return {"target": text, "sha256": None, "label": text}
+    p = Path(text)
+    if not p.is_file():
+        raise ValueError(
+            f"--models: {text!r} is neither a built-in walker ({', '.join(BUILTIN_TARGETS)}) "
+            "nor a policy file"
+        )
+    from headstab_gym.export import NativePolicy
+
+    data = p.read_bytes()
+    NativePolicy(data.decode())  # a bad file is refused before any point is computed
+    return {"target": text, "sha256": hashlib.sha256(data).hexdigest(), "label": p.name}
+
+
+def curve_key(t: dict[str, Any], sigma: float, args: argparse.Namespace) -> dict[str, Any]:
+    """Every setting that changes a point of the curve; a finished point is reused only when
+    its key equals this one."""
+    return {
+        "target": t["target"],
+        "sha256": t["sha256"],
+        "sigma": round(float(sigma), 12),
+        "method": args.method,
+        "rel_ci": float(args.rel_ci),
+        "seed": int(args.seed),
+        "episodes": args.episodes,
+        "max_steps": args.max_steps,
+    }
+
+
+def _write_json(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Replace ``path`` atomically: a Ctrl-C while writing leaves the previous checkpoint."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(rows, indent=1))
+    os.replace(tmp, path)
+
+
 def run_curve(args: argparse.Namespace) -> int:
+    models = [m.strip() for m in args.models.split(",") if m.strip()]
+    if not models:
+        raise ValueError("--models: give at least one walker or policy file")
+    if args.method != "direct" and min(args.sigmas) <= 0:
+        raise ValueError(
+            f"--sigmas: the {args.method} estimator needs sigma > 0 (rough terrain); "
+            "use --method direct for flat ground"
+        )
+    targets = [_curve_target(m) for m in models]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     jpath = out / "mfpt_curve.json"
-    rows: list[dict[str, Any]] = json.loads(jpath.read_text()) if jpath.exists() else []
-    done = {(r["target"], round(r["sigma"], 12), r["method_requested"]) for r in rows}
-    models = [m.strip() for m in args.models.split(",") if m.strip()]
-    todo = [(m, s) for m in models for s in args.sigmas]
     try:
-        from tqdm.auto import tqdm
+        rows: list[dict[str, Any]] = json.loads(jpath.read_text()) if jpath.exists() else []
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{jpath} is not a curve checkpoint ({e}); move it away") from None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise ValueError(f"{jpath} is not a curve checkpoint (expected a list of rows)")
+    # rows of other settings (or of an older format, without a key) stay in the file, unused
+    found: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        if isinstance(r.get("key"), dict):
+            found[json.dumps(r["key"], sort_keys=True)] = r
+    wanted = [(t, s, curve_key(t, s, args)) for t in targets for s in args.sigmas]
+    todo = [w for w in wanted if json.dumps(w[2], sort_keys=True) not in found]
+    from tqdm.auto import tqdm
 
-        it = tqdm(todo, desc="mfpt-curve", unit="point")
-    except ImportError:  # pragma: no cover
-        it = todo
-    for model, sigma in it:
-        if (model, round(sigma, 12), args.method) in done:
-            continue
-        r = mfpt(model, sigma, args.method, rel_ci=args.rel_ci, seed=args.seed)
-        d = r.to_dict()
-        d["method_requested"] = args.method
-        rows.append(d)
-        jpath.write_text(json.dumps(rows, indent=1))  # checkpoint after every point
-    rows = [
-        r
-        for r in rows
-        if r["target"] in models and any(abs(r["sigma"] - s) < 1e-12 for s in args.sigmas)
-    ]
+    bar = tqdm(
+        total=len(wanted),
+        initial=len(wanted) - len(todo),
+        desc="mfpt-curve",
+        unit="point",
+        disable=args.quiet,
+    )
+    try:
+        for t, sigma, key in todo:
+            bar.set_postfix_str(f"{t['label']} sigma={sigma:g}", refresh=False)
+            r = mfpt(
+                t["target"],
+                sigma,
+                args.method,
+                rel_ci=args.rel_ci,
+                seed=args.seed,
+                episodes=key["episodes"],
+                max_steps=key["max_steps"],
+                progress=not args.quiet,
+            )
+            d = r.to_dict()
+            d["method_requested"] = args.method
+            d["label"] = t["label"]
+            d["key"] = key
+            rows.append(d)
+            found[json.dumps(key, sort_keys=True)] = d
+            _write_json(jpath, rows)  # checkpoint after every point
+            bar.update(1)
+    finally:
+        bar.close()
+    current = [found[json.dumps(k, sort_keys=True)] for _, _, k in wanted]
     with open(out / "mfpt_curve.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(
@@ -150,10 +239,10 @@ def run_curve(args: argparse.Namespace) -> int:
                 "wall_time_s",
             ]
         )
-        for r in sorted(rows, key=lambda r: (r["target"], r["sigma"])):
+        for r in current:
             w.writerow(
                 [
-                    r["target"],
+                    r["label"],
                     r["sigma"],
                     r["method"],
                     r["estimate"],
@@ -167,29 +256,52 @@ def run_curve(args: argparse.Namespace) -> int:
                 ]
             )
             print(
-                f"{r['target']:>6} sigma={r['sigma']:.4f}  MFPT {r['estimate']:12.5g}  "
+                f"{r['label']:>6} sigma={r['sigma']:.4f}  MFPT {r['estimate']:12.5g}  "
                 f"[{r['ci95'][0]:.4g}, {r['ci95'][1]:.4g}]  ({r['method']})"
             )
-    _plot(rows, out / "mfpt_curve.png")
+    _plot(current, out / "mfpt_curve.png")
     print(f"wrote {out / 'mfpt_curve.csv'}, {jpath} and {out / 'mfpt_curve.png'}")
     return 0
 
 
+def rel_ci(text: str) -> float:
+    """A relative 95 % half-width in (0, 1)."""
+    v = ct.positive_float(text)
+    if not v < 1:
+        raise argparse.ArgumentTypeError(f"must lie in (0, 1), got {text}")
+    return v
+
+
 def add_parsers(sub: Any) -> None:
-    m = sub.add_parser("mfpt", help="mean first passage time on rough terrain")
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    m = sub.add_parser("mfpt", help="mean first passage time on rough terrain", formatter_class=fmt)
     m.add_argument("--model", default="B", help="A, B, zero, or an exported policy file")
-    m.add_argument("--sigma", type=float, default=0.02, help="terrain texture (rad)")
+    m.add_argument("--sigma", type=ct.sigma, default=0.02, help="terrain texture (rad)")
     m.add_argument("--method", choices=METHODS, default="auto")
-    m.add_argument("--rel-ci", type=float, default=0.1, help="target relative 95%% half-width")
-    m.add_argument("--seed", type=int, default=0)
-    m.add_argument("--episodes", type=int, default=None)
-    m.add_argument("--max-steps", type=int, default=1_000_000)
-    m.add_argument("--json", default=None, help="write the result here")
+    m.add_argument("--rel-ci", type=rel_ci, default=0.1, help="target relative 95%% half-width")
+    m.add_argument("--seed", type=ct.nonneg_int, default=0)
+    m.add_argument("--episodes", type=ct.positive_int, default=None)
+    m.add_argument("--max-steps", type=ct.positive_int, default=1_000_000)
+    m.add_argument("--json", type=ct.out_file, default=None, help="write the result here")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
-    c = sub.add_parser("mfpt-curve", help="MFPT against sigma for several walkers, with a plot")
-    c.add_argument("--sigmas", type=parse_sigmas, default=parse_sigmas("0.005:0.05:10"))
-    c.add_argument("--models", default="A,B")
+    c = sub.add_parser(
+        "mfpt-curve",
+        help="MFPT against sigma for several walkers, with a plot",
+        formatter_class=fmt,
+    )
+    c.add_argument(
+        "--sigmas",
+        type=parse_sigmas,
+        default=parse_sigmas("0.005:0.05:10"),
+        help="START:STOP:COUNT or a comma list (rad)",
+    )
+    c.add_argument("--models", default="A,B", help="comma list of A, B, zero or policy files")
     c.add_argument("--method", choices=METHODS, default="auto")
-    c.add_argument("--rel-ci", type=float, default=0.2)
-    c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--out", default="results/mfpt_curve")
+    c.add_argument("--rel-ci", type=rel_ci, default=0.2, help="target relative 95%% half-width")
+    c.add_argument("--seed", type=ct.nonneg_int, default=0)
+    c.add_argument("--episodes", type=ct.positive_int, default=None, help="direct episodes")
+    c.add_argument(
+        "--max-steps", type=ct.positive_int, default=1_000_000, help="cap per direct episode"
+    )
+    c.add_argument("--out", type=ct.out_dir, default="results/mfpt_curve")
+    c.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -1,0 +1,159 @@
+"""``headstab mfpt-curve``: the resume key, policy-file rows, interrupted runs, --quiet."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from headstab_gym import cli_mfpt
+from headstab_gym.cli import main
+from headstab_gym.export import export_neck_law
+from headstab_gym.mfpt import mfpt as real_mfpt
+
+# Model A at these textures falls within a few steps: every point costs milliseconds
+SIGMAS = "0.04,0.05"
+
+
+def _args(out: Path, *extra: str, models: str = "A", sigmas: str = SIGMAS) -> list[str]:
+    return [
+        "mfpt-curve",
+        "--sigmas",
+        sigmas,
+        "--models",
+        models,
+        "--method",
+        "direct",
+        "--rel-ci",
+        "0.5",
+        "--out",
+        str(out),
+        "--quiet",
+        *extra,
+    ]
+
+
+def _csv(out: Path) -> list[dict[str, str]]:
+    with open(out / "mfpt_curve.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _json(out: Path) -> list[dict]:
+    return json.loads((out / "mfpt_curve.json").read_text())
+
+
+class _Counter:
+    """``mfpt`` as the curve calls it, counting calls; raises KeyboardInterrupt on call
+    ``interrupt_at`` (1-based) as Ctrl-C would."""
+
+    def __init__(self, interrupt_at: int | None = None) -> None:
+        self.calls: list[tuple[str, float]] = []
+        self.interrupt_at = interrupt_at
+
+    def __call__(self, target, sigma, *a, **kw):
+        self.calls.append((str(target), float(sigma)))
+        if self.interrupt_at is not None and len(self.calls) == self.interrupt_at:
+            raise KeyboardInterrupt
+        return real_mfpt(target, sigma, *a, **kw)
+
+
+def test_another_seed_or_rel_ci_recomputes_and_reports_only_its_own_points(
+    tmp_path, monkeypatch
+) -> None:
+    out = tmp_path / "c"
+    assert main(_args(out, "--seed", "0")) == 0
+    first = _csv(out)
+    count = _Counter()
+    monkeypatch.setattr(cli_mfpt, "mfpt", count)
+    assert main(_args(out, "--seed", "1")) == 0
+    assert len(count.calls) == 2  # both points recomputed for the new seed
+    rows = _json(out)
+    assert sorted(r["key"]["seed"] for r in rows) == [0, 0, 1, 1]  # the old points are kept
+    second = _csv(out)
+    assert len(second) == 2  # but only the current settings' points are reported
+    seed1 = {r["sigma"]: r["estimate"] for r in rows if r["key"]["seed"] == 1}
+    assert [float(r["mfpt"]) for r in second] == [seed1[0.04], seed1[0.05]]
+    assert [r["mfpt"] for r in first] != [r["mfpt"] for r in second]  # other terrain
+    # another requested precision is another point too
+    assert main(_args(out, "--seed", "1", "--rel-ci", "0.4")) == 0
+    assert len(count.calls) == 4
+    # and the first settings again find their points
+    assert main(_args(out, "--seed", "0")) == 0
+    assert len(count.calls) == 4
+    assert _csv(out) == first  # the same stored rows
+
+
+def test_a_policy_file_row_is_reported_under_its_file_name(tmp_path, monkeypatch) -> None:
+    law = {"neck": [0.0, 50.0, 0.0, 0.0, 0.6, 0.0], "head": [0.0] * 6, "bias": [0.0, 0.0]}
+    pol = tmp_path / "my_law.json"
+    export_neck_law(law, pol)
+    out = tmp_path / "c"
+    assert main(_args(out, models=f"A,{pol}", sigmas="0.05")) == 0
+    rows = _csv(out)
+    assert [r["target"] for r in rows] == ["A", "my_law.json"]
+    assert all(float(r["mfpt"]) >= 0 and int(r["episodes"]) > 0 for r in rows)
+    stored = [r for r in _json(out) if r["label"] == "my_law.json"]
+    assert len(stored) == 1 and stored[0]["key"]["target"] == str(pol)
+    assert len(stored[0]["key"]["sha256"]) == 64
+    assert (out / "mfpt_curve.png").stat().st_size > 1000
+    # the same file again: nothing recomputed
+    count = _Counter()
+    monkeypatch.setattr(cli_mfpt, "mfpt", count)
+    assert main(_args(out, models=f"A,{pol}", sigmas="0.05")) == 0
+    assert count.calls == []
+    # other contents at the same path: the policy's point is recomputed, Model A's is not
+    export_neck_law({**law, "neck": [0.0, 60.0, 0.0, 0.0, 0.6, 0.0]}, pol)
+    assert main(_args(out, models=f"A,{pol}", sigmas="0.05")) == 0
+    assert count.calls == [(str(pol), 0.05)]
+    assert len(_csv(out)) == 2 and len(_json(out)) == 3
+
+
+def test_an_interrupted_run_resumes_without_recomputing(tmp_path, monkeypatch) -> None:
+    out = tmp_path / "c"
+    args = _args(out, sigmas="0.03,0.04,0.05")
+    cut = _Counter(interrupt_at=3)
+    monkeypatch.setattr(cli_mfpt, "mfpt", cut)
+    assert main(args) == 130  # Ctrl-C during the third point
+    assert [r["sigma"] for r in _json(out)] == [0.03, 0.04]  # checkpointed as they finished
+    assert not (out / "mfpt_curve.json.tmp").exists()
+    rest = _Counter()
+    monkeypatch.setattr(cli_mfpt, "mfpt", rest)
+    assert main(args) == 0
+    assert rest.calls == [("A", 0.05)]
+    assert [float(r["sigma"]) for r in _csv(out)] == [0.03, 0.04, 0.05]
+
+
+def test_rows_of_an_older_format_are_kept_but_not_reported(tmp_path) -> None:
+    out = tmp_path / "c"
+    out.mkdir()
+    old = real_mfpt("A", 0.04, "direct", rel_ci=0.5).to_dict()
+    old["method_requested"] = "direct"  # the old checkpoint: no key
+    (out / "mfpt_curve.json").write_text(json.dumps([old]))
+    assert main(_args(out, sigmas="0.04")) == 0
+    rows = _json(out)
+    assert len(rows) == 2 and "key" not in rows[0] and rows[1]["key"]["sigma"] == 0.04
+    assert len(_csv(out)) == 1
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--models", "A,nowhere.json"], "nowhere.json"),
+        (["--models", " , "], "--models"),
+        (["--method", "auto", "--sigmas", "0,0.05"], "sigma > 0"),
+    ],
+)
+def test_bad_targets_are_refused_before_any_work(tmp_path, capsys, extra, message) -> None:
+    out = tmp_path / "c"
+    assert main([*_args(out), *extra]) == 2
+    assert message in capsys.readouterr().err
+    assert not (out / "mfpt_curve.json").exists()
+
+
+@pytest.mark.parametrize("bad", [["--rel-ci", "1.5"], ["--seed", "-1"], ["--sigmas", "0.1,9"]])
+def test_bad_settings_are_usage_errors(tmp_path, bad) -> None:
+    with pytest.raises(SystemExit) as e:
+        main([*_args(tmp_path / "c"), *bad])
+    assert e.value.code == 2
