@@ -46,6 +46,9 @@ def _limit_cycle(args: argparse.Namespace) -> int:
     print(f"{'entry':>14} {'ours':>13} {'paper':>13} {'difference':>12}")
     for name, ours, ref in zip(SECTION_NAMES, lc.xi, paper, strict=True):
         print(f"{name:>14} {ours:13.5e} {ref:13.5e} {ours - ref:12.3e}")
+    note = theta_dot_note(lc.xi, paper)
+    if note:
+        print(note)
     print(f"step period  {lc.step_period:.6f} s")
     print(f"step length  {lc.step_length:.6f} m")
     print(f"speed        {lc.speed:.6f} m/s")
@@ -53,6 +56,22 @@ def _limit_cycle(args: argparse.Namespace) -> int:
     print(f"|Floquet multipliers| {mods}")
     print(f"stable: {lc.stable}")
     return 0
+
+
+def theta_dot_note(ours: Any, paper: Any) -> str | None:
+    """One line explaining the sign of theta_dot when ours and the paper's table disagree."""
+    k = SECTION_NAMES.index("theta_dot")
+    a, b = float(ours[k]), float(paper[k])
+    if a * b >= 0:
+        return None
+    motion = "retracting, theta falling" if a < 0 else "still swinging forward"
+    return (
+        f"note: theta_dot is d(theta)/dt, positive when the swing leg moves forward relative to "
+        f"the stance leg; ours ({a:+.3g} rad/s: at heel strike the swing leg is {motion}) has "
+        f"the opposite sign of the paper's entry ({b:+.3g}), in both models (docs/MODEL.md, "
+        f"section 2): the paper's column most likely reports the inter-leg rate with "
+        f"the opposite orientation (backward swing positive), so compare magnitudes."
+    )
 
 
 def _frames(w: Walker, traj: dict[str, Any], fps: float, size: tuple[int, int]) -> list[np.ndarray]:

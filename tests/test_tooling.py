@@ -4,6 +4,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from headstab_gym import SECTION_NAMES
 from headstab_gym.cli import main
@@ -71,3 +72,23 @@ def test_console_script_installed():
             check=True,
         )
     assert "limit-cycle" in out.stdout
+
+
+@pytest.mark.parametrize("model", ["A", "B"])
+def test_cli_limit_cycle_explains_the_sign_of_theta_dot(model, capsys):
+    from headstab_gym import Walker, paper_limit_cycle_table
+    from headstab_gym.cli import theta_dot_note
+
+    assert main(["limit-cycle", "--model", model]) == 0
+    out = capsys.readouterr().out
+    k = SECTION_NAMES.index("theta_dot")
+    ours = Walker(model).limit_cycle().xi[k]
+    paper = paper_limit_cycle_table(model)[k]
+    assert ours * paper < 0  # the disagreement the note explains
+    notes = [line for line in out.splitlines() if line.startswith("note: theta_dot")]
+    assert len(notes) == 1
+    assert f"{ours:+.3g}" in notes[0] and f"{paper:+.3g}" in notes[0]
+    assert "forward" in notes[0] and "opposite" in notes[0]
+    # no note when the signs agree
+    xi = list(Walker(model).limit_cycle().xi)
+    assert theta_dot_note(xi, xi) is None
