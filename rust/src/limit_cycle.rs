@@ -178,13 +178,18 @@ pub fn find_limit_cycle(
         let base = max_abs(&r);
         loop {
             let zt: Vec<f64> = (0..n).map(|i| z[i] + lam * delta[i]).collect();
-            if let Ok(ft) = map_free(&w, &zt) {
-                let rt: Vec<f64> = (0..n).map(|i| ft[i] - zt[i]).collect();
-                if max_abs(&rt) < base || lam < 1e-3 {
-                    z = zt;
-                    r = rt;
-                    break;
+            match map_free(&w, &zt) {
+                Ok(ft) => {
+                    let rt: Vec<f64> = (0..n).map(|i| ft[i] - zt[i]).collect();
+                    if max_abs(&rt) < base || lam < 1e-3 {
+                        z = zt;
+                        r = rt;
+                        break;
+                    }
                 }
+                // a stop request is not a trial state that fell: unwind at once
+                Err(HeadstabError::Interrupted) => return Err(HeadstabError::Interrupted),
+                Err(_) => {}
             }
             lam *= 0.5;
             if lam < 1e-4 {

@@ -379,6 +379,9 @@ impl Walker {
         let t_end = st.time + duration;
         let mut k1_cache: Option<State> = None;
         loop {
+            // Ctrl-C: one relaxed load per integration step (a walking step at a tiny dt is
+            // millions of them); results are unchanged unless a stop was requested
+            crate::cancel::check()?;
             let remaining = t_end - st.time;
             if remaining <= GRID_TOL {
                 return Ok(Advance::TimeUp);
