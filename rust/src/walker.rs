@@ -378,10 +378,14 @@ impl Walker {
         let f = |x: &State| self.dynamics.rhs(x);
         let t_end = st.time + duration;
         let mut k1_cache: Option<State> = None;
+        let mut polls = 0u32;
         loop {
-            // Ctrl-C: one relaxed load per integration step (a walking step at a tiny dt is
-            // millions of them); results are unchanged unless a stop was requested
-            crate::cancel::check()?;
+            // Ctrl-C: one relaxed load every 64 integration steps (a walking step at a tiny dt
+            // is millions of them); results are unchanged unless a stop was requested
+            if polls % 64 == 0 && crate::cancel::requested() {
+                return Err(HeadstabError::Interrupted);
+            }
+            polls = polls.wrapping_add(1);
             let remaining = t_end - st.time;
             if remaining <= GRID_TOL {
                 return Ok(Advance::TimeUp);
