@@ -1,6 +1,6 @@
 """Stubs of the native module ``headstab_gym._core`` (checked by ``python -m mypy.stubtest``)."""
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, final
 
 import numpy as np
@@ -138,6 +138,7 @@ class Walker:
         record: bool = False,
         stride: int = 1,
         xi0: ArrayLike | None = None,
+        progress: Callable[[int], object] | None = None,
     ) -> dict[str, Any]: ...
 
 @final

@@ -3,7 +3,7 @@
 ``headstab limit-cycle --model A|B``
     solve the fixed point and print it beside the paper's table, with period, length, speed and
     Floquet multipliers.
-``headstab simulate --model B --sigma 0.02 --steps 100 --seed 0 [--csv F] [--video F]``
+``headstab simulate --model B --sigma 0.02 --steps 100 --seed 0 [--csv F] [--video F] [--quiet]``
     walk on rough terrain, print a per-step summary and the fall reason, write the per-step
     records as CSV and an optional video (.gif with Pillow, .mp4 with imageio[ffmpeg]).
 ``headstab mfpt ...``, ``headstab mfpt-curve ...``
@@ -118,9 +118,20 @@ def _write_video(path: str, frames: list[np.ndarray], fps: float) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from tqdm.auto import tqdm
+
     w = Walker(args.model)
     record = args.video is not None
-    r = w.simulate(args.steps, sigma=args.sigma, seed=args.seed, record=record, stride=1)
+    with tqdm(total=args.steps, desc="simulate", unit="step", disable=args.quiet) as bar:
+        r = w.simulate(
+            args.steps,
+            sigma=args.sigma,
+            seed=args.seed,
+            record=record,
+            stride=1,
+            progress=None if args.quiet else (lambda n: bar.update(n - bar.n)),
+        )
+        bar.update(r["steps"] - bar.n)
     print(
         f"Model {args.model}, sigma = {args.sigma} rad, seed {args.seed}: first slope "
         f"{r['first_slope']:+.4f}"
@@ -202,6 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--video", type=ct.out_file, default=None, help="write a video here (.gif or .mp4)"
     )
     sim.add_argument("--fps", type=ct.positive_float, default=30.0)
+    sim.add_argument("--quiet", action="store_true", help="no progress bar")
     cli_mfpt.add_parsers(sub)
     cli_compare.add_parser(sub)
     rep = sub.add_parser(

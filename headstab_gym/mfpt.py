@@ -427,9 +427,19 @@ def mfpt(
             core_target, name, sigma, seed, episodes or falls_needed, max_steps, params, progress
         )[0]
     if method in ("renewal", "rare"):
-        return _rare_or_renewal(
-            core_target, name, sigma, seed, method, rare_method, params, options
-        )
+        # one native call: the bar shows its elapsed time (the estimators report no steps)
+        which = "renewal" if method == "renewal" else rare_method
+        bar = _progress(1, f"MFPT {name} sigma={sigma:g} ({which})", progress)
+        if bar is not None:
+            bar.unit = "run"
+        try:
+            return _rare_or_renewal(
+                core_target, name, sigma, seed, method, rare_method, params, options
+            )
+        finally:
+            if bar is not None:
+                bar.update(1)
+                bar.close()
     # auto: a pilot tells the scale; then the cheaper method for the requested precision
     t_auto = time.perf_counter()
     pilot_cap = 500

@@ -1,6 +1,8 @@
 //! One walker in time: single support integrated with event location, the heel-strike map, and the
 //! step-to-step (Poincare) map on the paper's 12-entry pre-impact section (MODEL.md sections 5-7).
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use serde::{Deserialize, Serialize};
 
 use crate::control::{JointTorques, NeckControl};
@@ -572,12 +574,28 @@ impl Walker {
         st: &mut WalkerState,
         terrain: &mut dyn SlopeSource,
         max_steps: u64,
+        rec: Option<&mut Trajectory>,
+    ) -> Result<RunOutcome> {
+        self.walk_counted(st, terrain, max_steps, rec, &AtomicU64::new(0))
+    }
+
+    /// [`Walker::walk`], adding one to `done` after every completed walking step, so that
+    /// another thread can report progress while it runs.
+    pub fn walk_counted(
+        &self,
+        st: &mut WalkerState,
+        terrain: &mut dyn SlopeSource,
+        max_steps: u64,
         mut rec: Option<&mut Trajectory>,
+        done: &AtomicU64,
     ) -> Result<RunOutcome> {
         let mut out = RunOutcome::default();
         for _ in 0..max_steps {
             match self.walk_step(st, terrain, rec.as_deref_mut())? {
-                Ok(r) => out.steps.push(r),
+                Ok(r) => {
+                    out.steps.push(r);
+                    done.fetch_add(1, Ordering::Relaxed);
+                }
                 Err(f) => {
                     out.fall = Some(f);
                     break;

@@ -171,12 +171,27 @@ pub(crate) fn guarded<T: Send, F: FnOnce() -> Result<T> + Send>(
 
 /// Like [`guarded`], for calls that may run long: the work runs on a scoped thread while this
 /// thread polls Python's signal handlers every 20 ms; a pending `KeyboardInterrupt` (Ctrl-C)
-/// asks the core to stop ([`crate::cancel`]) and is raised once the work has unwound, within a
-/// walking step or a few thousand integration steps.
+/// asks the core to stop ([`crate::cancel`], polled once per integration step) and is raised
+/// once the work has unwound.
 pub(crate) fn guarded_interruptible<T: Send, F: FnOnce() -> Result<T> + Send>(
     py: Python<'_>,
     f: F,
 ) -> PyResult<T> {
+    guarded_interruptible_polling(py, |_| Ok(()), f)
+}
+
+/// [`guarded_interruptible`] that also calls `poll` with the GIL held at every 20 ms check
+/// (a progress report); an exception from `poll` stops the work as Ctrl-C does and is raised.
+pub(crate) fn guarded_interruptible_polling<T, F, P>(
+    py: Python<'_>,
+    mut poll: P,
+    f: F,
+) -> PyResult<T>
+where
+    T: Send,
+    F: FnOnce() -> Result<T> + Send,
+    P: FnMut(Python<'_>) -> PyResult<()> + Send,
+{
     crate::cancel::clear();
     let mut pending: Option<PyErr> = None;
     let out = py.detach(|| {
@@ -185,7 +200,10 @@ pub(crate) fn guarded_interruptible<T: Send, F: FnOnce() -> Result<T> + Send>(
             while !h.is_finished() {
                 std::thread::sleep(std::time::Duration::from_millis(20));
                 if pending.is_none() {
-                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                    if let Err(e) = Python::attach(|py| {
+                        py.check_signals()?;
+                        poll(py)
+                    }) {
                         pending = Some(e);
                         crate::cancel::request();
                     }

@@ -5,6 +5,8 @@ use numpy::{
     AllowTypeChange, Complex64, IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayLike1,
     PyArrayLikeDyn, PyUntypedArrayMethods,
 };
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -269,7 +271,9 @@ impl PyWalker {
     /// from the pre-impact state `xi0`), slopes from the stream `(seed, episode)`. Returns a dict
     /// of numpy arrays, one row per completed step, plus `fall_reason` and, with `record=True`, a
     /// `trajectory` dict sampled every `stride` integration steps and at every heel strike.
-    #[pyo3(signature = (steps, sigma = 0.0, seed = 0, episode = 0, record = false, stride = 1, xi0 = None))]
+    /// `progress`, when given, is called about every 20 ms with the walking steps completed so
+    /// far (an exception from it stops the walk and is raised); Ctrl-C stops the walk too.
+    #[pyo3(signature = (steps, sigma = 0.0, seed = 0, episode = 0, record = false, stride = 1, xi0 = None, progress = None))]
     #[allow(clippy::too_many_arguments)]
     fn simulate<'py>(
         &self,
@@ -281,6 +285,7 @@ impl PyWalker {
         record: bool,
         stride: usize,
         xi0: Option<PyArrayLike1<'py, f64, AllowTypeChange>>,
+        progress: Option<Py<PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         if !(sigma.is_finite() && sigma >= 0.0) {
             return Err(arg_err(
@@ -306,8 +311,25 @@ impl PyWalker {
                 Some(x)
             }
         };
+        if let Some(cb) = &progress {
+            if !cb.bind(py).is_callable() {
+                return Err(arg_err(py, "progress", "must be callable or None"));
+            }
+        }
         let (model, params) = (self.model, self.params.clone());
-        let (out, traj, st0) = guarded_interruptible(py, move || {
+        let done = AtomicU64::new(0);
+        let mut reported = 0u64;
+        let poll = |py: Python<'_>| -> PyResult<()> {
+            let n = done.load(Ordering::Relaxed);
+            match &progress {
+                Some(cb) if n != reported => {
+                    reported = n;
+                    cb.call1(py, (n,)).map(|_| ())
+                }
+                _ => Ok(()),
+            }
+        };
+        let (out, traj, st0) = guarded_interruptible_polling(py, poll, || {
             let xi = match start {
                 Some(x) => x,
                 None => cached_limit_cycle(model, &params)?.xi,
@@ -318,7 +340,7 @@ impl PyWalker {
             let mut st = walker.start_after_heel_strike(&xi, first)?;
             let st0 = st.clone();
             let mut traj = record.then(|| Trajectory::new(stride));
-            let out = walker.walk(&mut st, &mut terrain, steps, traj.as_mut())?;
+            let out = walker.walk_counted(&mut st, &mut terrain, steps, traj.as_mut(), &done)?;
             Ok((out, traj, st0))
         })?;
         let d = PyDict::new(py);
