@@ -157,3 +157,18 @@ def test_bad_settings_are_usage_errors(tmp_path, bad) -> None:
     with pytest.raises(SystemExit) as e:
         main([*_args(tmp_path / "c"), *bad])
     assert e.value.code == 2
+
+
+def test_default_out_is_created_with_its_parents(tmp_path, monkeypatch) -> None:
+    from headstab_gym.cli import build_parser
+
+    monkeypatch.chdir(tmp_path)  # no results/ here
+    args = build_parser().parse_args(["mfpt-curve", "--models", "A", "--sigmas", "0.05"])
+    assert args.out == "results/mfpt_curve" and args.sigmas == [0.05]
+    args.method, args.rel_ci, args.quiet = "direct", 0.5, True
+    assert cli_mfpt.run_curve(args) == 0
+    assert (tmp_path / "results" / "mfpt_curve" / "mfpt_curve.csv").exists()
+    (tmp_path / "file").write_text("")
+    with pytest.raises(SystemExit) as e:
+        main(["mfpt-curve", "--out", str(tmp_path / "file")])
+    assert e.value.code == 2
