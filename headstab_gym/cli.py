@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 from typing import Any
 
@@ -249,10 +250,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     try:
-        return _dispatch(args)
+        code = _dispatch(args)
+        sys.stdout.flush()  # a closed pipe surfaces here, not at interpreter shutdown
+        return code
     except KeyboardInterrupt:
         print("headstab: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of stdout went away (`headstab limit-cycle | head`): not an error; keep
+        # Python's shutdown from failing on the closed pipe once more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (HeadstabError, ValueError, OSError) as e:
         print(f"headstab: error: {e}", file=sys.stderr)
         return 2

@@ -92,3 +92,18 @@ def test_cli_limit_cycle_explains_the_sign_of_theta_dot(model, capsys):
     # no note when the signs agree
     xi = list(Walker(model).limit_cycle().xi)
     assert theta_dot_note(xi, xi) is None
+
+
+def test_a_closed_stdout_pipe_is_not_an_error():
+    """`headstab limit-cycle | head -1`: the reader goes away; no error, no traceback."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "headstab_gym", "limit-cycle", "--model", "A"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        cwd=ROOT,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # before the command writes anything
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0, err
+    assert "Broken pipe" not in err and "Traceback" not in err and "Exception" not in err
