@@ -28,7 +28,15 @@ def test_round_trips():
 
 @pytest.mark.parametrize(
     "field,value",
-    [("m_t", 0.0), ("l_h", -1.0), ("k_t_d", -0.1), ("dt", float("nan")), ("theta_c", 2.0)],
+    [
+        ("m_t", 0.0),
+        ("l_h", -1.0),
+        ("k_t_d", -0.1),
+        ("dt", float("nan")),
+        ("dt", 1e-16),  # time would no longer advance
+        ("dt", 0.5),
+        ("theta_c", 2.0),
+    ],
 )
 def test_invalid_values_name_the_field(field, value):
     with pytest.raises(hg.InvalidParameterError) as ei:

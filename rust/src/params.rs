@@ -161,6 +161,11 @@ impl Default for WalkerParams {
     }
 }
 
+/// Smallest admissible integration step (s): at 0.1 us one walking step is already about five
+/// million RK4 steps (seconds of work); below it a step would take hours, and at 1e-16 s the
+/// time would no longer advance.
+pub const MIN_DT: f64 = 1e-7;
+
 /// Names of the numeric fields, in declaration order (used by the Python mirror and sweeps).
 pub const NUMERIC_FIELDS: [&str; 31] = [
     "g",
@@ -345,10 +350,10 @@ impl WalkerParams {
                 format!("must lie in (0, pi/2), got {}", self.phi_max),
             ));
         }
-        if self.dt > 0.1 {
+        if !(MIN_DT..=0.1).contains(&self.dt) {
             return Err(HeadstabError::param(
                 "dt",
-                format!("must be <= 0.1 s, got {}", self.dt),
+                format!("must lie in [{MIN_DT:e}, 0.1] s, got {}", self.dt),
             ));
         }
         if let Integrator::DormandPrince { rtol, atol, h_max } = self.integrator {
@@ -410,6 +415,23 @@ mod tests {
         };
         let back = WalkerParams::from_json(&p.to_json()).unwrap();
         assert_eq!(p, back);
+    }
+
+    #[test]
+    fn dt_is_bounded_on_both_sides() {
+        for (dt, ok) in [
+            (1e-16, false),
+            (9e-8, false),
+            (MIN_DT, true),
+            (0.1, true),
+            (0.2, false),
+        ] {
+            let p = WalkerParams {
+                dt,
+                ..WalkerParams::default()
+            };
+            assert_eq!(p.validate().is_ok(), ok, "dt = {dt}");
+        }
     }
 
     #[test]
