@@ -272,6 +272,7 @@ def mfpt_kernel_method(
     seed: int = 0,
     options: dict[str, Any] | None = None,
     params: WalkerParams | dict[str, Any] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> str:
     """Renewal (``"renewal"``), AMS (``"ams"``) or importance-sampling (``"is"``) MFPT, as JSON."""
 

@@ -193,14 +193,14 @@ def _resolve(target: Any) -> tuple[Any, str]:
     raise ValueError(f"cannot evaluate {target!r}: not a model name, policy or callable")
 
 
-def _progress(total: int | None, desc: str, enabled: bool):
+def _progress(total: int | None, desc: str, enabled: bool, unit: str = "ep"):
     if not enabled:
         return None
     try:
         from tqdm.auto import tqdm
     except ImportError:  # pragma: no cover - tqdm is a dependency
         return None
-    return tqdm(total=total, desc=desc, unit="ep", leave=False)
+    return tqdm(total=total, desc=desc, unit=unit, leave=False)
 
 
 def _direct_native(
@@ -427,19 +427,9 @@ def mfpt(
             core_target, name, sigma, seed, episodes or falls_needed, max_steps, params, progress
         )[0]
     if method in ("renewal", "rare"):
-        # one native call: the bar shows its elapsed time (the estimators report no steps)
-        which = "renewal" if method == "renewal" else rare_method
-        bar = _progress(1, f"MFPT {name} sigma={sigma:g} ({which})", progress)
-        if bar is not None:
-            bar.unit = "run"
-        try:
-            return _rare_or_renewal(
-                core_target, name, sigma, seed, method, rare_method, params, options
-            )
-        finally:
-            if bar is not None:
-                bar.update(1)
-                bar.close()
+        return _rare_or_renewal(
+            core_target, name, sigma, seed, method, rare_method, params, options, progress
+        )
     # auto: a pilot tells the scale; then the cheaper method for the requested precision
     t_auto = time.perf_counter()
     pilot_cap = 500
@@ -462,10 +452,10 @@ def mfpt(
     # rare event: grow the final sample until the interval is tight enough (or the budget ends)
     opts = dict(options)
     opts.setdefault("excursions", 10_000)
-    bar = _progress(4, f"MFPT {name} sigma={sigma:g} ({rare_method})", progress)
-    if bar is not None:
-        bar.unit = "run"
-    res = _rare_or_renewal(core_target, name, sigma, seed, "rare", rare_method, params, opts)
+    bar = _progress(4, f"MFPT {name} sigma={sigma:g} ({rare_method})", progress, unit="run")
+    res = _rare_or_renewal(
+        core_target, name, sigma, seed, "rare", rare_method, params, opts, progress
+    )
     spent = res.wall_time_s
     for _ in range(3):
         if bar is not None:
@@ -478,7 +468,9 @@ def mfpt(
         opts["excursions"] = int(opts["excursions"]) * 2
         if rare_method == "is":
             opts["pilot"] = int(opts.get("pilot", 1000)) * 2
-        res = _rare_or_renewal(core_target, name, sigma, seed, "rare", rare_method, params, opts)
+        res = _rare_or_renewal(
+            core_target, name, sigma, seed, "rare", rare_method, params, opts, progress
+        )
         spent += res.wall_time_s
     if bar is not None:
         bar.close()
@@ -498,14 +490,35 @@ def _rare_or_renewal(
     rare_method: str,
     params: Any,
     options: dict[str, Any],
+    progress: bool = False,
 ) -> MfptResult:
+    """One kernel-method run; with ``progress``, a bar of the excursions finished (of the
+    requested number for renewal; importance sampling's cross-entropy rounds and splitting's
+    branches make theirs open-ended, so the bar shows the count and the rate)."""
     if sigma <= 0:
         raise ValueError("renewal and rare-event estimators need sigma > 0")
     which = method if method == "renewal" else rare_method
     if which not in ("renewal", "is", "ams"):
         raise ValueError(f"rare_method must be 'is' or 'ams', got {rare_method!r}")
+    n = options.get("excursions", 2000)  # the core's default for renewal
+    total = int(n) if which == "renewal" and isinstance(n, int) else None
+    bar = _progress(total, f"MFPT {name} sigma={sigma:g} ({which})", progress, unit="exc")
     t0 = time.perf_counter()
-    text = _core.mfpt_kernel_method(core_target, sigma, which, seed, options, params)
+    try:
+        text = _core.mfpt_kernel_method(
+            core_target,
+            sigma,
+            which,
+            seed,
+            options,
+            params,
+            progress=None if bar is None else (lambda n: bar.update(n - bar.n)),
+        )
+        if bar is not None and total is not None:
+            bar.update(total - bar.n)  # every excursion ran
+    finally:
+        if bar is not None:
+            bar.close()
     return MfptResult._from_core(text, name, time.perf_counter() - t0)
 
 

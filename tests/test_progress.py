@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -80,3 +81,25 @@ def test_simulate_progress_callback_reports_steps_and_can_stop_the_walk() -> Non
     assert time.perf_counter() - t0 < 5.0
     with pytest.raises(ValueError, match="progress"):
         w.simulate(3, progress=42)
+
+
+def test_kernel_methods_report_finished_excursions(capsys) -> None:
+    from headstab_gym import _core
+    from headstab_gym.mfpt import mfpt
+
+    seen: list[int] = []
+    text = _core.mfpt_kernel_method("A", 0.03, "renewal", 1, {"excursions": 300}, None, seen.append)
+    quiet = _core.mfpt_kernel_method("A", 0.03, "renewal", 1, {"excursions": 300}, None)
+    a, b = json.loads(text), json.loads(quiet)  # the callback changes no result
+    assert (a["estimate"], a["ci95"], a["total_steps"]) == (
+        b["estimate"],
+        b["ci95"],
+        b["total_steps"],
+    )
+    assert seen == sorted(seen) and all(0 < n <= 300 for n in seen)
+    r = mfpt("A", 0.03, "renewal", excursions=300, seed=1, progress=True)
+    err = capsys.readouterr().err
+    assert "(renewal)" in err and "/300 [" in err and "exc/s" in err  # total and rate
+    assert r.episodes == 300
+    mfpt("A", 0.03, "renewal", excursions=300, seed=1)
+    assert capsys.readouterr().err == ""

@@ -6,11 +6,33 @@
 //! pending while a long native call runs, and clears it before and after each such call, so a
 //! stale request never reaches an unrelated call.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+//!
+//! Beside the flag, a process-wide progress counter: long loops add finished units of work
+//! ([`tick`]: one MFPT excursion), and the Python guard of a long call reports the count
+//! ([`ticks`]) to a progress bar. It only serves display: nothing reads it to decide anything.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use crate::error::{HeadstabError, Result};
 
 static REQUESTED: AtomicBool = AtomicBool::new(false);
+static TICKS: AtomicU64 = AtomicU64::new(0);
+
+/// Count one finished unit of work.
+#[inline]
+pub fn tick() {
+    TICKS.fetch_add(1, Ordering::Relaxed);
+}
+
+/// Units of work counted since the last [`reset_ticks`].
+pub fn ticks() -> u64 {
+    TICKS.load(Ordering::Relaxed)
+}
+
+/// Restart the count (at the start of a long call that reports it).
+pub fn reset_ticks() {
+    TICKS.store(0, Ordering::Relaxed);
+}
 
 /// Ask every running computation to stop at its next check.
 pub fn request() {

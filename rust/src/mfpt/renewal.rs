@@ -76,8 +76,31 @@ pub struct Excursion {
 }
 
 /// Continue an excursion of `p` (already reset or branched) until return, fall or cap.
-/// `on_record(distance, process)` sees every new running maximum of the distance.
+/// `on_record(distance, process)` sees every new running maximum of the distance. Each finished
+/// excursion counts one unit of progress ([`crate::cancel::tick`]).
 pub(crate) fn continue_excursion<P: StepProcess>(
+    p: &mut P,
+    kernel: &Kernel,
+    left: bool,
+    running_max: f64,
+    require_exit: bool,
+    max_steps: u64,
+    on_record: impl FnMut(f64, &P),
+) -> Result<Excursion> {
+    let out = excursion_loop(
+        p,
+        kernel,
+        left,
+        running_max,
+        require_exit,
+        max_steps,
+        on_record,
+    );
+    crate::cancel::tick();
+    out
+}
+
+fn excursion_loop<P: StepProcess>(
     p: &mut P,
     kernel: &Kernel,
     mut left: bool,

@@ -10,7 +10,9 @@ use numpy::{PyArray1, PyArrayLike1};
 use pyo3::types::PyList;
 use rayon::prelude::*;
 
-use super::{arg_err, guarded, guarded_gil, guarded_interruptible, params_arg};
+use super::{
+    arg_err, guarded, guarded_gil, guarded_interruptible, guarded_interruptible_polling, params_arg,
+};
 use crate::batch::cached_limit_cycle;
 use crate::control::NeckControl;
 use crate::error::{HeadstabError, Result};
@@ -386,9 +388,11 @@ fn kernel_options(
 /// estimator), ``"ams"`` (renewal + adaptive multilevel splitting of the per-excursion fall
 /// probability) or ``"is"`` (renewal + importance sampling of the slopes). The kernel is the
 /// linearised stationary covariance of the paper-PD walker of the target's model at ``sigma``
-/// (a learned controller uses Model B's).
+/// (a learned controller uses Model B's). ``progress``, when given, is called about every 20 ms
+/// with the number of excursions (for splitting: excursion segments) finished so far.
 #[pyfunction]
-#[pyo3(signature = (target, sigma, which, seed=0, options=None, params=None))]
+#[pyo3(signature = (target, sigma, which, seed=0, options=None, params=None, progress=None))]
+#[allow(clippy::too_many_arguments)]
 fn mfpt_kernel_method(
     py: Python<'_>,
     target: &Bound<'_, PyAny>,
@@ -397,6 +401,7 @@ fn mfpt_kernel_method(
     seed: u64,
     options: Option<&Bound<'_, PyDict>>,
     params: Option<&Bound<'_, PyAny>>,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<String> {
     if !sigma.is_finite() || sigma <= 0.0 {
         return Err(arg_err(
@@ -415,7 +420,24 @@ fn mfpt_kernel_method(
     let opts = kernel_options(py, seed, options)?;
     let (target, xi, _) = target_arg(py, target, params, sigma)?;
     let which = which.to_string();
-    guarded_interruptible(py, move || {
+    if let Some(cb) = &progress {
+        if !cb.bind(py).is_callable() {
+            return Err(arg_err(py, "progress", "must be callable or None"));
+        }
+    }
+    crate::cancel::reset_ticks();
+    let mut reported = 0u64;
+    let poll = |py: Python<'_>| -> PyResult<()> {
+        let n = crate::cancel::ticks();
+        match &progress {
+            Some(cb) if n != reported => {
+                reported = n;
+                cb.call1(py, (n,)).map(|_| ())
+            }
+            _ => Ok(()),
+        }
+    };
+    guarded_interruptible_polling(py, poll, move || {
         let (model, wp) = match &target {
             Target::Walker(w) => (w.model(), w.params().clone()),
             Target::Policy(p) => (Model::B, p.walker().params().clone()),
