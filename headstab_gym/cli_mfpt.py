@@ -187,7 +187,13 @@ def run_curve(args: argparse.Namespace) -> int:
     for r in rows:
         if isinstance(r.get("key"), dict):
             found[json.dumps(r["key"], sort_keys=True)] = r
-    wanted = [(t, s, curve_key(t, s, args)) for t in targets for s in args.sigmas]
+    # a target or sigma given twice is one point
+    wanted_by_key: dict[str, tuple[dict[str, Any], float, dict[str, Any]]] = {}
+    for t in targets:
+        for s in args.sigmas:
+            k = curve_key(t, s, args)
+            wanted_by_key.setdefault(json.dumps(k, sort_keys=True), (t, s, k))
+    wanted = list(wanted_by_key.values())
     todo = [w for w in wanted if json.dumps(w[2], sort_keys=True) not in found]
     from tqdm.auto import tqdm
 

@@ -172,3 +172,12 @@ def test_default_out_is_created_with_its_parents(tmp_path, monkeypatch) -> None:
     with pytest.raises(SystemExit) as e:
         main(["mfpt-curve", "--out", str(tmp_path / "file")])
     assert e.value.code == 2
+
+
+def test_a_point_given_twice_is_computed_once(tmp_path, monkeypatch) -> None:
+    count = _Counter()
+    monkeypatch.setattr(cli_mfpt, "mfpt", count)
+    out = tmp_path / "c"
+    assert main(_args(out, models="A,A", sigmas="0.05,0.05")) == 0
+    assert count.calls == [("A", 0.05)]
+    assert len(_json(out)) == 1 and len(_csv(out)) == 1
