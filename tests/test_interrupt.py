@@ -1,5 +1,5 @@
-"""Ctrl-C (SIGINT) inside long native calls: the core polls the cancel flag once per
-integration step, so a walk of a million steps or a limit cycle at a tiny time step stops
+"""Ctrl-C (SIGINT) inside long native calls: the core polls the cancel flag every 64
+integration steps, so a walk of a million steps or a limit cycle at a tiny time step stops
 within a second, and the command line exits with 130 and no traceback."""
 
 from __future__ import annotations

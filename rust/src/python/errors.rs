@@ -171,7 +171,7 @@ pub(crate) fn guarded<T: Send, F: FnOnce() -> Result<T> + Send>(
 
 /// Like [`guarded`], for calls that may run long: the work runs on a scoped thread while this
 /// thread polls Python's signal handlers every 20 ms; a pending `KeyboardInterrupt` (Ctrl-C)
-/// asks the core to stop ([`crate::cancel`], polled once per integration step) and is raised
+/// asks the core to stop ([`crate::cancel`], polled every 64 integration steps) and is raised
 /// once the work has unwound.
 pub(crate) fn guarded_interruptible<T: Send, F: FnOnce() -> Result<T> + Send>(
     py: Python<'_>,
