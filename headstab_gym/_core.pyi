@@ -1,6 +1,6 @@
 """Stubs of the native module ``headstab_gym._core`` (checked by ``python -m mypy.stubtest``)."""
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, final
 
 import numpy as np
@@ -138,6 +138,7 @@ class Walker:
         record: bool = False,
         stride: int = 1,
         xi0: ArrayLike | None = None,
+        progress: Callable[[int], object] | None = None,
     ) -> dict[str, Any]: ...
 
 @final
@@ -271,6 +272,7 @@ def mfpt_kernel_method(
     seed: int = 0,
     options: dict[str, Any] | None = None,
     params: WalkerParams | dict[str, Any] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> str:
     """Renewal (``"renewal"``), AMS (``"ams"``) or importance-sampling (``"is"``) MFPT, as JSON."""
 

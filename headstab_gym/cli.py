@@ -3,7 +3,7 @@
 ``headstab limit-cycle --model A|B``
     solve the fixed point and print it beside the paper's table, with period, length, speed and
     Floquet multipliers.
-``headstab simulate --model B --sigma 0.02 --steps 100 --seed 0 [--csv F] [--video F]``
+``headstab simulate --model B --sigma 0.02 --steps 100 --seed 0 [--csv F] [--video F] [--quiet]``
     walk on rough terrain, print a per-step summary and the fall reason, write the per-step
     records as CSV and an optional video (.gif with Pillow, .mp4 with imageio[ffmpeg]).
 ``headstab mfpt ...``, ``headstab mfpt-curve ...``
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 from typing import Any
 
@@ -46,6 +47,9 @@ def _limit_cycle(args: argparse.Namespace) -> int:
     print(f"{'entry':>14} {'ours':>13} {'paper':>13} {'difference':>12}")
     for name, ours, ref in zip(SECTION_NAMES, lc.xi, paper, strict=True):
         print(f"{name:>14} {ours:13.5e} {ref:13.5e} {ours - ref:12.3e}")
+    note = theta_dot_note(lc.xi, paper)
+    if note:
+        print(note)
     print(f"step period  {lc.step_period:.6f} s")
     print(f"step length  {lc.step_length:.6f} m")
     print(f"speed        {lc.speed:.6f} m/s")
@@ -53,6 +57,22 @@ def _limit_cycle(args: argparse.Namespace) -> int:
     print(f"|Floquet multipliers| {mods}")
     print(f"stable: {lc.stable}")
     return 0
+
+
+def theta_dot_note(ours: Any, paper: Any) -> str | None:
+    """One line explaining the sign of theta_dot when ours and the paper's table disagree."""
+    k = SECTION_NAMES.index("theta_dot")
+    a, b = float(ours[k]), float(paper[k])
+    if a * b >= 0:
+        return None
+    motion = "retracting, theta falling" if a < 0 else "still swinging forward"
+    return (
+        f"note: theta_dot is d(theta)/dt, positive when the swing leg moves forward relative to "
+        f"the stance leg; ours ({a:+.3g} rad/s: at heel strike the swing leg is {motion}) has "
+        f"the opposite sign of the paper's entry ({b:+.3g}), in both models (docs/MODEL.md, "
+        f"section 2): the paper's column most likely reports the inter-leg rate with "
+        f"the opposite orientation (backward swing positive), so compare magnitudes."
+    )
 
 
 def _frames(w: Walker, traj: dict[str, Any], fps: float, size: tuple[int, int]) -> list[np.ndarray]:
@@ -99,9 +119,20 @@ def _write_video(path: str, frames: list[np.ndarray], fps: float) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from tqdm.auto import tqdm
+
     w = Walker(args.model)
     record = args.video is not None
-    r = w.simulate(args.steps, sigma=args.sigma, seed=args.seed, record=record, stride=1)
+    with tqdm(total=args.steps, desc="simulate", unit="step", disable=args.quiet) as bar:
+        r = w.simulate(
+            args.steps,
+            sigma=args.sigma,
+            seed=args.seed,
+            record=record,
+            stride=1,
+            progress=None if args.quiet else (lambda n: bar.update(n - bar.n)),
+        )
+        bar.update(r["steps"] - bar.n)
     print(
         f"Model {args.model}, sigma = {args.sigma} rad, seed {args.seed}: first slope "
         f"{r['first_slope']:+.4f}"
@@ -183,6 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--video", type=ct.out_file, default=None, help="write a video here (.gif or .mp4)"
     )
     sim.add_argument("--fps", type=ct.positive_float, default=30.0)
+    sim.add_argument("--quiet", action="store_true", help="no progress bar")
     cli_mfpt.add_parsers(sub)
     cli_compare.add_parser(sub)
     rep = sub.add_parser(
@@ -218,10 +250,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     try:
-        return _dispatch(args)
+        code = _dispatch(args)
+        sys.stdout.flush()  # a closed pipe surfaces here, not at interpreter shutdown
+        return code
     except KeyboardInterrupt:
         print("headstab: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of stdout went away (`headstab limit-cycle | head`): not an error; keep
+        # Python's shutdown from failing on the closed pipe once more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (HeadstabError, ValueError, OSError) as e:
         print(f"headstab: error: {e}", file=sys.stderr)
         return 2

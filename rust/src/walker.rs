@@ -1,6 +1,8 @@
 //! One walker in time: single support integrated with event location, the heel-strike map, and the
 //! step-to-step (Poincare) map on the paper's 12-entry pre-impact section (MODEL.md sections 5-7).
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use serde::{Deserialize, Serialize};
 
 use crate::control::{JointTorques, NeckControl};
@@ -378,7 +380,14 @@ impl Walker {
         let f = |x: &State| self.dynamics.rhs(x);
         let t_end = st.time + duration;
         let mut k1_cache: Option<State> = None;
+        let mut polls = 0u32;
         loop {
+            // Ctrl-C: one relaxed load every 64 integration steps (a walking step at a tiny dt
+            // is millions of them); results are unchanged unless a stop was requested
+            if polls % 64 == 0 && crate::cancel::requested() {
+                return Err(HeadstabError::Interrupted);
+            }
+            polls = polls.wrapping_add(1);
             let remaining = t_end - st.time;
             if remaining <= GRID_TOL {
                 return Ok(Advance::TimeUp);
@@ -565,12 +574,28 @@ impl Walker {
         st: &mut WalkerState,
         terrain: &mut dyn SlopeSource,
         max_steps: u64,
+        rec: Option<&mut Trajectory>,
+    ) -> Result<RunOutcome> {
+        self.walk_counted(st, terrain, max_steps, rec, &AtomicU64::new(0))
+    }
+
+    /// [`Walker::walk`], adding one to `done` after every completed walking step, so that
+    /// another thread can report progress while it runs.
+    pub fn walk_counted(
+        &self,
+        st: &mut WalkerState,
+        terrain: &mut dyn SlopeSource,
+        max_steps: u64,
         mut rec: Option<&mut Trajectory>,
+        done: &AtomicU64,
     ) -> Result<RunOutcome> {
         let mut out = RunOutcome::default();
         for _ in 0..max_steps {
             match self.walk_step(st, terrain, rec.as_deref_mut())? {
-                Ok(r) => out.steps.push(r),
+                Ok(r) => {
+                    out.steps.push(r);
+                    done.fetch_add(1, Ordering::Relaxed);
+                }
                 Err(f) => {
                     out.fall = Some(f);
                     break;
