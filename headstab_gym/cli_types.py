@@ -76,13 +76,16 @@ def out_file(text: str) -> str:
 
 
 def out_dir(text: str) -> str:
-    """A directory to write into (created if missing; its parent must exist)."""
+    """A directory to write into, created with its parents when missing (``mkdir -p``): refused
+    when it, or its nearest existing ancestor, is not a directory."""
     p = Path(text)
     if p.exists() and not p.is_dir():
         raise argparse.ArgumentTypeError(f"{text!r} exists and is not a directory")
-    parent = p.parent if str(p.parent) else Path(".")
-    if not p.exists() and not parent.is_dir():
-        raise argparse.ArgumentTypeError(f"parent directory {str(parent)!r} does not exist")
+    anc = p
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if anc.exists() and not anc.is_dir():
+        raise argparse.ArgumentTypeError(f"{str(anc)!r} is a file, so {text!r} cannot be created")
     return text
 
 

@@ -166,3 +166,18 @@ def test_default_ppo_file_is_the_champion_configuration() -> None:
     shipped = yaml.safe_load(Path(hp_path("ppo")).read_text())
     champion = yaml.safe_load((AGENTS / "champion" / "hyperparams.yml").read_text())
     assert shipped == champion
+
+
+def test_compare_creates_its_output_directory_with_parents(tmp_path, monkeypatch) -> None:
+    """The default ``--out results/leaderboard`` works in a fresh directory (no ``results/``);
+    an output path under a file is refused as a usage error (exit 2)."""
+    from headstab_gym.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    args = ["compare", "--baselines", "A", "--sigmas", "0.05", "--budget-s", "1", "--quiet"]
+    assert main(args) == 0
+    assert (tmp_path / "results" / "leaderboard" / "leaderboard.md").stat().st_size > 0
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(SystemExit) as e:
+        main([*args, "--out", "afile/lb"])
+    assert e.value.code == 2
