@@ -287,10 +287,24 @@ def curve_out(text: str) -> str:
     return text
 
 
+def mfpt_target(text: str) -> str:
+    """``A``, ``B``, ``zero`` or an existing policy file (not a directory)."""
+    if text in ("A", "B", "zero"):
+        return text
+    p = Path(text)
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a directory; expected A, B, zero or a file")
+    if not p.is_file():
+        raise argparse.ArgumentTypeError(f"expected A, B, zero or a policy file, got {text!r}")
+    return text
+
+
 def add_parsers(sub: Any) -> None:
     fmt = argparse.ArgumentDefaultsHelpFormatter
     m = sub.add_parser("mfpt", help="mean first passage time on rough terrain", formatter_class=fmt)
-    m.add_argument("--model", default="B", help="A, B, zero, or an exported policy file")
+    m.add_argument(
+        "--model", type=mfpt_target, default="B", help="A, B, zero, or an exported policy file"
+    )
     m.add_argument("--sigma", type=ct.sigma, default=0.02, help="terrain texture (rad)")
     m.add_argument("--method", choices=METHODS, default="auto", help="estimator")
     m.add_argument("--rel-ci", type=rel_ci, default=0.1, help="target relative 95%% half-width")
