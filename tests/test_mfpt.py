@@ -122,3 +122,36 @@ def test_kernel_methods_run_and_validate_options() -> None:
         mfpt("A", 0.0, "renewal")
     with pytest.raises(ValueError, match="rare_method"):
         mfpt("A", 0.03, "rare", rare_method="magic")
+
+
+def test_every_argument_is_checked_before_any_work() -> None:
+    """Real number types are accepted (numpy scalars); absurd textures, estimators that need rough
+    terrain on flat ground, unknown options, bools and floats as counts are refused, each naming
+    its argument, within milliseconds (no pilot runs first)."""
+    import time
+
+    import numpy as np
+
+    r = mfpt("A", np.float32(0.04), "direct", episodes=np.int64(8))
+    assert r.episodes == 8 and abs(r.sigma - 0.04) < 1e-7
+    bad = [
+        (dict(sigma=1e300), "sigma"),
+        (dict(sigma=0.6), "sigma"),
+        (dict(sigma=0.0, method="auto"), "sigma > 0"),
+        (dict(sigma=0.0, method="rare"), "sigma > 0"),
+        (dict(method="direct", episodes=1.5), "episodes"),
+        (dict(method="direct", episodes=True), "episodes"),
+        (dict(seed=-1), "seed"),
+        (dict(seed=2**64), "seed"),
+        (dict(max_steps=0), "max_steps"),
+        (dict(rel_ci=0.0), "rel_ci"),
+        (dict(budget_s=float("nan"), method="direct"), "budget_s"),
+        (dict(method="direct", excursions=10), "unknown options"),
+        (dict(rare_method="mcmc"), "rare_method"),
+    ]
+    for kw, name in bad:
+        kw = {"sigma": 0.02, **kw}
+        t0 = time.perf_counter()
+        with pytest.raises(ValueError, match=name):
+            mfpt("B", **kw)
+        assert time.perf_counter() - t0 < 1.0, kw  # refused up front, not after a pilot
