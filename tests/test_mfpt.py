@@ -155,3 +155,17 @@ def test_every_argument_is_checked_before_any_work() -> None:
         with pytest.raises(ValueError, match=name):
             mfpt("B", **kw)
         assert time.perf_counter() - t0 < 1.0, kw  # refused up front, not after a pilot
+
+
+def test_python_policy_output_shape_and_env_overrides_are_checked() -> None:
+    """A callable returning (action_dim, n) for n observations is refused, not reshaped;
+    env_kwargs cannot override what the estimator sets (the texture the result reports)."""
+    import numpy as np
+
+    with pytest.raises(ValueError, match=r"expected \(2, 2\)|shape"):
+        mfpt(lambda o: np.zeros((2, len(o) + 1)), 0.03, episodes=2, num_envs=2)
+    with pytest.raises(ValueError, match=r"\(4, 2\)"):
+        mfpt(lambda o: np.zeros((2, len(o))), 0.03, episodes=4, num_envs=4)
+    for key in ("terrain_sigma", "max_walking_steps", "max_episode_steps"):
+        with pytest.raises(ValueError, match=key):
+            mfpt(lambda o: np.zeros((len(o), 2)), 0.03, episodes=2, env_kwargs={key: 1})
