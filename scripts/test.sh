@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Install everything and run every check: Rust format/lint/tests, then the Python package's
-# lint and tests (slow tests excluded; run `python -m pytest -m slow` for those).
+# lint and tests (slow tests excluded; run `python -m pytest -m slow` for those), then the
+# distributions (manylinux2014 abi3 wheel installed in a fresh venv, sdist contents).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -m pip install --quiet --upgrade pip
@@ -13,3 +14,4 @@ RUSTDOCFLAGS="-D warnings" cargo doc -p headstab --no-deps --quiet
 python3 -m ruff check headstab_gym tests benchmarks agents
 python3 -m ruff format --check headstab_gym tests benchmarks agents
 python3 -m pytest -q
+bash scripts/check_dist.sh
