@@ -6,8 +6,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 dist="$(realpath -m "${1:-target/dist-check}")"
 rm -rf "$dist" && mkdir -p "$dist"
-python3 -m maturin build --release --compatibility manylinux2014 --zig --out "$dist" --quiet
-python3 -m maturin sdist --out "$dist" >/dev/null
+# the maturin of the test extra: its console script (python -m maturin looks for the script in
+# the running interpreter's own scripts directory, which a venv over system packages lacks)
+if command -v maturin >/dev/null; then maturin=(maturin); else maturin=(python3 -m maturin); fi
+"${maturin[@]}" build --release --compatibility manylinux2014 --zig --out "$dist" --quiet
+"${maturin[@]}" sdist --out "$dist" >/dev/null
 wheel=$(ls "$dist"/*.whl)
 sdist=$(ls "$dist"/*.tar.gz)
 case "$(basename "$wheel")" in
