@@ -278,18 +278,9 @@ def rel_ci(text: str) -> float:
     return v
 
 
-def curve_out(text: str) -> str:
-    """The output directory of ``mfpt-curve``: created with its parents when missing; an
-    existing file is refused."""
-    p = Path(text)
-    if p.exists() and not p.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} exists and is not a directory")
-    return text
-
-
 def mfpt_target(text: str) -> str:
     """``A``, ``B``, ``zero`` or an existing policy file (not a directory)."""
-    if text in ("A", "B", "zero"):
+    if text.lower() in BUILTIN_TARGETS:
         return text
     p = Path(text)
     if p.is_dir():
@@ -299,6 +290,24 @@ def mfpt_target(text: str) -> str:
     return text
 
 
+def _estimator_options(p: argparse.ArgumentParser, rel_ci_default: float) -> None:
+    """The estimator's options, shared by ``mfpt`` and ``mfpt-curve``."""
+    p.add_argument("--method", choices=METHODS, default="auto", help="estimator")
+    p.add_argument(
+        "--rel-ci", type=rel_ci, default=rel_ci_default, help="target relative 95%% half-width"
+    )
+    p.add_argument("--seed", type=ct.nonneg_int, default=0, help="terrain seed")
+    p.add_argument(
+        "--episodes",
+        type=ct.positive_int,
+        default=None,
+        help="direct episodes; None: enough for --rel-ci",
+    )
+    p.add_argument(
+        "--max-steps", type=ct.positive_int, default=1_000_000, help="cap per direct episode"
+    )
+
+
 def add_parsers(sub: Any) -> None:
     fmt = argparse.ArgumentDefaultsHelpFormatter
     m = sub.add_parser("mfpt", help="mean first passage time on rough terrain", formatter_class=fmt)
@@ -306,18 +315,7 @@ def add_parsers(sub: Any) -> None:
         "--model", type=mfpt_target, default="B", help="A, B, zero, or an exported policy file"
     )
     m.add_argument("--sigma", type=ct.sigma, default=0.02, help="terrain texture (rad)")
-    m.add_argument("--method", choices=METHODS, default="auto", help="estimator")
-    m.add_argument("--rel-ci", type=rel_ci, default=0.1, help="target relative 95%% half-width")
-    m.add_argument("--seed", type=ct.nonneg_int, default=0, help="terrain seed")
-    m.add_argument(
-        "--episodes",
-        type=ct.positive_int,
-        default=None,
-        help="direct episodes; None: enough for --rel-ci",
-    )
-    m.add_argument(
-        "--max-steps", type=ct.positive_int, default=1_000_000, help="cap per direct episode"
-    )
+    _estimator_options(m, rel_ci_default=0.1)
     m.add_argument("--json", type=ct.out_file, default=None, help="write the result here")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
     c = sub.add_parser(
@@ -332,17 +330,6 @@ def add_parsers(sub: Any) -> None:
         help="START:STOP:COUNT (evenly spaced) or a comma list (rad)",
     )
     c.add_argument("--models", default="A,B", help="comma list of A, B, zero or policy files")
-    c.add_argument("--method", choices=METHODS, default="auto", help="estimator")
-    c.add_argument("--rel-ci", type=rel_ci, default=0.2, help="target relative 95%% half-width")
-    c.add_argument("--seed", type=ct.nonneg_int, default=0, help="terrain seed")
-    c.add_argument(
-        "--episodes",
-        type=ct.positive_int,
-        default=None,
-        help="direct episodes; None: enough for --rel-ci",
-    )
-    c.add_argument(
-        "--max-steps", type=ct.positive_int, default=1_000_000, help="cap per direct episode"
-    )
-    c.add_argument("--out", type=curve_out, default="results/mfpt_curve", help="output directory")
+    _estimator_options(c, rel_ci_default=0.2)
+    c.add_argument("--out", type=ct.out_dir, default="results/mfpt_curve", help="output directory")
     c.add_argument("--quiet", action="store_true", help="no progress bars")
