@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from headstab_gym.export import NativePolicy
-from headstab_gym.mfpt import MfptResult, mfpt
+from headstab_gym.mfpt import MfptResult, direct_cap, mfpt
 from headstab_gym.streams import LEADERBOARD_SEED
 
 #: Labels of the built-in controllers.
@@ -74,10 +74,9 @@ def controller(spec: str) -> Controller:
     return Controller(name, str(pol.meta.get("label") or name), pol)
 
 
-#: Built-in walkers, the only controllers the rare-event estimators are used for by ``auto``.
+#: Built-in walkers, the only controllers the rare-event estimators are used for by ``auto``
+#: (as in :func:`headstab_gym.mfpt.mfpt`).
 KERNEL_WALKERS = ("A", "B", "zero")
-#: Episodes of the first direct chunk (run in parallel).
-DIRECT_CHUNK = 16
 
 
 def _pilot(c: Controller, sigma: float, seed: int) -> tuple[float, float]:
@@ -86,13 +85,6 @@ def _pilot(c: Controller, sigma: float, seed: int) -> tuple[float, float]:
     per_step = r.wall_time_s / max(r.total_steps, 1)
     est = r.estimate if math.isfinite(r.estimate) else math.inf
     return est, per_step
-
-
-def direct_cap(budget_s: float, per_step: float) -> int:
-    """Walking-step cap per direct episode so that a chunk of :data:`DIRECT_CHUNK` episodes takes
-    at most a quarter of ``budget_s`` at ``per_step`` seconds per step (between 1000 and 10**6)."""
-    cap = budget_s / (4 * DIRECT_CHUNK * max(per_step, 1e-9))
-    return int(min(1_000_000, max(1000, cap)))
 
 
 def score(

@@ -257,6 +257,18 @@ def _direct_native(
     return res, all_steps, reasons
 
 
+#: Episodes of the first chunk of a budgeted direct run (run in parallel).
+DIRECT_CHUNK = 16
+
+
+def direct_cap(budget_s: float, per_step: float) -> int:
+    """Walking-step cap per direct episode so that a chunk of :data:`DIRECT_CHUNK` episodes takes
+    at most a quarter of ``budget_s`` at ``per_step`` seconds per step (between 1000 and 10**6):
+    a budgeted direct run then ends near its budget whatever the controller's MFPT."""
+    cap = budget_s / (4 * DIRECT_CHUNK * max(per_step, 1e-9))
+    return int(min(1_000_000, max(1000, cap)))
+
+
 def _direct_python(
     policy: Callable[[np.ndarray], np.ndarray],
     sigma: float,
@@ -357,7 +369,9 @@ def mfpt(
     :param max_steps: cap per direct episode; capped episodes are censored, never dropped.
     :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
     :param rare_method: ``"is"`` (importance sampling) or ``"ams"`` (multilevel splitting).
-    :param max_wall_s: ``"auto"`` stops enlarging a rare-event sample after this much time.
+    :param max_wall_s: ``"auto"`` stops enlarging a rare-event sample after this much time; for
+        a policy or neck law (never sent to the rare-event estimators, whose kernel is the
+        paper PD's) it is the budget of the direct episodes.
     :param budget_s: ``"direct"`` without ``episodes``: run episodes until the falls needed for
         ``rel_ci`` were seen or this many seconds passed (at most ``100 * falls needed``
         episodes); the estimate then rests on the episodes run (reported in ``episodes``).
@@ -419,7 +433,7 @@ def mfpt(
                 max_steps,
                 params,
                 progress,
-                chunk=16,
+                chunk=DIRECT_CHUNK,
                 falls_needed=falls_needed,
                 budget_s=budget_s,
             )[0]
@@ -449,6 +463,27 @@ def mfpt(
             progress,
         )
         return res
+    if not isinstance(core_target, str):
+        # a policy or a neck law: the rare-event estimators regenerate in the limit kernel of the
+        # paper's PD, which another gait seldom visits, so their cost has no bound; stay direct,
+        # within the wall-time budget (censored episodes, geometric MLE)
+        per_step = pilot.wall_time_s / max(pilot.total_steps, 1)
+        res, _, _ = _direct_native(
+            core_target,
+            name,
+            sigma,
+            seed,
+            episodes or 100 * falls_needed,
+            min(max_steps, direct_cap(max_wall_s, per_step)),
+            params,
+            progress,
+            chunk=DIRECT_CHUNK,
+            falls_needed=None if episodes else falls_needed,
+            budget_s=max_wall_s,
+        )
+        note = "auto: direct for a controller other than the built-in walkers (the rare-event "
+        note += "kernel is the paper PD's)"
+        return replace(res, notes=[*res.notes, note], wall_time_s=time.perf_counter() - t_auto)
     # rare event: grow the final sample until the interval is tight enough (or the budget ends)
     opts = dict(options)
     opts.setdefault("excursions", 10_000)

@@ -169,3 +169,19 @@ def test_python_policy_output_shape_and_env_overrides_are_checked() -> None:
     for key in ("terrain_sigma", "max_walking_steps", "max_episode_steps"):
         with pytest.raises(ValueError, match=key):
             mfpt(lambda o: np.zeros((len(o), 2)), 0.03, episodes=2, env_kwargs={key: 1})
+
+
+def test_auto_keeps_a_neck_law_off_the_pd_kernel_within_its_budget() -> None:
+    """``auto`` never sends a controller other than the built-in walkers to the rare-event
+    estimators (their kernel is the paper PD's): at sigma 0.005, where nothing falls, a tuned
+    neck law gets a budgeted direct run, a lower bound, instead of an unbounded rare-event one."""
+    import time
+
+    from headstab_gym.policies import TunedPD
+
+    t0 = time.perf_counter()
+    r = mfpt(TunedPD(), 0.005, "auto", max_wall_s=2.0)
+    assert r.method == "direct" and r.falls == 0 and r.censored == r.episodes >= 16
+    assert r.ci95[0] > 0 and r.estimate == float("inf")
+    assert any("kernel" in n for n in r.notes)
+    assert time.perf_counter() - t0 < 30  # the pilot plus about the budget, not hours
