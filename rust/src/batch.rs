@@ -21,7 +21,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::control::NeckControl;
-use crate::env_spec::{ActAt, ControlSpec, HeldAction, NeckMode, MAX_ACTION_DIM};
+use crate::control_loop::HeldAction;
+use crate::env_spec::{ControlSpec, NeckMode, MAX_ACTION_DIM};
 use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 use crate::limit_cycle::{paper_limit_cycle, LimitCycle};
@@ -29,7 +30,7 @@ use crate::mfpt::process::LookaheadSlopes;
 use crate::model::Model;
 use crate::params::WalkerParams;
 use crate::terrain::SlopeSource;
-use crate::walker::{free_components, RunOutcome, Walker, WalkerState, NXI, XI_ETA};
+use crate::walker::{free_components, Advance, Walker, WalkerState, NXI, XI_ETA};
 
 /// Stream offset of the initial-state noise (the terrain uses stream `episode`).
 const NOISE_STREAM: u64 = 1 << 62;
@@ -375,13 +376,9 @@ impl BatchEnv {
             slot.elapsed = s.elapsed;
             slot.needs_reset = s.needs_reset;
             slot.last_torques = s.last_torques;
-            slot.held.set(&s.action, k);
-            let neck = if spec.mode.is_actuated() {
-                spec.neck_control(&b.cfg.params, &slot.held.action[..k])
-            } else {
-                spec.resting_control(&b.cfg.params)
-            };
-            slot.walker.set_neck(neck);
+            slot.held.decide(&spec, &mut slot.walker, &s.action[..k]);
+            // the next env step decides anew; only the observed previous action matters
+            slot.held.period_left = 0.0;
             slot.footholds = s.footholds.iter().copied().collect();
         }
         Ok(b)
@@ -534,9 +531,7 @@ fn reset_slot(
     slot.elapsed = 0;
     slot.needs_reset = false;
     slot.last_torques = [0.0, 0.0];
-    slot.held = HeldAction::default();
-    let rest = cfg.control.resting_control(&cfg.params);
-    slot.walker.set_neck(rest);
+    slot.held.reset(&cfg.control, &mut slot.walker);
     slot.footholds.clear();
     slot.footholds
         .push_back((slot.state.stance_toe, slot.state.slope));
@@ -567,35 +562,31 @@ fn step_slot(
         });
     }
     let spec = &cfg.control;
-    let k = spec.action_dim();
-    if spec.mode.is_actuated() {
-        slot.held.set(action, k);
-        slot.walker
-            .set_neck(spec.neck_control(&cfg.params, &slot.held.action[..k]));
-    }
+    slot.held.decide(spec, &mut slot.walker, action);
     let t = slot.walker.dynamics.torques(&slot.state.q, &slot.state.qd);
     let applied = [t.tau_n, t.tau_h];
     slot.last_torques = applied;
     let t0 = slot.state.time;
-    let out = match spec.act_at {
-        ActAt::Period => {
-            slot.walker
-                .run(&mut slot.state, &mut slot.terrain, spec.control_dt, None)?
-        }
-        ActAt::HeelStrike => {
-            let mut out = RunOutcome::default();
-            match slot
-                .walker
-                .walk_step(&mut slot.state, &mut slot.terrain, None)?
-            {
-                Ok(rec) => out.steps.push(rec),
-                Err(f) => out.fall = Some(f),
+    let mut steps = Vec::new();
+    let mut fall = None;
+    loop {
+        match slot.held.advance(&slot.walker, &mut slot.state)? {
+            Advance::TimeUp => break,
+            Advance::Fall(f) => {
+                fall = Some(f);
+                break;
             }
-            out
+            Advance::PreImpact => {
+                steps.push(slot.walker.complete_step(&mut slot.state, &mut slot.terrain));
+                slot.held.after_heel_strike(spec);
+                if slot.held.decision_due() {
+                    break;
+                }
+            }
         }
-    };
+    }
     let duration = slot.state.time - t0;
-    for s in &out.steps {
+    for s in &steps {
         let prev = slot.footholds.back().map_or([0.0, 0.0], |f| f.0);
         let d = s.impact.toe_displacement;
         slot.footholds
@@ -606,8 +597,8 @@ fn step_slot(
     }
     slot.elapsed += 1;
     let cost = duration * slot.held.action.iter().map(|a| a * a).sum::<f64>();
-    let new_steps = out.steps.len() as u32;
-    let terminated = out.fall.is_some();
+    let new_steps = steps.len() as u32;
+    let terminated = fall.is_some();
     // as Gymnasium's TimeLimit: a limit reached on the step of a fall truncates too
     let truncated = cfg.max_walking_steps.is_some_and(|m| slot.state.steps >= m)
         || cfg.max_episode_steps.is_some_and(|m| slot.elapsed >= m);
@@ -616,7 +607,7 @@ fn step_slot(
         reward: cfg.step_reward * f64::from(new_steps) - cfg.ctrl_cost_weight * cost - penalty,
         terminated,
         truncated,
-        fall: out.fall.map(|f| f.reason),
+        fall: fall.map(|f| f.reason),
         new_steps,
         walking_steps: slot.state.steps,
         slope: slot.state.slope,
@@ -641,6 +632,7 @@ fn step_slot(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env_spec::ActAt;
     use crate::terrain::SlopeSource;
 
     fn run(b: &mut BatchEnv, k: usize, a: [f64; 2]) -> Vec<Vec<StepOut>> {

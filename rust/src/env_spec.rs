@@ -353,25 +353,6 @@ impl ControlSpec {
     }
 }
 
-/// The action a policy holds: its clipped entries and the time left in the control period.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct HeldAction {
-    /// The action, clipped to [-1, 1] (unused entries zero).
-    pub action: [f64; MAX_ACTION_DIM],
-    /// Seconds left in the current control period (0: decide at the next instant).
-    pub period_left: f64,
-}
-
-impl HeldAction {
-    /// Clip and store `action` (its first `dim` entries).
-    pub fn set(&mut self, action: &[f64], dim: usize) {
-        self.action = [0.0; MAX_ACTION_DIM];
-        for (k, v) in action.iter().take(dim).enumerate() {
-            self.action[k] = v.clamp(-1.0, 1.0);
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -22,6 +22,7 @@
 pub mod batch;
 pub mod cancel;
 pub mod control;
+pub mod control_loop;
 pub mod dynamics;
 pub mod env_spec;
 pub mod error;

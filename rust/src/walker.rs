@@ -519,7 +519,9 @@ impl Walker {
         }
     }
 
-    fn complete_step(&self, st: &mut WalkerState, terrain: &mut dyn SlopeSource) -> StepRecord {
+    /// Finish a walking step from a pre-impact state ([`Advance::PreImpact`]): record its
+    /// section, then apply the heel-strike map with the next slope drawn from `terrain`.
+    pub fn complete_step(&self, st: &mut WalkerState, terrain: &mut dyn SlopeSource) -> StepRecord {
         let xi = self.section(st);
         let period = st.step_time;
         let liftoff = st.liftoff;
