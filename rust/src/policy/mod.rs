@@ -389,7 +389,10 @@ mod tests {
         let mut cases: Vec<(EnvConfig, Arc<dyn NeckPolicy>)> = Vec::new();
         let mut torque = EnvConfig::new(NeckMode::Torque);
         torque.control.control_dt = 0.001;
-        cases.push((torque, Arc::new(PdHeadStabilization::paper(&params, DEFAULT_LIMITS))));
+        cases.push((
+            torque,
+            Arc::new(PdHeadStabilization::paper(&params, DEFAULT_LIMITS)),
+        ));
         for (mode, act_at, gains, extra) in [
             (NeckMode::Setpoint, ActAt::Period, false, false),
             (NeckMode::Setpoint, ActAt::Period, true, true),
