@@ -141,6 +141,55 @@ pub fn pi_factor(err: f64, err_prev: f64) -> f64 {
     fac.clamp(0.2, 5.0)
 }
 
+/// Illinois (modified regula falsi) on `tau in (0, h]` for `g(tau) = 0` with `g(0) = g0 > 0`,
+/// `g(h) = g1 <= 0`; stops when `|g| <= tol` (or the bracket cannot shrink). Returns the root and
+/// the state there.
+pub fn locate_crossing<G: FnMut(f64) -> (f64, State)>(
+    mut g: G,
+    g0: f64,
+    h: f64,
+    g1: f64,
+    x1: State,
+    tol: f64,
+) -> (f64, State) {
+    let (mut a, mut fa) = (0.0, g0);
+    let (mut b, mut fb) = (h, g1);
+    let mut best = (h, x1, g1.abs());
+    if g1.abs() <= tol {
+        return (h, x1);
+    }
+    let mut side = 0;
+    for _ in 0..100 {
+        let mut c = b - fb * (b - a) / (fb - fa);
+        if !(c > a && c < b) {
+            c = 0.5 * (a + b);
+        }
+        let (fc, xc) = g(c);
+        if fc.abs() < best.2 {
+            best = (c, xc, fc.abs());
+        }
+        if fc.abs() <= tol || (b - a) < 1e-16 {
+            return (c, xc);
+        }
+        if fc > 0.0 {
+            a = c;
+            fa = fc;
+            if side == 1 {
+                fb *= 0.5;
+            }
+            side = 1;
+        } else {
+            b = c;
+            fb = fc;
+            if side == -1 {
+                fa *= 0.5;
+            }
+            side = -1;
+        }
+    }
+    (best.0, best.1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

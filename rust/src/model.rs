@@ -48,14 +48,6 @@ pub enum Model {
 }
 
 impl Model {
-    /// Degrees of freedom in single support.
-    pub fn dof(self) -> usize {
-        match self {
-            Model::A => 4,
-            Model::B => 6,
-        }
-    }
-
     /// Parse "A"/"B" (case-insensitive).
     pub fn parse(s: &str) -> Option<Model> {
         match s.trim().to_ascii_uppercase().as_str() {

@@ -5,48 +5,24 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{JointTorques, NeckControl};
+use crate::control::NeckControl;
 use crate::dynamics::Dynamics;
 use crate::error::{HeadstabError, Result};
 use crate::events::{
-    apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, within_envelope, Fall,
-    FallReason, HeelStrikeInfo,
+    apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, past_clearance,
+    within_envelope, Fall, FallReason, HeelStrikeInfo,
 };
-use crate::integrate::{dp_step, error_norm, pi_factor, rk4_step_with_k1, State, NX};
+use crate::integrate::{
+    dp_step, error_norm, locate_crossing, pi_factor, rk4_step_with_k1, State, NX,
+};
 use crate::model::{
-    gravitational_energy, height_above_ground, kinetic_energy, phi_at_heel_strike, skeleton,
-    swing_toe_height, Model, ALPHA, BETA, GAMMA, LP, NQ, PHI, THETA, V2,
+    gravitational_energy, height_above_ground, kinetic_energy, skeleton, swing_toe_height, Model,
+    LP, NQ, PHI, V2,
 };
 use crate::params::{Integrator, WalkerParams};
+pub use crate::section::{free_components, StepMapResult, NXI, SECTION_NAMES, XI_ETA};
 use crate::terrain::SlopeSource;
-
-/// Number of entries of the paper's pre-impact state.
-pub const NXI: usize = 12;
-/// Names of the pre-impact state entries, in the paper's order.
-pub const SECTION_NAMES: [&str; NXI] = [
-    "theta",
-    "theta_dot",
-    "phi_dot",
-    "eta",
-    "alpha",
-    "alpha_dot",
-    "gamma",
-    "gamma_dot",
-    "beta",
-    "beta_dot",
-    "lp_minus_lp0",
-    "lp_dot",
-];
-/// Index of the slope eta in the section.
-pub const XI_ETA: usize = 3;
-
-/// Free components of the section for Newton (eta excluded; Model A also drops the tied angles).
-pub fn free_components(model: Model) -> &'static [usize] {
-    match model {
-        Model::B => &[0, 1, 2, 4, 5, 6, 7, 8, 9, 10, 11],
-        Model::A => &[0, 1, 2, 4, 5, 10, 11],
-    }
-}
+pub use crate::trajectory::Trajectory;
 
 /// The complete state of one walker between integration steps.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -132,82 +108,6 @@ pub struct RunOutcome {
     pub fall: Option<Fall>,
 }
 
-/// Sampled time series of a simulation (MODEL.md "trajectories for analysis").
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Trajectory {
-    /// Record every `stride`-th integration step (>= 1) plus every heel strike.
-    pub stride: usize,
-    /// Time (s).
-    pub t: Vec<f64>,
-    /// Walking steps completed at the sample.
-    pub step: Vec<u64>,
-    /// Generalized coordinates.
-    pub q: Vec<[f64; NQ]>,
-    /// Generalized velocities.
-    pub qd: Vec<[f64; NQ]>,
-    /// Toe force (N).
-    pub f_toe: Vec<f64>,
-    /// Hip torque (N m).
-    pub tau_hip: Vec<f64>,
-    /// Trunk torque (N m).
-    pub tau_t: Vec<f64>,
-    /// Neck torque (N m).
-    pub tau_n: Vec<f64>,
-    /// Head torque (N m).
-    pub tau_h: Vec<f64>,
-    /// Mechanical energy = kinetic + gravitational, world frame (J).
-    pub energy: Vec<f64>,
-    /// Mechanical power d(energy)/dt = q' . Q (W).
-    pub power: Vec<f64>,
-    /// World position of the stance toe (m).
-    pub stance_toe: Vec<V2>,
-    /// Slope under the stance (rad).
-    pub slope: Vec<f64>,
-    #[serde(skip)]
-    counter: usize,
-}
-
-impl Trajectory {
-    /// An empty trajectory recording every `stride`-th step.
-    pub fn new(stride: usize) -> Self {
-        Trajectory {
-            stride: stride.max(1),
-            ..Default::default()
-        }
-    }
-
-    /// Number of samples.
-    pub fn len(&self) -> usize {
-        self.t.len()
-    }
-
-    /// True when nothing was recorded.
-    pub fn is_empty(&self) -> bool {
-        self.t.is_empty()
-    }
-
-    fn push(&mut self, w: &Walker, st: &WalkerState, force: bool) {
-        self.counter += 1;
-        if !force && self.counter % self.stride.max(1) != 0 {
-            return;
-        }
-        let tq: JointTorques = w.dynamics.torques(&st.q, &st.qd);
-        self.t.push(st.time);
-        self.step.push(st.steps);
-        self.q.push(st.q);
-        self.qd.push(st.qd);
-        self.f_toe.push(tq.f_toe);
-        self.tau_hip.push(tq.tau_hip);
-        self.tau_t.push(tq.tau_t);
-        self.tau_n.push(tq.tau_n);
-        self.tau_h.push(tq.tau_h);
-        self.energy.push(w.mechanical_energy(st));
-        self.power.push(w.dynamics.mechanical_power(&st.q, &st.qd));
-        self.stance_toe.push(st.stance_toe);
-        self.slope.push(st.slope);
-    }
-}
-
 /// One walker: its dynamics and the hybrid simulation around them.
 #[derive(Debug, Clone)]
 pub struct Walker {
@@ -266,55 +166,6 @@ impl Walker {
         kinetic_energy(&st.q, &st.qd, p)
             + gravitational_energy(&st.q, p)
             + p.total_mass() * p.g * st.stance_toe[1]
-    }
-
-    /// Pre-impact state on the section `xi` (paper order), stance toe at the origin. phi follows
-    /// from the heel-strike condition on the slope `xi[3]`.
-    pub fn state_from_section(&self, xi: &[f64; NXI]) -> Result<WalkerState> {
-        if xi.iter().any(|v| !v.is_finite()) {
-            return Err(HeadstabError::arg("xi", "section state must be finite"));
-        }
-        let p = self.params();
-        let lp = p.l_p0 + xi[10];
-        let phi = phi_at_heel_strike(xi[0], lp, xi[XI_ETA], p).ok_or_else(|| {
-            HeadstabError::arg("xi", "no stance angle puts the swing toe on the ground")
-        })?;
-        let mut q = [phi, lp, xi[0], xi[4], xi[6], xi[8]];
-        let mut qd = [xi[2], xi[11], xi[1], xi[5], xi[7], xi[9]];
-        self.model().tie(&mut q, &mut qd);
-        Ok(WalkerState {
-            q,
-            qd,
-            time: 0.0,
-            step_time: 0.0,
-            slope: xi[XI_ETA],
-            stance_toe: [0.0, 0.0],
-            steps: 0,
-            toe_above: false,
-            liftoff: false,
-            max_extension: 0.0,
-            h_adaptive: p.dt,
-            err_prev: 1.0,
-        })
-    }
-
-    /// The paper's 12-entry section vector of a state.
-    pub fn section(&self, st: &WalkerState) -> [f64; NXI] {
-        let (q, qd) = (&st.q, &st.qd);
-        [
-            q[THETA],
-            qd[THETA],
-            qd[PHI],
-            st.slope,
-            q[ALPHA],
-            qd[ALPHA],
-            q[GAMMA],
-            qd[GAMMA],
-            q[BETA],
-            qd[BETA],
-            q[LP] - self.params().l_p0,
-            qd[LP],
-        ]
     }
 
     /// Apply the heel-strike map (toe-off impulse, leg exchange) to a pre-impact state and start
@@ -440,7 +291,7 @@ impl Walker {
             let (q1, qd1) = unpack(&x1);
             let sk1 = skeleton(&q1, p);
             let h1 = height_above_ground(sk1.swing_toe, st.slope);
-            if st.toe_above && h1 <= 0.0 && q1[THETA] > p.theta_c {
+            if st.toe_above && h1 <= 0.0 && past_clearance(&q1, p) {
                 let h0 = swing_toe_height(&st.q, st.slope, p);
                 let advance_to = |tau: f64| -> State {
                     match p.integrator {
@@ -461,7 +312,7 @@ impl Walker {
                     p.heel_strike_tol,
                 );
                 let (qs, qds) = unpack(&xs);
-                if qs[THETA] > p.theta_c && xs.iter().all(|v| v.is_finite()) {
+                if past_clearance(&qs, p) && xs.iter().all(|v| v.is_finite()) {
                     st.q = qs;
                     st.qd = qds;
                     st.time += tau;
@@ -606,102 +457,4 @@ impl Walker {
         }
         Ok(out)
     }
-
-    /// The step-to-step map `S(xi, s)`: from the pre-impact state `xi`, apply the heel strike onto
-    /// ground of slope `next_slope` and integrate to the next pre-impact state.
-    pub fn step_map(
-        &self,
-        xi: &[f64; NXI],
-        next_slope: f64,
-    ) -> Result<(StepMapResult, [f64; NXI])> {
-        let mut st = self.state_from_section(xi)?;
-        self.heel_strike(&mut st, next_slope);
-        st.time = 0.0;
-        match self.integrate(&mut st, f64::INFINITY, None)? {
-            Advance::PreImpact => {
-                let out = self.section(&st);
-                Ok((
-                    StepMapResult {
-                        period: st.step_time,
-                        toe_displacement: self.toe_displacement(&st),
-                        fall: None,
-                    },
-                    out,
-                ))
-            }
-            Advance::Fall(f) => Ok((
-                StepMapResult {
-                    period: st.step_time,
-                    toe_displacement: [0.0, 0.0],
-                    fall: Some(f),
-                },
-                self.section(&st),
-            )),
-            Advance::TimeUp => unreachable!("infinite duration"),
-        }
-    }
-
-    fn toe_displacement(&self, st: &WalkerState) -> V2 {
-        crate::model::skeleton(&st.q, self.params()).swing_toe
-    }
-}
-
-/// Side information of one step-to-step map evaluation.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepMapResult {
-    /// Duration of the single support (s).
-    pub period: f64,
-    /// Swing toe at the heel strike relative to the stance toe (m): the step vector.
-    pub toe_displacement: V2,
-    /// Set when the walker fell instead of reaching the section.
-    pub fall: Option<Fall>,
-}
-
-/// Illinois (modified regula falsi) on `tau in (0, h]` for `g(tau) = 0` with `g(0) = g0 > 0`,
-/// `g(h) = g1 <= 0`; stops when `|g| <= tol` (or the bracket cannot shrink). Returns the root and
-/// the state there.
-fn locate_crossing<G: FnMut(f64) -> (f64, State)>(
-    mut g: G,
-    g0: f64,
-    h: f64,
-    g1: f64,
-    x1: State,
-    tol: f64,
-) -> (f64, State) {
-    let (mut a, mut fa) = (0.0, g0);
-    let (mut b, mut fb) = (h, g1);
-    let mut best = (h, x1, g1.abs());
-    if g1.abs() <= tol {
-        return (h, x1);
-    }
-    let mut side = 0;
-    for _ in 0..100 {
-        let mut c = b - fb * (b - a) / (fb - fa);
-        if !(c > a && c < b) {
-            c = 0.5 * (a + b);
-        }
-        let (fc, xc) = g(c);
-        if fc.abs() < best.2 {
-            best = (c, xc, fc.abs());
-        }
-        if fc.abs() <= tol || (b - a) < 1e-16 {
-            return (c, xc);
-        }
-        if fc > 0.0 {
-            a = c;
-            fa = fc;
-            if side == 1 {
-                fb *= 0.5;
-            }
-            side = 1;
-        } else {
-            b = c;
-            fb = fc;
-            if side == -1 {
-                fa *= 0.5;
-            }
-            side = -1;
-        }
-    }
-    (best.0, best.1)
 }
