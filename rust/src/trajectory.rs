@@ -61,11 +61,16 @@ impl Trajectory {
         self.t.is_empty()
     }
 
+    /// Record `st` if it is due (every `stride`-th call) or `force`d (heel strikes).
     pub(crate) fn push(&mut self, w: &Walker, st: &WalkerState, force: bool) {
         self.counter += 1;
-        if !force && self.counter % self.stride.max(1) != 0 {
-            return;
+        if force || self.counter % self.stride.max(1) == 0 {
+            self.record(w, st);
         }
+    }
+
+    /// Append one sample of `st` (outside the stride count: e.g. the post-impact start).
+    pub fn record(&mut self, w: &Walker, st: &WalkerState) {
         let tq: JointTorques = w.dynamics.torques(&st.q, &st.qd);
         self.t.push(st.time);
         self.step.push(st.steps);

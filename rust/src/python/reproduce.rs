@@ -381,21 +381,7 @@ fn limit_cycle_record<'py>(
         let energy_post = walker.mechanical_energy(&st);
         let mut traj = Trajectory::new(stride);
         // the first sample: the post-impact state
-        let tq = walker.dynamics.torques(&st.q, &st.qd);
-        traj.t.push(st.time);
-        traj.step.push(st.steps);
-        traj.q.push(st.q);
-        traj.qd.push(st.qd);
-        traj.f_toe.push(tq.f_toe);
-        traj.tau_hip.push(tq.tau_hip);
-        traj.tau_t.push(tq.tau_t);
-        traj.tau_n.push(tq.tau_n);
-        traj.tau_h.push(tq.tau_h);
-        traj.energy.push(energy_post);
-        traj.power
-            .push(walker.dynamics.mechanical_power(&st.q, &st.qd));
-        traj.stance_toe.push(st.stance_toe);
-        traj.slope.push(st.slope);
+        traj.record(&walker, &st);
         match walker.integrate(&mut st, f64::INFINITY, Some(&mut traj))? {
             Advance::PreImpact => {}
             other => {
