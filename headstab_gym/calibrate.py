@@ -16,6 +16,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -45,24 +46,17 @@ def pd_torque_range(
         terrain_sigma=sigma,
         max_walking_steps=max_steps,
     )
-    core = venv.core
-    for i in range(episodes):
-        core.reset_episode(i, seed, i)
-    alive = np.ones(episodes, dtype=bool)
-    zero = np.zeros((episodes, core.action_dim))
     tqs, envs, idx = [], [], []
     final = np.zeros(episodes, dtype=np.int64)
     prev = np.zeros(episodes, dtype=np.int64)
     fell = np.zeros(episodes, dtype=bool)
-    while alive.any():
-        _, _, term, trunc, steps, _, tq, _, _, _ = core.step(zero)
+    for alive, term, steps, tq in _zero_action_episodes(venv, seed):
         tqs.append(np.abs(tq[alive]))
         envs.append(np.flatnonzero(alive))
         idx.append(prev[alive])
         prev = steps.copy()
         fell |= term & alive
         final = np.where(alive, steps, final)
-        alive &= ~(term | trunc)
     t, e, k = np.concatenate(tqs), np.concatenate(envs), np.concatenate(idx)
     # samples of the step that ended in the fall (the fall itself) vs completed walking steps
     in_fall = fell[e] & (k >= final[e])
@@ -95,17 +89,24 @@ def _post_impact_torques(episodes: int, max_steps: int, sigma: float, seed: int)
         terrain_sigma=sigma,
         max_walking_steps=max_steps,
     )
-    core = venv.core
-    for i in range(episodes):
-        core.reset_episode(i, seed, i)
-    alive = np.ones(episodes, dtype=bool)
-    zero = np.zeros((episodes, core.action_dim))
-    tqs = []
-    while alive.any():
-        _, _, term, trunc, _, _, tq, _, _, _ = core.step(zero)
-        tqs.append(np.abs(tq[alive]))
-        alive &= ~(term | trunc)
+    tqs = [np.abs(tq[alive]) for alive, _, _, tq in _zero_action_episodes(venv, seed)]
     return np.concatenate(tqs)
+
+
+def _zero_action_episodes(venv: Any, seed: int) -> Iterator[tuple[np.ndarray, ...]]:
+    """Step every env of ``venv`` (env ``i`` on episode ``i`` of ``seed``) with the zero action
+    until each episode ends; yields, per step, the mask of envs still in their episode before
+    it, and the step's terminated flags, walking-step counts and applied torques."""
+    core = venv.core
+    n = core.num_envs
+    for i in range(n):
+        core.reset_episode(i, seed, i)
+    alive = np.ones(n, dtype=bool)
+    zero = np.zeros((n, core.action_dim))
+    while alive.any():
+        _, _, term, trunc, steps, _, tq, _, _, _ = core.step(zero)
+        yield alive.copy(), term, steps, tq
+        alive &= ~(term | trunc)
 
 
 def arena_table(
