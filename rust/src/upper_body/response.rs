@@ -40,6 +40,44 @@ pub struct ImpulseResponse {
     pub energy_change: f64,
 }
 
+/// The sampled part of a response: times (s), cart force (N), cart power (W), head angle (rad).
+struct Series {
+    t: Vec<f64>,
+    force: Vec<f64>,
+    power: Vec<f64>,
+    head: Vec<f64>,
+}
+
+impl ImpulseResponse {
+    /// Assemble a response: the impulsive work is the impulse times the mean of the two
+    /// velocities (the velocity is linear in the impulse during the jump).
+    fn new(
+        v0: f64,
+        v1: f64,
+        s: Series,
+        impulse: f64,
+        work_continuous: f64,
+        work_torques: f64,
+        energy_change: f64,
+    ) -> Self {
+        let work_impulsive = impulse * 0.5 * (v0 + v1);
+        ImpulseResponse {
+            v0,
+            v1,
+            t: s.t,
+            force: s.force,
+            power: s.power,
+            head: s.head,
+            impulse,
+            work_impulsive,
+            work_continuous,
+            work_total: work_impulsive + work_continuous,
+            work_torques,
+            energy_change,
+        }
+    }
+}
+
 fn rk4_lin(a: &DMatrix<f64>, x: &DVector<f64>, h: f64) -> DVector<f64> {
     let k1 = a * x;
     let k2 = a * (x + &k1 * (0.5 * h));
@@ -95,23 +133,23 @@ pub fn impulse_response_linear(
             x = rk4_lin(&ss.a, &x, dt);
         }
     }
-    let impulse = ss.d[OUT_FORCE] * dv;
-    let work_impulsive = impulse * 0.5 * (v0 + v1);
     let work_continuous = trapezoid(&t, &power);
-    Ok(ImpulseResponse {
-        v0,
-        v1,
+    let series = Series {
         t,
         force,
         power,
         head,
+    };
+    let impulse = ss.d[OUT_FORCE] * dv;
+    Ok(ImpulseResponse::new(
+        v0,
+        v1,
+        series,
         impulse,
-        work_impulsive,
         work_continuous,
-        work_total: work_impulsive + work_continuous,
-        work_torques: f64::NAN,
-        energy_change: f64::NAN,
-    })
+        f64::NAN,
+        f64::NAN,
+    ))
 }
 
 /// The velocity-jump response of the nonlinear cart model: the jump is the impulsive map
@@ -182,21 +220,20 @@ pub fn impulse_response_nonlinear(
             }
         }
     }
-    let x = &y[..dim];
-    let work_impulsive = impulse * 0.5 * (v0 + v1);
-    let work_continuous = y[dim];
-    Ok(ImpulseResponse {
-        v0,
-        v1,
+    let energy_change = cart.energy(&y[..dim]) - e_before;
+    let series = Series {
         t,
         force,
         power,
         head,
+    };
+    Ok(ImpulseResponse::new(
+        v0,
+        v1,
+        series,
         impulse,
-        work_impulsive,
-        work_continuous,
-        work_total: work_impulsive + work_continuous,
-        work_torques: y[dim + 1],
-        energy_change: cart.energy(x) - e_before,
-    })
+        y[dim],
+        y[dim + 1],
+        energy_change,
+    ))
 }
