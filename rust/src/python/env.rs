@@ -11,7 +11,7 @@ use pyo3::types::{PyDict, PyTuple};
 use super::convert::{count, flag, neck_law_arg, neck_law_dict, real, reals};
 use super::PyWalkerParams;
 use super::{arg_err, fall_name, guarded, guarded_gil, mat, model_name, params_arg, to_py};
-use crate::batch::{AutoReset, BatchEnv, BatchSnapshot, EnvConfig, StepOut};
+use crate::batch::{AutoReset, BatchEnv, BatchSnapshot, EnvConfig, EnvSlot, StepOut};
 use crate::env_spec::{ActAt, NeckMode, DEFAULT_NECK_MODE};
 use crate::events::FallReason;
 use crate::model::skeleton;
@@ -224,6 +224,17 @@ fn actions_arg(py: Python<'_>, a: &Bound<'_, PyAny>, n: usize, k: usize) -> PyRe
         )
     })?;
     actions_from_view(py, arr.as_array(), n, k)
+}
+
+impl PyBatchEnv {
+    /// Env `index`, or a ValueError naming the index.
+    fn slot(&self, py: Python<'_>, index: usize) -> PyResult<&EnvSlot> {
+        let n = self.inner.slots.len();
+        self.inner
+            .slots
+            .get(index)
+            .ok_or_else(|| arg_err(py, "index", format!("{index} out of range for {n} envs")))
+    }
 }
 
 #[pymethods]
@@ -585,11 +596,7 @@ impl PyBatchEnv {
     /// State of env `index`: q, qd, time, step_time, slope, next_slope, stance_toe, steps, seed,
     /// episode, elapsed, action (the held action).
     fn state<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyDict>> {
-        let slot = self
-            .inner
-            .slots
-            .get(index)
-            .ok_or_else(|| arg_err(py, "index", "out of range"))?;
+        let slot = self.slot(py, index)?;
         let st = &slot.state;
         let d = PyDict::new(py);
         d.set_item("q", PyArray1::from_slice(py, &st.q))?;
@@ -610,11 +617,7 @@ impl PyBatchEnv {
     /// World positions (m) for drawing env `index`: stance_toe, hip, swing_toe, neck_base,
     /// head_base, masses (5, 2), and footholds (K, 3) = (x, y, slope) of recent stance toes.
     fn render_data<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyDict>> {
-        let slot = self
-            .inner
-            .slots
-            .get(index)
-            .ok_or_else(|| arg_err(py, "index", "out of range"))?;
+        let slot = self.slot(py, index)?;
         let st = &slot.state;
         let s = skeleton(&st.q, &self.inner.config().params);
         let o = st.stance_toe;
