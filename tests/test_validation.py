@@ -1,0 +1,44 @@
+"""Long validations, selected by ``-m slow`` (CI runs them; the default run leaves them out).
+
+Each compares two independent estimators of the same number: the direct Monte Carlo mean of
+Model B at sigma = 0.02 (MFPT about 450 steps, so a few thousand episodes pin it to a few
+percent) against the rare-event estimators, which reach it by a different route (importance
+sampling of the slopes, and multilevel splitting, over excursions from the limit kernel).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from headstab_gym.mfpt import mfpt
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def direct_b_002():
+    r = mfpt("B", 0.02, "direct", episodes=2500, seed=11)
+    assert r.censored == 0 and r.falls == 2500
+    assert r.relative_ci < 0.06, r
+    return r
+
+
+def _overlap(a, b) -> bool:
+    return a.ci95[0] <= b.ci95[1] and b.ci95[0] <= a.ci95[1]
+
+
+@pytest.mark.parametrize("rare_method", ["is", "ams"])
+def test_rare_event_mfpt_of_model_b_agrees_with_direct_at_sigma_002(direct_b_002, rare_method):
+    r = mfpt("B", 0.02, "rare", rare_method=rare_method, seed=5, max_wall_s=240.0)
+    assert math.isfinite(r.estimate) and r.estimate > 0
+    assert r.reliable, r.diagnostics
+    assert _overlap(r, direct_b_002), (r.estimate, r.ci95, direct_b_002.ci95)
+    # and the estimates themselves within a factor that no estimator bias of note survives
+    assert abs(math.log(r.estimate / direct_b_002.estimate)) < 0.3
+
+
+def test_renewal_mfpt_of_model_b_agrees_with_direct_at_sigma_002(direct_b_002):
+    r = mfpt("B", 0.02, "renewal", seed=3)
+    assert _overlap(r, direct_b_002), (r.estimate, r.ci95, direct_b_002.ci95)
