@@ -232,18 +232,15 @@ mod tests {
         (q, qd, p)
     }
 
-    #[test]
-    fn toe_off_reaches_v_ref() {
-        for model in [Model::A, Model::B] {
-            let (q, mut qd, p) = pre_impact(model);
-            let lambda = apply_toe_off_impulse(model, &q, &mut qd, &p);
-            assert!(lambda > 0.0);
-            assert!((qd[LP] - p.v_ref).abs() < 1e-12);
-        }
-    }
+    // The toe-off impulse and the leg exchange are checked against impulsive mechanics computed
+    // from the skeleton's point positions (momenta, generalized impulses, hip velocities) in
+    // rust/tests/impact.rs; the fall conditions against hand-computed geometry on slopes in
+    // rust/tests/falls.rs.
 
+    /// `angular_momentum_about` is conserved by the leg exchange about the new toe (the only
+    /// impulse acts there), and the exchange dissipates energy.
     #[test]
-    fn leg_exchange_conserves_momentum_and_sticks_the_toe() {
+    fn leg_exchange_conserves_angular_momentum_about_the_new_toe() {
         for model in [Model::A, Model::B] {
             let (q, mut qd, p) = pre_impact(model);
             apply_toe_off_impulse(model, &q, &mut qd, &p);
@@ -257,41 +254,8 @@ mod tests {
                 (l_pre - l_post).abs() < 1e-9 * l_pre.abs(),
                 "{l_pre} {l_post}"
             );
-            // no axial impulse: total linear momentum along the new leg is continuous
-            let vpre = mass_velocities(&q, &qd, &p);
-            let vpost = mass_velocities(&qp, &qdp, &p);
-            let m = masses(&p);
-            let mut dp = [0.0; 2];
-            for i in 0..N_MASSES {
-                dp[0] += m[i] * (vpost[i][0] - vpre[i][0]);
-                dp[1] += m[i] * (vpost[i][1] - vpre[i][1]);
-            }
-            let axis = [qp[PHI].sin(), qp[PHI].cos()];
-            let axial = dp[0] * axis[0] + dp[1] * axis[1];
-            assert!(axial.abs() < 1e-9, "axial impulse {axial}");
-            // the toe impulse is lateral and non-zero
-            let lateral = dp[0] * axis[1] - dp[1] * axis[0];
-            assert!(lateral.abs() > 1.0);
-            // l_p' equals the hip velocity along the new leg, i.e. minus its speed toward the toe;
-            // the hip velocity is computed from the pre-impact one plus the lateral impulse's
-            // effect, so this checks that the axial component of the hip velocity is continuous.
-            let s_pre = skeleton(&q, &p);
-            let hip_pre_rel = [s_pre.hip[0] - toe[0], s_pre.hip[1] - toe[1]];
-            let dist = (hip_pre_rel[0].powi(2) + hip_pre_rel[1].powi(2)).sqrt();
-            assert!((dist - p.l_p0).abs() < 1e-12);
-            let v_hip_post = [
-                qdp[LP] * axis[0] + p.l_p0 * qdp[PHI] * axis[1],
-                qdp[LP] * axis[1] - p.l_p0 * qdp[PHI] * axis[0],
-            ];
-            let toward_toe = -(v_hip_post[0] * axis[0] + v_hip_post[1] * axis[1]);
-            assert!((qdp[LP] + toward_toe).abs() < 1e-12);
             // perfectly inelastic: the exchange dissipates energy
             assert!(kinetic_energy(&qp, &qdp, &p) < kinetic_energy(&q, &qd, &p));
-            // generalized momentum in the new coordinates equals J(q+)^T applied to pre velocities
-            // (the definition) — and the new toe has no velocity in any admissible direction.
-            if model == Model::B {
-                assert!(qdp[LP].abs() < 0.2, "l_p'+ = {}", qdp[LP]);
-            }
         }
     }
 

@@ -3,17 +3,22 @@
 
 mod common;
 
-use common::{cycle, dist, walker_dt};
+use common::{cycle, dist, kin, walker_dt};
 use headstab::events::{apply_toe_off_impulse, leg_exchange};
 use headstab::limit_cycle::{paper_table, random_start_average};
 use headstab::model::LP;
 use headstab::{Model, NeckControl, Walker, WalkerParams};
 
+/// The Newton fixed point of the 1 ms RK4 map is a fixed point of the *exact* step-to-step map up
+/// to RK4's error: re-integrating one step from it with finer RK4 steps and with the adaptive
+/// Dormand-Prince scheme (a second method) returns within the documented 1 ms discretization
+/// error (MODEL.md section 8: 4e-8 for A, 3e-4 for B), the two methods agree with each other far
+/// better than that, and for Model A the residual behaves as RK4's error, `c (dt0^4 - h^4)`.
+/// (The Newton residual itself is what Newton stops at and is not evidence.)
 #[test]
 fn both_models_have_stable_fixed_points_from_the_paper_table() {
     for model in [Model::A, Model::B] {
         let c = cycle(&Walker::paper(model));
-        assert!(c.residual < 1e-10, "{model:?} residual {}", c.residual);
         assert!(
             c.floquet_moduli[0] < 1.0,
             "{model:?} moduli {:?}",
@@ -23,10 +28,46 @@ fn both_models_have_stable_fixed_points_from_the_paper_table() {
             c.floquet_moduli.len(),
             if model == Model::B { 11 } else { 7 }
         );
-        // it is a fixed point of the map itself
-        let w = Walker::paper(model);
-        let (_, next) = w.step_map(&c.xi, 0.0).unwrap();
-        assert!(dist(&next, &c.xi) < 1e-10);
+        let residual = |w: &Walker| {
+            let (res, next) = w.step_map(&c.xi, 0.0).unwrap();
+            assert!(res.fall.is_none());
+            (dist(&next, &c.xi), next)
+        };
+        let (r_half, _) = residual(&walker_dt(model, 5e-4));
+        let (r_fine, s_fine) = residual(&walker_dt(model, 1.25e-4));
+        let dp = Walker::new(
+            model,
+            WalkerParams {
+                integrator: headstab::Integrator::dormand_prince_default(),
+                ..WalkerParams::default()
+            },
+            NeckControl::PaperPd,
+        )
+        .unwrap();
+        let (r_dp, s_dp) = residual(&dp);
+        let methods = dist(&s_fine, &s_dp);
+        eprintln!(
+            "{model:?}: return-map residual at the 1 ms fixed point: RK4 0.5 ms {r_half:.3e}, \
+             0.125 ms {r_fine:.3e}, DP {r_dp:.3e}; |RK4 fine - DP| {methods:.2e}"
+        );
+        let bound = if model == Model::B { 1e-3 } else { 2e-7 };
+        assert!(r_fine < bound && r_dp < bound, "{model:?}: {r_fine} {r_dp}");
+        assert!(
+            methods < 0.15 * r_fine,
+            "{model:?}: methods differ by {methods}"
+        );
+        if model == Model::A {
+            // RK4 4th order: r(h) = c (dt0^4 - h^4), so r(dt0/2) / r(dt0/8) = (15/16) / (4095/4096)
+            let ratio = r_half / r_fine;
+            let want = (15.0 / 16.0) / (4095.0 / 4096.0);
+            assert!(
+                (ratio - want).abs() < 0.01,
+                "{model:?}: ratio {ratio} vs {want}"
+            );
+        }
+        // and of the map of the walker itself with the default event tolerance (not Newton's)
+        let (r_self, _) = residual(&Walker::paper(model));
+        assert!(r_self < 1e-10, "{model:?}: {r_self}");
         // within a few percent of the paper's table where the entries are not near zero
         let paper = paper_table(model);
         for k in [0usize, 2, 10] {
@@ -76,9 +117,22 @@ fn post_impact_leg_velocity_on_the_cycle() {
         let mut st = w.state_from_section(&c.xi).unwrap();
         let p = w.params().clone();
         apply_toe_off_impulse(model, &st.q, &mut st.qd, &p);
-        assert!((st.qd[LP] - p.v_ref).abs() < 1e-12);
-        let (_q, qd, _) = leg_exchange(model, &st.q, &st.qd, &p);
-        lpd.push(qd[LP]);
+        // after the toe-off the hip recedes from the old toe at v_ref (skeleton kinematics)
+        let hip = kin::points(&st.q, &p)[kin::HIP];
+        let v_hip = kin::point_velocities(&st.q, &st.qd, &p)[kin::HIP];
+        let radial = kin::dot(v_hip, kin::unit(hip));
+        assert!((radial - p.v_ref).abs() < 1e-9, "{model:?}: {radial}");
+        let (q, qd, _) = leg_exchange(model, &st.q, &st.qd, &p);
+        // l_p'+ is the new hip's velocity along the new leg, from the skeleton
+        let hip = kin::points(&q, &p)[kin::HIP];
+        let v_hip = kin::point_velocities(&q, &qd, &p)[kin::HIP];
+        let along = kin::dot(v_hip, kin::unit(hip));
+        assert!(
+            (along - qd[LP]).abs() < 1e-9,
+            "{model:?}: {along} vs {}",
+            qd[LP]
+        );
+        lpd.push(along);
     }
     eprintln!("l_p'+: A {:.4} B {:.4}", lpd[0], lpd[1]);
     assert!(lpd[0] < -0.1, "Model A l_p'+ = {}", lpd[0]);

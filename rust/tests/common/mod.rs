@@ -46,3 +46,4 @@ pub fn episodes(
         .map(|i| run_one(&p, xi, Stream::episode(seed, i), max).unwrap())
         .collect()
 }
+pub mod kin;
