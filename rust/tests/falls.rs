@@ -1,0 +1,295 @@
+//! Fall conditions and heel-strike location (MODEL.md section 5), against geometry written out
+//! by hand from the contract and against a second, much finer integration.
+
+mod common;
+
+use common::kin::height;
+use common::{cycle, walker_dt};
+use headstab::events::{check_fall, within_envelope, FallReason, MAX_RATE};
+use headstab::model::{LP, NQ, PHI, THETA};
+use headstab::walker::Advance;
+use headstab::{Model, NeckControl, RoughTerrain, Trajectory, Walker, WalkerParams};
+
+/// `e(u) = (sin u, cos u)` of MODEL.md section 2.
+fn e(u: f64) -> [f64; 2] {
+    [u.sin(), u.cos()]
+}
+
+/// Heights above the ground line of slope `s` of hip, neck base, head base and head mass,
+/// from MODEL.md section 2 directly.
+fn contact_heights(q: &[f64; NQ], s: f64, p: &WalkerParams) -> [f64; 4] {
+    let add = |a: [f64; 2], l: f64, u: f64| [a[0] + l * e(u)[0], a[1] + l * e(u)[1]];
+    let hip = add([0.0, 0.0], q[LP], q[PHI]);
+    let n0 = add(hip, p.l_t, q[3]);
+    let n1 = add(n0, p.l_n, q[4]);
+    let head = add(n1, p.l_h, q[5]);
+    [
+        height(hip, s),
+        height(n0, s),
+        height(n1, s),
+        height(head, s),
+    ]
+}
+
+/// Angle `u` with `height(base + l e(u)) = target` on slope `s`, leaning forward (the height
+/// of `l e(u)` above a line of slope `s` is `l cos(u + s)`).
+fn angle_for(base_height: f64, l: f64, target: f64, s: f64) -> f64 {
+    ((target - base_height) / l).acos() - s
+}
+
+/// A configuration with `phi`, on slope `s`, whose contact points have the given heights above
+/// the ground (the hip's from phi; the others solved for the torso, neck and head angles).
+fn configuration(phi: f64, s: f64, n0: f64, n1: f64, head: f64, p: &WalkerParams) -> [f64; NQ] {
+    let hip = (phi + s).cos();
+    let alpha = angle_for(hip, p.l_t, n0, s);
+    let gamma = angle_for(n0, p.l_n, n1, s);
+    let beta = angle_for(n1, p.l_h, head, s);
+    [phi, 1.0, 0.2, alpha, gamma, beta]
+}
+
+/// Body contact fires for each contact point alone (hip, neck base, head base, head mass) at or
+/// below the ground line of a sloped stance, up- and downhill, forward and backward, and not
+/// when the same point is just above it; the `forward` flag is the sign of phi. Heights are
+/// computed by hand from the contract, not by the skeleton code.
+#[test]
+fn body_contact_from_each_point_on_sloped_ground() {
+    let p = WalkerParams::default();
+    for (phi, s) in [(1.0f64, 0.2f64), (0.9, -0.15), (-1.0, -0.2), (-0.9, 0.15)] {
+        let hip_h = (phi + s).cos();
+        assert!(
+            hip_h > 0.2 && hip_h + 0.015 < p.l_t,
+            "test geometry: hip height {hip_h}"
+        );
+        for point in 1..4 {
+            for (depth, falls) in [(-0.01, true), (-1e-6, true), (1e-6, false), (0.01, false)] {
+                // heights of (neck base, head base, head mass): the tested point at `depth`,
+                // the others above the ground and within reach of their links
+                let h = match point {
+                    1 => [depth, 0.04, 0.1],
+                    2 => [0.04, depth, 0.06],
+                    _ => [0.04, 0.07, depth],
+                };
+                let q = configuration(phi, s, h[0], h[1], h[2], &p);
+                let got = contact_heights(&q, s, &p);
+                assert!((got[point] - depth).abs() < 1e-12, "test geometry {got:?}");
+                assert!(
+                    (0..4).all(|i| i == point || got[i] > 0.02),
+                    "test geometry {got:?}"
+                );
+                let fall = check_fall(&q, s, 0.3, &p);
+                if falls {
+                    let f = fall.unwrap_or_else(|| panic!("point {point} at {depth}: no fall"));
+                    assert_eq!(f.reason, FallReason::BodyContact, "point {point}");
+                    assert_eq!(f.forward, phi > 0.0);
+                    assert_eq!(f.step_time, 0.3);
+                } else {
+                    assert!(fall.is_none(), "point {point} above ground: {fall:?}");
+                }
+            }
+        }
+    }
+    // the hip alone: a stance leg leaning into an uphill slope (phi + s > pi/2) with the torso
+    // upright; the same phi on flat ground is no fall
+    for (phi, s) in [(1.15, 0.45), (-1.15, -0.45)] {
+        let q = [phi, 1.0, 0.2, 0.0, 0.0, 0.0];
+        let got = contact_heights(&q, s, &p);
+        assert!(got[0] < 0.0 && got[1..].iter().all(|&h| h > 0.0), "{got:?}");
+        let f = check_fall(&q, s, 0.1, &p).unwrap();
+        assert_eq!(f.reason, FallReason::BodyContact);
+        assert_eq!(f.forward, phi > 0.0);
+        assert!(check_fall(&q, 0.0, 0.1, &p).is_none());
+    }
+}
+
+/// Toppling is |phi| > phi_max whatever the slope, every point above the ground, in both
+/// directions; just inside phi_max nothing fires.
+#[test]
+fn toppled_on_sloped_ground_both_ways() {
+    let p = WalkerParams::default();
+    for (phi, s) in [(1.25, -0.5), (-1.25, 0.5), (1.21, 0.0), (-1.21, 0.0)] {
+        let q = [phi, 1.0, 0.2, 0.0, 0.0, 0.0];
+        assert!(contact_heights(&q, s, &p).iter().all(|&h| h > 0.0));
+        let f = check_fall(&q, s, 0.2, &p).unwrap();
+        assert_eq!(f.reason, FallReason::Toppled);
+        assert_eq!(f.forward, phi > 0.0);
+        let mut inside = q;
+        inside[PHI] = phi.signum() * (p.phi_max - 1e-9);
+        if contact_heights(&inside, s, &p).iter().all(|&h| h > 0.0) {
+            assert!(check_fall(&inside, s, 0.2, &p).is_none());
+        }
+    }
+}
+
+/// Stall through t_max in a simulation: with t_max shorter than the gait's step the walker
+/// stalls at the first grid point past t_max, before any heel strike; with t_max longer it walks.
+#[test]
+fn stall_ends_a_step_longer_than_t_max() {
+    let c = cycle(&Walker::paper(Model::A));
+    for (t_max, stalls) in [(0.25, true), (c.step_period + 0.05, false)] {
+        let p = WalkerParams {
+            t_max,
+            ..WalkerParams::default()
+        };
+        let w = Walker::new(Model::A, p.clone(), NeckControl::PaperPd).unwrap();
+        let mut st = w.start_after_heel_strike(&c.xi, 0.0).unwrap();
+        let out = w.walk(&mut st, &mut RoughTerrain::flat(), 3, None).unwrap();
+        if stalls {
+            assert!(out.steps.is_empty());
+            let f = out.fall.expect("a stall");
+            assert_eq!(f.reason, FallReason::Stall);
+            assert!(f.step_time > t_max && f.step_time <= t_max + p.dt + 1e-9);
+            assert!((st.time - f.step_time).abs() < 1e-12);
+        } else {
+            assert_eq!(out.steps.len(), 3);
+            assert!(out.fall.is_none());
+        }
+    }
+}
+
+/// `Diverged`: huge constant neck torques blow Model B's head up; the episode ends with
+/// `Diverged` (not another reason, not a panic), the state kept is inside the envelope, and the
+/// very next RK4 step from it leaves the envelope (the walker stopped exactly there).
+#[test]
+fn diverged_under_extreme_neck_torques() {
+    let c = cycle(&Walker::paper(Model::B));
+    let w = Walker::new(
+        Model::B,
+        WalkerParams::default(),
+        NeckControl::External([2e4, -2e4]),
+    )
+    .unwrap();
+    let mut st = w.start_after_heel_strike(&c.xi, 0.0).unwrap();
+    let out = w.walk(&mut st, &mut RoughTerrain::flat(), 5, None).unwrap();
+    let f = out.fall.expect("a fall");
+    assert_eq!(f.reason, FallReason::Diverged, "{f:?}");
+    let mut x = [0.0; 12];
+    x[..6].copy_from_slice(&st.q);
+    x[6..].copy_from_slice(&st.qd);
+    assert!(x.iter().all(|v| v.is_finite()));
+    assert!(st.qd.iter().all(|v| v.abs() <= MAX_RATE));
+    let rhs = |s: &[f64; 12]| w.dynamics.rhs(s);
+    let next = headstab::integrate::rk4_step(&rhs, &x, w.params().dt);
+    assert!(!within_envelope(&next));
+}
+
+/// Swing-toe height (by hand) of a state.
+fn toe_height(q: &[f64; NQ], s: f64, p: &WalkerParams) -> f64 {
+    let hip = [q[LP] * q[PHI].sin(), q[LP] * q[PHI].cos()];
+    let psi = q[THETA] - q[PHI];
+    height(
+        [hip[0] + p.l_p0 * psi.sin(), hip[1] - p.l_p0 * psi.cos()],
+        s,
+    )
+}
+
+/// Integrate one single support from just after a heel strike on the cycle to the next event.
+fn one_step(
+    w: &Walker,
+    xi: &[f64; 12],
+    slope: f64,
+) -> (Advance, headstab::WalkerState, Trajectory) {
+    let mut st = w.start_after_heel_strike(xi, slope).unwrap();
+    let mut rec = Trajectory::new(1);
+    let adv = w.integrate(&mut st, f64::INFINITY, Some(&mut rec)).unwrap();
+    (adv, st, rec)
+}
+
+/// Heel-strike location: on flat and sloped ground the located swing toe is on the ground line
+/// (hand-computed height) to the event tolerance, strictly inside an integration step (not on
+/// the grid), the toe above the ground one step before, and at the same time as a 16x finer
+/// integration locates it (a second method: the two agree to RK4's error, far below the 1 ms
+/// grid).
+#[test]
+fn heel_strike_is_located_on_the_ground_line() {
+    for model in [Model::A, Model::B] {
+        let c = cycle(&Walker::paper(model));
+        for slope in [0.0, 0.03, -0.03] {
+            let coarse = Walker::paper(model);
+            let fine = walker_dt(model, 1e-3 / 16.0);
+            let (adv, st, rec) = one_step(&coarse, &c.xi, slope);
+            assert_eq!(adv, Advance::PreImpact, "{model:?} slope {slope}");
+            let p = coarse.params();
+            let h = toe_height(&st.q, slope, p);
+            assert!(h.abs() <= 1e-11, "{model:?}: toe height {h:e} at the event");
+            assert!(st.q[THETA] > p.theta_c);
+            let on_grid = (st.step_time / p.dt).round() * p.dt;
+            assert!((st.step_time - on_grid).abs() > 1e-9, "event on the grid");
+            // the sample before the event: the toe above the ground
+            let n = rec.len();
+            assert!(toe_height(&rec.q[n - 2], slope, p) > 0.0);
+            let (adv_f, st_f, _) = one_step(&fine, &c.xi, slope);
+            assert_eq!(adv_f, Advance::PreImpact);
+            let dt_event = (st.step_time - st_f.step_time).abs();
+            eprintln!("{model:?} slope {slope}: event at {:.6} s, finer integration {dt_event:.2e} s away", st.step_time);
+            // RK4 at 1 ms: Model A's event is exact to ~1e-8 s, Model B's (stiff neck mode)
+            // to ~2e-5 s; an event taken at a grid point would be up to 1e-3 s off
+            let bound = if model == Model::A { 1e-7 } else { 1e-4 };
+            assert!(dt_event < bound, "{model:?} slope {slope}: {dt_event:e} s");
+        }
+    }
+}
+
+/// The theta_c guard and re-arming after a scuff: in mid-swing the rigid swing leg dips below
+/// the ground (scuff) while theta < theta_c and no heel strike happens there; the toe comes up
+/// before the strike. With theta_c lowered to a value at which the toe is still below the ground
+/// the event is unchanged (the toe must first come up: re-arming), and with theta_c raised
+/// above the cycle's strike angle the walker does not strike where it used to.
+#[test]
+fn no_heel_strike_before_theta_c_and_re_arming_after_a_scuff() {
+    for model in [Model::A, Model::B] {
+        let w = Walker::paper(model);
+        let c = cycle(&w);
+        let p = w.params().clone();
+        let (adv, st, rec) = one_step(&w, &c.xi, 0.0);
+        assert_eq!(adv, Advance::PreImpact);
+        let heights: Vec<f64> = rec.q.iter().map(|q| toe_height(q, 0.0, &p)).collect();
+        // a scuff: samples with the toe below the ground and theta < theta_c, before the event
+        let scuff: Vec<usize> = (0..rec.len() - 1)
+            .filter(|&i| heights[i] < 0.0 && rec.q[i][THETA] < p.theta_c)
+            .collect();
+        assert!(!scuff.is_empty(), "{model:?}: no scuff in the swing");
+        let last_scuff = *scuff.last().unwrap();
+        // re-armed: the toe came up between the scuff and the strike
+        assert!(heights[last_scuff..rec.len() - 1].iter().any(|&h| h > 0.0));
+        // theta where it first exceeds a low threshold, the toe still below: re-arming needed
+        let low = (0..rec.len())
+            .find(|&i| rec.q[i][THETA] > 0.0 && heights[i] < 0.0)
+            .map(|i| rec.q[i][THETA]);
+        if let Some(theta_low) = low {
+            let w_low = Walker::new(
+                model,
+                WalkerParams {
+                    theta_c: theta_low.max(1e-3),
+                    ..p.clone()
+                },
+                NeckControl::PaperPd,
+            )
+            .unwrap();
+            let (adv_l, st_l, _) = one_step(&w_low, &c.xi, 0.0);
+            assert_eq!(adv_l, Advance::PreImpact);
+            assert!(
+                (st_l.step_time - st.step_time).abs() < 1e-12,
+                "{model:?}: theta_c = {theta_low}: strike at {} instead of {}",
+                st_l.step_time,
+                st.step_time
+            );
+        } else {
+            panic!("{model:?}: the toe was never below ground with theta > 0");
+        }
+        // theta_c above the strike angle: no strike at the old event
+        let w_high = Walker::new(
+            model,
+            WalkerParams {
+                theta_c: st.q[THETA] + 0.05,
+                ..p.clone()
+            },
+            NeckControl::PaperPd,
+        )
+        .unwrap();
+        let (adv_h, st_h, _) = one_step(&w_high, &c.xi, 0.0);
+        assert!(st_h.step_time > st.step_time + 0.01, "{model:?}: {adv_h:?}");
+        if adv_h == Advance::PreImpact {
+            assert!(st_h.q[THETA] > st.q[THETA] + 0.05);
+        }
+    }
+}
