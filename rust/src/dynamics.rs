@@ -398,8 +398,7 @@ pub fn accelerations_with_neck(
 mod tests {
     use super::*;
     use crate::model::{
-        gravitational_energy, kinetic_energy, mass_jacobians, masses, segment_inertias,
-        segment_rate_rows, N_MASSES,
+        kinetic_energy, mass_jacobians, masses, segment_inertias, segment_rate_rows, N_MASSES,
     };
 
     /// Factor and solve `A x = b` in place for a fixed size `N` (fully unrolled by the compiler):
@@ -543,63 +542,9 @@ mod tests {
         }
     }
 
-    /// Lagrange's equations by finite differences: d/dt(dL/dq') - dL/dq with L = T - V_g, along
-    /// the exact motion q'' = f(q, q'), must equal Q.
-    #[test]
-    fn accelerations_satisfy_finite_difference_lagrangian() {
-        let p = params_with_inertia();
-        let (q, qd) = sample();
-        for model in [Model::B, Model::A] {
-            let (mut q, mut qd) = (q, qd);
-            model.tie(&mut q, &mut qd);
-            let dynamics = Dynamics::new(model, p.clone(), NeckControl::PaperPd).unwrap();
-            let qdd = dynamics.accelerations(&q, &qd).unwrap();
-            let gen_forces = generalized_forces(&dynamics.torques(&q, &qd));
-            let lag = |q: &[f64; NQ], qd: &[f64; NQ]| {
-                kinetic_energy(q, qd, &p) - gravitational_energy(q, &p)
-            };
-            let h = 1e-4;
-            // generalized momentum p(t) = dL/dq' along (q + t q', q' + t q'')
-            let momentum = |t: f64| -> [f64; NQ] {
-                let mut qq = q;
-                let mut vv = qd;
-                for i in 0..NQ {
-                    qq[i] += t * qd[i] + 0.5 * t * t * qdd[i];
-                    vv[i] += t * qdd[i];
-                }
-                let mut out = [0.0; NQ];
-                for (i, o) in out.iter_mut().enumerate() {
-                    let mut vp = vv;
-                    let mut vm = vv;
-                    vp[i] += h;
-                    vm[i] -= h;
-                    *o = (lag(&qq, &vp) - lag(&qq, &vm)) / (2.0 * h);
-                }
-                out
-            };
-            let pp = momentum(h);
-            let pm = momentum(-h);
-            // Model A: the equations hold in the tied directions (T^T applied).
-            let mut resid = [0.0; NQ];
-            for i in 0..NQ {
-                let mut qp = q;
-                let mut qm = q;
-                qp[i] += h;
-                qm[i] -= h;
-                let dl_dq = (lag(&qp, &qd) - lag(&qm, &qd)) / (2.0 * h);
-                resid[i] = (pp[i] - pm[i]) / (2.0 * h) - dl_dq - gen_forces[i];
-            }
-            if model == Model::A {
-                resid[ALPHA] += resid[GAMMA] + resid[BETA];
-                resid[GAMMA] = 0.0;
-                resid[BETA] = 0.0;
-            }
-            for (i, r) in resid.iter().enumerate() {
-                // forces here are O(1e3) N: 1e-6 relative; a wrong term shows as O(1-100)
-                assert!(r.abs() < 1e-3, "{model:?} coordinate {i}: residual {r}");
-            }
-        }
-    }
+    // Lagrange's equations along the computed motion are checked in rust/tests/torques.rs
+    // against generalized forces from virtual work on the skeleton (not `generalized_forces`),
+    // next to a per-joint check of each torque's sign and moment arm.
 
     #[test]
     fn structured_solve_equals_dense_cholesky() {
