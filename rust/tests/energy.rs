@@ -75,7 +75,11 @@ fn energy_drift_is_fourth_order_and_small() {
             d3 < 1e-5,
             "{model:?}: relative drift {d3:e} over 1 s at 0.25 ms"
         );
-        assert!((10.0..24.0).contains(&r2), "{model:?}: halving ratio {r2}");
+        // RK4 is 4th order: each halving of dt divides the drift by 2^4 = 16 (measured 17.1 and
+        // 16.6); a 3rd- or 5th-order error (8 or 32) falls outside
+        for r in [r1, r2] {
+            assert!((12.0..24.0).contains(&r), "{model:?}: halving ratio {r}");
+        }
     }
 }
 
@@ -132,8 +136,16 @@ fn rk4_converges_at_fourth_order_on_a_swing() {
                 .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
         };
         let (e1, e2, e3) = (err(5e-4), err(2.5e-4), err(1.25e-4));
-        eprintln!("{model:?}: errors {e1:.3e} {e2:.3e} {e3:.3e}");
-        let r = e2 / e3;
-        assert!((12.0..20.0).contains(&r), "{model:?}: ratio {r}");
+        let (r1, r2) = (e1 / e2, e2 / e3);
+        eprintln!("{model:?}: errors {e1:.3e} {e2:.3e} {e3:.3e}, ratios {r1:.2} {r2:.2}");
+        // 2^4 = 16 per halving (A: 16.3, 16.0). Model B's first halving is pre-asymptotic
+        // (measured 25): at 0.5 ms its stiff neck-head mode has h lambda = -0.8
+        let first = if model == Model::A {
+            12.0..20.0
+        } else {
+            12.0..32.0
+        };
+        assert!(first.contains(&r1), "{model:?}: first ratio {r1}");
+        assert!((12.0..20.0).contains(&r2), "{model:?}: ratio {r2}");
     }
 }

@@ -4,6 +4,8 @@
 //! Long validations on the walkers are `#[ignore]`d (run with `-- --ignored`); the
 //! `mfpt` example prints the full tables.
 
+mod common;
+
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::{
     direct, kernel::DEFAULT_RANK_TOL, rare_event, rare_is, renewal, walker_kernel, Ar1Process,
@@ -284,9 +286,27 @@ fn walker_model_a_estimators_agree() {
             "{:>9} {:7.2} [{:7.2}, {:7.2}] steps {} {:.1}s",
             r.method, r.estimate, r.ci95.0, r.ci95.1, r.total_steps, r.wall_time_s
         );
-        assert_eq!(r.fall_reasons.len(), headstab::FallReason::ALL.len());
+        // the table is pre-filled with every reason at zero, so its size says nothing; its
+        // counts must add up to the falls and name only real reasons
         assert_eq!(r.fall_reasons.values().sum::<u64>(), r.falls);
+        let names: Vec<&str> = headstab::FallReason::ALL.iter().map(|f| f.name()).collect();
+        assert!(r.fall_reasons.keys().all(|k| names.contains(&k.as_str())));
     }
+    // direct's table, rebuilt from scratch: the same episodes (same seed and streams), their
+    // falls counted here
+    let eps = common::episodes(&w, &cycle.xi, sigma, 11, 300, 100_000);
+    let mut counts = std::collections::BTreeMap::<String, u64>::new();
+    for e in &eps {
+        if let Some(f) = e.fall {
+            *counts.entry(f.reason.name().to_string()).or_default() += 1;
+        }
+    }
+    assert!(!counts.is_empty());
+    for (name, n) in &d.fall_reasons {
+        assert_eq!(*n, counts.get(name).copied().unwrap_or(0), "reason {name}");
+    }
+    assert_eq!(counts.values().sum::<u64>(), d.falls);
+    eprintln!("direct's falls by reason, recounted: {counts:?}");
     assert!(overlap(&d, &rn));
     assert!(overlap(&d, &is));
 }

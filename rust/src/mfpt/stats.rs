@@ -105,3 +105,103 @@ pub fn lognormal_ci95(estimate: f64, rel: f64, defined: bool) -> (f64, f64) {
         estimate * (Z975 * rel).exp(),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The normal quantile against tabulated values (Abramowitz & Stegun 26.2 / standard
+    /// tables, 6-7 digits).
+    #[test]
+    fn normal_quantile_matches_tables() {
+        for (p, z) in [
+            (0.5, 0.0),
+            (0.9, 1.281_552),
+            (0.975, 1.959_964),
+            (0.995, 2.575_829),
+            (0.01, -2.326_348),
+            (0.001, -3.090_232),
+            (1e-6, -4.753_424),
+        ] {
+            let got = normal_quantile(p);
+            assert!((got - z).abs() < 2e-6, "z({p}) = {got}, table {z}");
+        }
+        assert!((Z975 - 1.959_964).abs() < 1e-6);
+    }
+
+    /// Chi-square quantiles against a standard table (3-4 significant digits). k = 2 is exact;
+    /// Wilson-Hilferty is within 0.1 % at the upper 0.975 point and within 1 % at the lower 0.025
+    /// point from k = 10 on. At small k its lower point is too small (k = 4: 0.449 for 0.484,
+    /// -7 %; k = 6: -2.5 %), which widens the direct estimator's censored interval upwards
+    /// (conservative); the bounds below pin that down.
+    #[test]
+    fn chi2_quantile_matches_tables() {
+        // (k, p, table value, relative tolerance)
+        let cases = [
+            (2.0, 0.975, 7.378, 2e-4),
+            (2.0, 0.025, 0.050_64, 2e-3),
+            (10.0, 0.975, 20.483, 5e-4),
+            (10.0, 0.025, 3.247, 1e-2),
+            (20.0, 0.975, 34.170, 5e-4),
+            (20.0, 0.025, 9.591, 5e-3),
+            (30.0, 0.975, 46.979, 5e-4),
+            (30.0, 0.025, 16.791, 3e-3),
+            (100.0, 0.975, 129.561, 5e-4),
+            (100.0, 0.025, 74.222, 1e-3),
+            (4.0, 0.975, 11.143, 3e-3),
+            (4.0, 0.025, 0.484, 0.08),
+            (6.0, 0.975, 14.449, 3e-3),
+            (6.0, 0.025, 1.237, 0.03),
+        ];
+        for (k, p, table, tol) in cases {
+            let got = chi2_quantile(k, p);
+            let rel = (got - table).abs() / table;
+            assert!(
+                rel < tol,
+                "chi2({k}, {p}) = {got}, table {table} ({rel:.2e})"
+            );
+            if p < 0.5 && k > 2.0 {
+                // the approximation errs low at the lower point: the interval stays conservative
+                assert!(
+                    got <= table * (1.0 + 1e-3),
+                    "chi2({k}, {p}) = {got} above {table}"
+                );
+            }
+        }
+    }
+
+    /// Student t 0.975 quantiles against a standard table: the stored 3-decimal values up to 30
+    /// degrees of freedom, and the `z + 2.5 / df` tail beyond (within 1.5e-3, always above the
+    /// exact value, i.e. conservative).
+    #[test]
+    fn t975_matches_tables() {
+        for (df, table) in [
+            (1, 12.7062),
+            (2, 4.3027),
+            (5, 2.5706),
+            (10, 2.2281),
+            (20, 2.0860),
+            (30, 2.0423),
+        ] {
+            let got = t975(df);
+            assert!(
+                (got - table).abs() < 6e-4,
+                "t975({df}) = {got}, table {table}"
+            );
+        }
+        for (df, table) in [
+            (31, 2.0395),
+            (40, 2.0211),
+            (60, 2.0003),
+            (120, 1.9799),
+            (1000, 1.9623),
+        ] {
+            let got = t975(df);
+            assert!(
+                got >= table && got - table < 1.5e-3,
+                "t975({df}) = {got}, table {table}"
+            );
+        }
+        assert_eq!(t975(0), f64::INFINITY);
+    }
+}
