@@ -13,12 +13,14 @@ from headstab_gym.cli import main
 
 
 def _usage_error(argv: list[str], capsys: pytest.CaptureFixture) -> str:
+    """The message after ``error:`` (the usage lines before it list every option, so a check on
+    the whole of stderr would find any option's name there whatever went wrong)."""
     with pytest.raises(SystemExit) as e:
         main(argv)
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "error:" in err and "Traceback" not in err
-    return err
+    return err.split("error:", 1)[1]
 
 
 @pytest.mark.parametrize(
@@ -39,16 +41,16 @@ def _usage_error(argv: list[str], capsys: pytest.CaptureFixture) -> str:
     ],
 )
 def test_bad_arguments_are_usage_errors_naming_the_option(argv, names, capsys, tmp_path):
+    """The error message itself (not the usage lines) blames the option at fault."""
     err = _usage_error(argv, capsys)
-    assert names in err, err
+    assert f"argument {names}" in err, err
 
 
 def test_a_directory_as_model_is_a_usage_error(tmp_path, capsys):
-    """``--model`` naming a directory (not A, B, zero or a policy file) fails before any work."""
-    with pytest.raises(SystemExit) as e:
-        main(["mfpt", "--model", str(tmp_path), "--sigma", "0.02"])
-    assert e.value.code == 2
-    assert "Traceback" not in capsys.readouterr().err
+    """``--model`` naming a directory (not A, B, zero or a policy file) fails before any work,
+    and the message says that ``--model`` is at fault and why."""
+    err = _usage_error(["mfpt", "--model", str(tmp_path), "--sigma", "0.02"], capsys)
+    assert "argument --model" in err and "directory" in err, err
 
 
 def test_version_is_the_package_version():

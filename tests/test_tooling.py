@@ -1,6 +1,7 @@
 import os
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 import numpy as np
@@ -63,15 +64,28 @@ def test_cli_simulate_csv_and_video(tmp_path, capsys):
 
 
 def test_console_script_installed():
-    out = subprocess.run(["headstab", "--help"], capture_output=True, text=True)
-    if out.returncode != 0:  # not on PATH outside the venv: run the module instead
-        out = subprocess.run(
-            [sys.executable, "-m", "headstab_gym.cli", "--help"],
-            capture_output=True,
-            text=True,
-            check=True,
-        )
+    """The installed ``headstab`` entry point itself runs: the console script that the package's
+    metadata declares, in this interpreter's scripts directory. Skipped only when the package is
+    not installed here (e.g. imported from a source tree), never replaced by ``python -m``."""
+    from importlib import metadata
+
+    try:
+        eps = metadata.distribution("headstab-gym").entry_points
+    except metadata.PackageNotFoundError:
+        pytest.skip("headstab-gym is not installed in this interpreter (no console script)")
+    (ep,) = [e for e in eps if e.group == "console_scripts" and e.name == "headstab"]
+    assert ep.value == "headstab_gym.cli:main"
+    name = "headstab.exe" if os.name == "nt" else "headstab"
+    script = Path(sysconfig.get_path("scripts")) / name
+    if not script.exists():
+        pytest.skip(f"headstab-gym is installed but its console script is missing: {script}")
+    out = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
     assert "limit-cycle" in out.stdout
+    import headstab_gym
+
+    out = subprocess.run([str(script), "--version"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.split() == ["headstab", headstab_gym.__version__]
 
 
 @pytest.mark.parametrize("model", ["A", "B"])

@@ -5,8 +5,15 @@ import headstab_gym as hg
 
 
 def test_limit_cycle_is_a_stable_fixed_point(walker_b):
+    """Not Newton's own residual (what it stops at) but re-integration: one step from the fixed
+    point with 8x finer RK4 steps returns within RK4's documented 1 ms error for Model B
+    (MODEL.md section 8: ~3e-4)."""
     lc = walker_b.limit_cycle()
-    assert lc.residual < 1e-9
+    fine = hg.Walker("B", params={"dt": 1.25e-4})
+    xi_fine, info_fine = fine.step_map(lc.xi, 0.0)
+    assert info_fine["fall_reason"] is None
+    residual = np.max(np.abs(xi_fine - lc.xi))
+    assert residual < 1e-3, residual
     assert lc.xi.shape == (12,) and lc.floquet.dtype == np.complex128
     assert lc.stable and np.all(lc.floquet_moduli < 1)
     assert 0.4 < lc.step_period < 0.8 and lc.step_length > 0.3 and lc.speed > 0.5
