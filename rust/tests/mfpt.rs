@@ -485,3 +485,58 @@ fn walker_model_b_validation() {
     assert!(overlap(&d, &is));
     assert!(overlap(&d, &rn));
 }
+
+/// The direct estimator's point estimates and intervals by hand, with the quantiles taken from
+/// standard tables (not from the code): uncensored, the sample mean +- 1.96 s / sqrt(n);
+/// censored, the geometric MLE S / f with `[2S / chi2(2f+2, .975), 2S / chi2(2f, .025)]`. The
+/// upper limit at f = 2 uses chi2(4, .025), where the Wilson-Hilferty approximation is 7 % low
+/// (0.449 for the table's 0.484): the interval is that much wider above, never narrower.
+#[test]
+fn direct_intervals_by_hand_from_tabulated_quantiles() {
+    use headstab::mfpt::direct::{summarize, Episode};
+    use headstab::{Fall, FallReason};
+    let fall = |reason| {
+        Some(Fall {
+            reason,
+            forward: true,
+            step_time: 0.4,
+        })
+    };
+    let eps = [10u64, 20, 30].map(|steps| Episode {
+        steps,
+        fall: fall(FallReason::Toppled),
+    });
+    let r = summarize(&eps, 0, 0.01);
+    let half = 1.959_964 * 10.0 / 3f64.sqrt();
+    assert!((r.estimate - 20.0).abs() < 1e-12);
+    assert!((r.ci95.0 - (20.0 - half)).abs() < 1e-5 && (r.ci95.1 - (20.0 + half)).abs() < 1e-5);
+    assert_eq!(r.fall_reasons["toppled"], 3);
+    let eps = [
+        Episode {
+            steps: 5,
+            fall: fall(FallReason::BodyContact),
+        },
+        Episode {
+            steps: 10,
+            fall: None,
+        },
+        Episode {
+            steps: 15,
+            fall: fall(FallReason::Stall),
+        },
+    ];
+    let r = summarize(&eps, 0, 0.01);
+    assert_eq!((r.falls, r.censored, r.total_steps), (2, 1, 30));
+    assert!((r.estimate - 15.0).abs() < 1e-12);
+    let lo = 60.0 / 14.449; // chi2(6, 0.975)
+    let hi = 60.0 / 0.4844; // chi2(4, 0.025)
+    assert!((r.ci95.0 / lo - 1.0).abs() < 3e-3, "{:?} vs {lo}", r.ci95);
+    assert!(
+        r.ci95.1 >= hi && r.ci95.1 < 1.08 * hi,
+        "{:?} vs {hi}",
+        r.ci95
+    );
+    assert_eq!(r.fall_reasons["body_contact"], 1);
+    assert_eq!(r.fall_reasons["stall"], 1);
+    assert_eq!(r.fall_reasons["toppled"], 0);
+}
