@@ -4,6 +4,8 @@
 //! Long validations on the walkers are `#[ignore]`d (run with `-- --ignored`); the
 //! `mfpt` example prints the full tables.
 
+mod common;
+
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::{
     direct, kernel::DEFAULT_RANK_TOL, rare_event, rare_is, renewal, walker_kernel, Ar1Process,
@@ -284,9 +286,27 @@ fn walker_model_a_estimators_agree() {
             "{:>9} {:7.2} [{:7.2}, {:7.2}] steps {} {:.1}s",
             r.method, r.estimate, r.ci95.0, r.ci95.1, r.total_steps, r.wall_time_s
         );
-        assert_eq!(r.fall_reasons.len(), headstab::FallReason::ALL.len());
+        // the table is pre-filled with every reason at zero, so its size says nothing; its
+        // counts must add up to the falls and name only real reasons
         assert_eq!(r.fall_reasons.values().sum::<u64>(), r.falls);
+        let names: Vec<&str> = headstab::FallReason::ALL.iter().map(|f| f.name()).collect();
+        assert!(r.fall_reasons.keys().all(|k| names.contains(&k.as_str())));
     }
+    // direct's table, rebuilt from scratch: the same episodes (same seed and streams), their
+    // falls counted here
+    let eps = common::episodes(&w, &cycle.xi, sigma, 11, 300, 100_000);
+    let mut counts = std::collections::BTreeMap::<String, u64>::new();
+    for e in &eps {
+        if let Some(f) = e.fall {
+            *counts.entry(f.reason.name().to_string()).or_default() += 1;
+        }
+    }
+    assert!(!counts.is_empty());
+    for (name, n) in &d.fall_reasons {
+        assert_eq!(*n, counts.get(name).copied().unwrap_or(0), "reason {name}");
+    }
+    assert_eq!(counts.values().sum::<u64>(), d.falls);
+    eprintln!("direct's falls by reason, recounted: {counts:?}");
     assert!(overlap(&d, &rn));
     assert!(overlap(&d, &is));
 }
@@ -464,4 +484,59 @@ fn walker_model_b_validation() {
     }
     assert!(overlap(&d, &is));
     assert!(overlap(&d, &rn));
+}
+
+/// The direct estimator's point estimates and intervals by hand, with the quantiles taken from
+/// standard tables (not from the code): uncensored, the sample mean +- 1.96 s / sqrt(n);
+/// censored, the geometric MLE S / f with `[2S / chi2(2f+2, .975), 2S / chi2(2f, .025)]`. The
+/// upper limit at f = 2 uses chi2(4, .025), where the Wilson-Hilferty approximation is 7 % low
+/// (0.449 for the table's 0.484): the interval is that much wider above, never narrower.
+#[test]
+fn direct_intervals_by_hand_from_tabulated_quantiles() {
+    use headstab::mfpt::direct::{summarize, Episode};
+    use headstab::{Fall, FallReason};
+    let fall = |reason| {
+        Some(Fall {
+            reason,
+            forward: true,
+            step_time: 0.4,
+        })
+    };
+    let eps = [10u64, 20, 30].map(|steps| Episode {
+        steps,
+        fall: fall(FallReason::Toppled),
+    });
+    let r = summarize(&eps, 0, 0.01);
+    let half = 1.959_964 * 10.0 / 3f64.sqrt();
+    assert!((r.estimate - 20.0).abs() < 1e-12);
+    assert!((r.ci95.0 - (20.0 - half)).abs() < 1e-5 && (r.ci95.1 - (20.0 + half)).abs() < 1e-5);
+    assert_eq!(r.fall_reasons["toppled"], 3);
+    let eps = [
+        Episode {
+            steps: 5,
+            fall: fall(FallReason::BodyContact),
+        },
+        Episode {
+            steps: 10,
+            fall: None,
+        },
+        Episode {
+            steps: 15,
+            fall: fall(FallReason::Stall),
+        },
+    ];
+    let r = summarize(&eps, 0, 0.01);
+    assert_eq!((r.falls, r.censored, r.total_steps), (2, 1, 30));
+    assert!((r.estimate - 15.0).abs() < 1e-12);
+    let lo = 60.0 / 14.449; // chi2(6, 0.975)
+    let hi = 60.0 / 0.4844; // chi2(4, 0.025)
+    assert!((r.ci95.0 / lo - 1.0).abs() < 3e-3, "{:?} vs {lo}", r.ci95);
+    assert!(
+        r.ci95.1 >= hi && r.ci95.1 < 1.08 * hi,
+        "{:?} vs {hi}",
+        r.ci95
+    );
+    assert_eq!(r.fall_reasons["body_contact"], 1);
+    assert_eq!(r.fall_reasons["stall"], 1);
+    assert_eq!(r.fall_reasons["toppled"], 0);
 }
