@@ -14,7 +14,7 @@ use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::{
     direct,
     kernel::{DEFAULT_Q, DEFAULT_RANK_TOL},
-    rare_event, rare_is, renewal, walker_kernel, DirectOptions, IsOptions, MfptResult, RareOptions,
+    mfpt_ams, rare_is, renewal, walker_kernel, AmsOptions, DirectOptions, IsOptions, MfptResult,
     RenewalOptions, WalkerProcess,
 };
 use headstab::{Model, Walker};
@@ -129,11 +129,11 @@ fn estimate(a: &Args, walker: &Walker, xi: &[f64; 12], sigma: f64) -> MfptResult
         "rare" => {
             let k = walker_kernel(walker, &cycle, sigma, a.q, a.rank_tol)
                 .unwrap_or_else(|e| die(&e.to_string()));
-            rare_event(
+            mfpt_ams(
                 &proc_,
                 xi,
                 &k,
-                &RareOptions {
+                &AmsOptions {
                     particles: a.particles,
                     runs: a.runs,
                     max_excursion_steps: a.max_steps,

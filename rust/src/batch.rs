@@ -25,10 +25,9 @@ use crate::env_spec::{ActAt, ControlSpec, HeldAction, NeckMode, MAX_ACTION_DIM};
 use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 use crate::limit_cycle::{paper_limit_cycle, LimitCycle};
-use crate::mfpt::process::LookaheadSlopes;
 use crate::model::Model;
 use crate::params::WalkerParams;
-use crate::terrain::SlopeSource;
+use crate::terrain::{LookaheadSlopes, SlopeSource};
 use crate::walker::{free_components, RunOutcome, Walker, WalkerState, NXI, XI_ETA};
 
 /// Stream offset of the initial-state noise (the terrain uses stream `episode`).

@@ -48,5 +48,5 @@ pub use error::{HeadstabError, Result};
 pub use events::{Fall, FallReason};
 pub use model::Model;
 pub use params::{Integrator, WalkerParams};
-pub use terrain::{RoughTerrain, SlopeSequence, SlopeSource};
+pub use terrain::{RoughTerrain, SlopeSource};
 pub use walker::{StepRecord, Trajectory, Walker, WalkerState};

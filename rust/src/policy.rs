@@ -16,10 +16,10 @@ use serde::{Deserialize, Serialize};
 use crate::env_spec::{ActAt, ControlSpec, HeldAction, NeckMode, MAX_ACTION_DIM};
 use crate::error::{HeadstabError, Result};
 use crate::fastmath::tanh_f32;
-use crate::mfpt::process::{LookaheadSlopes, NoiseStats, StepOutcome, StepProcess, Stream, Tilt};
+use crate::mfpt::{NoiseStats, StepOutcome, StepProcess, Stream, Tilt};
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
-use crate::terrain::SlopeSource;
+use crate::terrain::{LookaheadSlopes, SlopeSource};
 use crate::walker::{Advance, Walker, WalkerState, GRID_TOL, NXI};
 
 /// Format tag of the policy files written by this version.

@@ -3,10 +3,17 @@
 //!
 //! Each episode owns one random stream, derived from `(seed, episode)` as a ChaCha8 key and stream
 //! number, so an episode's slopes never depend on which thread ran it or on the other episodes.
+//!
+//! Sources: [`RoughTerrain`] (plain seeded slopes), [`TerrainNoise`] (the same slopes, optionally
+//! tilted for importance sampling, as the MFPT step processes draw them) and [`LookaheadSlopes`]
+//! (the same, one draw ahead, as the env and the policy process show the next slope).
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+
+use crate::error::Result;
+use crate::mfpt::{check_sigma, NoiseStats, Stream, Tilt, TiltedNormal};
 
 /// Where the slopes of successive steps come from.
 pub trait SlopeSource {
@@ -47,24 +54,141 @@ impl SlopeSource for RoughTerrain {
     }
 }
 
-/// A prescribed slope sequence (then zeros), for step maps and reproducible tests.
-#[derive(Debug, Clone, Default)]
-pub struct SlopeSequence {
-    slopes: Vec<f64>,
-    next: usize,
+/// The slope noise of a [`crate::mfpt::StepProcess`] without look-ahead: texture `sigma` times
+/// the standardised draws of one [`TiltedNormal`] per episode, the tilt of the episodes to come,
+/// and whether the draws are recorded. Untilted, the slopes of the episode started on `stream`
+/// are exactly [`RoughTerrain`]'s on that stream. A process that holds one and returns it from
+/// [`crate::mfpt::StepProcess::noise`] gets `reseed`, `sigma`, `set_tilt`, `log_weight` and
+/// `noise_draws` from the trait's default methods.
+#[derive(Debug, Clone)]
+pub struct TerrainNoise {
+    sigma: f64,
+    tilt: Tilt,
+    source: TiltedNormal,
 }
 
-impl SlopeSequence {
-    /// Slopes used in order; once exhausted the ground is flat.
-    pub fn new(slopes: Vec<f64>) -> Self {
-        SlopeSequence { slopes, next: 0 }
+impl TerrainNoise {
+    /// Noise of texture `sigma` (rad; finite, >= 0), untilted; [`TerrainNoise::restart`] starts
+    /// an episode.
+    pub fn new(sigma: f64) -> Result<Self> {
+        check_sigma(sigma)?;
+        Ok(TerrainNoise {
+            sigma,
+            tilt: Tilt::IDENTITY,
+            source: TiltedNormal::new(Stream::episode(0, 0), Tilt::IDENTITY),
+        })
+    }
+
+    /// Start an episode on `stream`: fresh draws under the current tilt, log weight 0, no draws
+    /// recorded yet (recording stays on once a tilt was set).
+    pub fn restart(&mut self, stream: Stream) {
+        let record = self.source.record;
+        self.source = TiltedNormal::new(stream, self.tilt);
+        self.source.record = record;
+    }
+
+    /// Slope texture (rad).
+    pub fn sigma(&self) -> f64 {
+        self.sigma
+    }
+
+    /// The tilt of the episodes started from now on.
+    pub fn tilt(&self) -> Tilt {
+        self.tilt
+    }
+
+    /// The next slope (rad): `sigma` times [`TerrainNoise::draw`].
+    pub fn slope(&mut self) -> f64 {
+        self.sigma * self.source.draw()
+    }
+
+    /// The next standardised draw.
+    pub fn draw(&mut self) -> f64 {
+        self.source.draw()
+    }
+
+    /// New stream for the future draws of this episode (splitting branches).
+    pub fn reseed(&mut self, stream: Stream) {
+        self.source.reseed(stream);
+    }
+
+    /// Draw under `tilt` from the next draw on, in this episode and the next ones; recording on.
+    pub fn set_tilt(&mut self, tilt: Tilt) -> Result<()> {
+        self.set_tilt_at_reset(tilt)?;
+        self.source.tilt = tilt;
+        Ok(())
+    }
+
+    /// Draw under `tilt` from the next [`TerrainNoise::restart`] on (the current episode keeps
+    /// its measure); recording on from now.
+    pub fn set_tilt_at_reset(&mut self, tilt: Tilt) -> Result<()> {
+        tilt.check()?;
+        self.tilt = tilt;
+        self.source.record = true;
+        Ok(())
+    }
+
+    /// Log likelihood ratio (nominal / tilted) of the draws of this episode.
+    pub fn log_weight(&self) -> f64 {
+        self.source.log_w
+    }
+
+    /// The standardised draws of this episode (recorded once a tilt was set).
+    pub fn draws(&self) -> &[f64] {
+        &self.source.draws
+    }
+
+    /// Statistics of the draws of this episode (never read: see [`crate::mfpt::NoiseStats`]).
+    pub fn stats(&self) -> NoiseStats {
+        self.source.stats
     }
 }
 
-impl SlopeSource for SlopeSequence {
+impl SlopeSource for TerrainNoise {
     fn next_slope(&mut self) -> f64 {
-        let s = self.slopes.get(self.next).copied().unwrap_or(0.0);
-        self.next += 1;
+        self.slope()
+    }
+}
+
+/// The slopes of one episode (`sigma` times a [`TiltedNormal`]), one draw ahead: the env may show
+/// the next slope in the observation before the heel strike that uses it. Untilted the sequence is
+/// exactly [`RoughTerrain`]'s on the same stream; the draw order (k-th draw at the k-th heel
+/// strike) does not depend on whether anybody looks ahead.
+#[derive(Debug, Clone)]
+pub struct LookaheadSlopes {
+    /// The standardised draws.
+    pub noise: TiltedNormal,
+    /// Slope texture (rad).
+    pub sigma: f64,
+    /// The slope the next heel strike will use (rad).
+    pub next: f64,
+}
+
+impl LookaheadSlopes {
+    /// Slopes of texture `sigma` on `stream` under `tilt`; `record` keeps the draws.
+    pub fn new(sigma: f64, stream: Stream, tilt: Tilt, record: bool) -> Self {
+        let mut noise = TiltedNormal::new(stream, tilt);
+        noise.record = record;
+        let next = sigma * noise.draw();
+        LookaheadSlopes { noise, sigma, next }
+    }
+
+    /// Untilted slopes of episode `episode` of a run seeded `seed` (the env's terrain).
+    pub fn episode(sigma: f64, seed: u64, episode: u64) -> Self {
+        LookaheadSlopes::new(sigma, Stream::episode(seed, episode), Tilt::IDENTITY, false)
+    }
+
+    /// New stream for the future draws; the pending slope is redrawn (it was not used yet).
+    pub fn reseed(&mut self, stream: Stream) {
+        self.noise.reseed(stream);
+        self.next = self.sigma * self.noise.draw();
+    }
+}
+
+impl SlopeSource for LookaheadSlopes {
+    fn next_slope(&mut self) -> f64 {
+        let s = self.next;
+        self.next = self.sigma * self.noise.draw();
         s
     }
 }
@@ -83,6 +207,23 @@ mod tests {
         let xc: Vec<f64> = (0..50).map(|_| c.next_slope()).collect();
         assert_eq!(xa, xb);
         assert_ne!(xa, xc);
+    }
+
+    #[test]
+    fn untilted_noise_and_lookahead_draw_rough_terrain_slopes() {
+        let mut r = RoughTerrain::new(0.02, 7, 3);
+        let mut n = TerrainNoise::new(0.02).unwrap();
+        n.restart(Stream::episode(7, 3));
+        let mut l = LookaheadSlopes::episode(0.02, 7, 3);
+        for _ in 0..50 {
+            let s = r.next_slope();
+            assert_eq!(l.next, s);
+            assert_eq!(n.next_slope(), s);
+            assert_eq!(l.next_slope(), s);
+        }
+        assert_eq!(n.log_weight(), 0.0);
+        assert!(n.draws().is_empty());
+        assert!(TerrainNoise::new(-1.0).is_err() && TerrainNoise::new(f64::NAN).is_err());
     }
 
     #[test]

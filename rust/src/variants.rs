@@ -8,13 +8,15 @@
 //!   it as a diagnostic, never a fall; this variant measures how much that choice matters.
 //!
 //! The process draws its slopes exactly as [`crate::mfpt::WalkerProcess`] does (one
-//! [`TiltedNormal`] per episode on the episode's [`Stream`], the first slope drawn at the reset),
-//! so on an episode without lift-off both processes walk the same steps bit for bit.
+//! [`TerrainNoise`] episode per [`Stream`], the first slope drawn at the reset), so on an episode
+//! without lift-off both processes walk the same steps bit for bit. One difference: its
+//! [`StepProcess::set_tilt`] applies from the next reset on (the walker process's from the next
+//! draw on); the estimators tilt a prototype before resetting its clones, where both agree.
 
 use crate::error::{HeadstabError, Result};
 use crate::events::{Fall, FallReason};
-use crate::mfpt::{NoiseStats, StepOutcome, StepProcess, Stream, Tilt, TiltedNormal};
-use crate::terrain::SlopeSource;
+use crate::mfpt::{StepOutcome, StepProcess, Stream, Tilt};
+use crate::terrain::TerrainNoise;
 use crate::walker::{Walker, WalkerState, NXI};
 
 /// The fall reason reported for a lift-off fall in result tables (the core's [`FallReason`] has
@@ -27,37 +29,19 @@ pub const LIFTOFF_FALL: &str = "liftoff";
 #[derive(Debug, Clone)]
 pub struct LiftoffFallProcess<'w> {
     walker: &'w Walker,
-    sigma: f64,
-    noise: TiltedNormal,
-    tilt: Tilt,
+    noise: TerrainNoise,
     state: Option<WalkerState>,
     xi: [f64; NXI],
     /// The last fall was a lift-off.
     pub last_was_liftoff: bool,
 }
 
-struct Slopes<'a> {
-    src: &'a mut TiltedNormal,
-    sigma: f64,
-}
-
-impl SlopeSource for Slopes<'_> {
-    fn next_slope(&mut self) -> f64 {
-        self.sigma * self.src.draw()
-    }
-}
-
 impl<'w> LiftoffFallProcess<'w> {
     /// The process of `walker` on terrain of texture `sigma` (finite, >= 0).
     pub fn new(walker: &'w Walker, sigma: f64) -> Result<Self> {
-        if !(sigma.is_finite() && sigma >= 0.0) {
-            return Err(HeadstabError::arg("sigma", "must be finite and >= 0"));
-        }
         Ok(LiftoffFallProcess {
             walker,
-            sigma,
-            noise: TiltedNormal::new(Stream::episode(0, 0), Tilt::IDENTITY),
-            tilt: Tilt::IDENTITY,
+            noise: TerrainNoise::new(sigma)?,
             state: None,
             xi: [0.0; NXI],
             last_was_liftoff: false,
@@ -72,10 +56,8 @@ impl<'w> LiftoffFallProcess<'w> {
 
 impl StepProcess for LiftoffFallProcess<'_> {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
-        let record = self.noise.record;
-        self.noise = TiltedNormal::new(stream, self.tilt);
-        self.noise.record = record;
-        let first = self.sigma * self.noise.draw();
+        self.noise.restart(stream);
+        let first = self.noise.slope();
         self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
         self.xi = *xi;
         self.last_was_liftoff = false;
@@ -88,11 +70,7 @@ impl StepProcess for LiftoffFallProcess<'_> {
             .as_mut()
             .ok_or_else(|| HeadstabError::arg("process", "step() before reset()"))?;
         let before = st.steps;
-        let mut slopes = Slopes {
-            src: &mut self.noise,
-            sigma: self.sigma,
-        };
-        match self.walker.walk_step(st, &mut slopes, None)? {
+        match self.walker.walk_step(st, &mut self.noise, None)? {
             Ok(rec) if rec.liftoff => {
                 // the step is not counted: the walker left the ground before its heel strike
                 st.steps = before;
@@ -118,37 +96,22 @@ impl StepProcess for LiftoffFallProcess<'_> {
         self.xi
     }
 
-    fn reseed(&mut self, stream: Stream) {
-        self.noise.reseed(stream);
-    }
-
     fn steps(&self) -> u64 {
         self.state.as_ref().map_or(0, |s| s.steps)
     }
 
-    fn sigma(&self) -> f64 {
-        self.sigma
+    fn noise(&self) -> Option<&TerrainNoise> {
+        Some(&self.noise)
+    }
+
+    fn noise_mut(&mut self) -> Option<&mut TerrainNoise> {
+        Some(&mut self.noise)
     }
 
     /// The tilt applies from the next [`StepProcess::reset`] on (the estimators set it before
-    /// resetting each excursion).
+    /// resetting each excursion), unlike the default's next draw.
     fn set_tilt(&mut self, tilt: Tilt) -> Result<()> {
-        tilt.check()?;
-        self.tilt = tilt;
-        self.noise.record = true;
-        Ok(())
-    }
-
-    fn log_weight(&self) -> f64 {
-        self.noise.log_w
-    }
-
-    fn noise_stats(&self) -> NoiseStats {
-        self.noise.stats
-    }
-
-    fn noise_draws(&self) -> &[f64] {
-        &self.noise.draws
+        self.noise.set_tilt_at_reset(tilt)
     }
 }
 

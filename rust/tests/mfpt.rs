@@ -6,9 +6,9 @@
 
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::{
-    direct, kernel::DEFAULT_RANK_TOL, rare_event, rare_is, renewal, walker_kernel, Ar1Process,
-    DirectOptions, GeometricProcess, IsOptions, Kernel, MfptResult, RareOptions, RenewalOptions,
-    StepProcess, Tilt, WalkerProcess,
+    direct, kernel::DEFAULT_RANK_TOL, mfpt_ams, rare_is, renewal, walker_kernel, AmsOptions,
+    Ar1Process, DirectOptions, GeometricProcess, IsOptions, Kernel, MfptResult, RenewalOptions,
+    StepOutcome, StepProcess, Stream, Tilt, WalkerProcess,
 };
 use headstab::{HeadstabError, Model, Walker};
 
@@ -131,11 +131,11 @@ fn ar1_renewal_rare_and_is_agree_with_direct() {
         },
     )
     .unwrap();
-    let am = rare_event(
+    let am = mfpt_ams(
         &p,
         &XI0,
         &k,
-        &RareOptions {
+        &AmsOptions {
             particles: 200,
             runs: 16,
             seed: 3,
@@ -194,11 +194,11 @@ fn deterministic_across_thread_counts() {
                     ..Default::default()
                 },
             );
-            let am = rare_event(
+            let am = mfpt_ams(
                 &p,
                 &XI0,
                 &k,
-                &RareOptions {
+                &AmsOptions {
                     particles: 30,
                     runs: 4,
                     seed: 9,
@@ -291,6 +291,156 @@ fn walker_model_a_estimators_agree() {
     assert!(overlap(&d, &is));
 }
 
+/// A process without random draws: only the required methods, the trait's defaults for the rest
+/// (sigma 0, no tilt, `reseed` a no-op); it walks 3 steps and falls.
+#[derive(Debug, Clone)]
+struct Deterministic {
+    steps: u64,
+}
+
+impl StepProcess for Deterministic {
+    fn reset(&mut self, _xi: &[f64; 12], _stream: Stream) -> headstab::Result<()> {
+        self.steps = 0;
+        Ok(())
+    }
+    fn step(&mut self) -> headstab::Result<StepOutcome> {
+        if self.steps == 3 {
+            return Ok(StepOutcome::Fall(headstab::Fall {
+                reason: headstab::FallReason::Toppled,
+                forward: true,
+                step_time: 0.0,
+            }));
+        }
+        self.steps += 1;
+        Ok(StepOutcome::Step(XI0))
+    }
+    fn section(&self) -> [f64; 12] {
+        XI0
+    }
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+}
+
+#[test]
+fn trait_defaults_without_noise() {
+    let mut p = Deterministic { steps: 0 };
+    assert!(p.noise().is_none());
+    assert_eq!(p.sigma(), 0.0);
+    assert_eq!(p.log_weight(), 0.0);
+    assert!(p.noise_draws().is_empty());
+    p.reseed(Stream::episode(1, 2));
+    assert_arg(p.set_tilt(Tilt::gaussian(0.0, 2.0)), "tilt");
+    let r = direct(
+        &p,
+        &XI0,
+        &DirectOptions {
+            episodes: 4,
+            max_steps: 10,
+            seed: 0,
+        },
+    )
+    .unwrap();
+    assert_eq!((r.estimate, r.falls, r.total_steps), (3.0, 4, 12));
+}
+
+#[test]
+fn trait_defaults_with_noise() {
+    // The defaults read the process's TerrainNoise: sigma, tilt from the next draw on (the
+    // default timing), recorded draws and their log weight, reseeding.
+    let mut p = Ar1Process::new(0.5, 0.7, 10.0).unwrap();
+    assert_eq!(p.sigma(), 0.7);
+    p.reset(&XI0, Stream::episode(3, 0)).unwrap();
+    p.step().unwrap();
+    assert!(p.noise_draws().is_empty());
+    let t = Tilt::gaussian(1.0, 1.5);
+    p.set_tilt(t).unwrap();
+    p.step().unwrap();
+    assert_eq!(p.noise_draws().len(), 1);
+    let e = p.noise_draws()[0];
+    assert!((p.log_weight() - t.log_ratio(e)).abs() < 1e-12);
+    // a clone reseeded on another stream draws another future; on the same stream, the same
+    let (mut a, mut b, mut c) = (p.clone(), p.clone(), p.clone());
+    a.reseed(Stream::episode(9, 9));
+    b.reseed(Stream::episode(9, 9));
+    c.reseed(Stream::episode(9, 8));
+    let (sa, sb, sc) = (a.step().unwrap(), b.step().unwrap(), c.step().unwrap());
+    assert_eq!(sa, sb);
+    assert_ne!(sa, sc);
+    // the tilt is kept across reset, the draws and weight restart
+    p.reset(&XI0, Stream::episode(3, 1)).unwrap();
+    assert!(p.noise_draws().is_empty() && p.log_weight() == 0.0);
+    p.step().unwrap();
+    assert_eq!(p.noise_draws().len(), 1);
+}
+
+#[test]
+fn set_tilt_timing_walker_now_liftoff_variant_at_reset() {
+    // Documented difference: WalkerProcess tilts from the next draw, LiftoffFallProcess from the
+    // next reset; from a reset on, both draw the same slopes.
+    use headstab::variants::LiftoffFallProcess;
+    let w = Walker::paper(Model::A);
+    let xi = paper_limit_cycle(&w).unwrap().xi;
+    let t = Tilt::gaussian(0.0, 2.0);
+    let mut a = WalkerProcess::new(&w, 0.001).unwrap();
+    let mut b = LiftoffFallProcess::new(&w, 0.001).unwrap();
+    a.reset(&xi, Stream::episode(4, 0)).unwrap();
+    b.reset(&xi, Stream::episode(4, 0)).unwrap();
+    a.set_tilt(t).unwrap();
+    b.set_tilt(t).unwrap();
+    a.step().unwrap();
+    b.step().unwrap();
+    assert!(a.log_weight() != 0.0, "walker: tilted at once");
+    assert_eq!(b.log_weight(), 0.0, "variant: not before the reset");
+    a.reset(&xi, Stream::episode(4, 0)).unwrap();
+    b.reset(&xi, Stream::episode(4, 0)).unwrap();
+    assert_eq!(a.log_weight(), b.log_weight());
+    assert_eq!(a.noise_draws(), b.noise_draws());
+    assert_eq!(a.step().unwrap(), b.step().unwrap());
+    assert_eq!(a.noise_draws(), b.noise_draws());
+}
+
+#[test]
+fn walker_model_b_ams_agrees_with_direct() {
+    // AMS on a walker, where direct MC is cheap: Model B at sigma = 0.04 (MFPT ~ 20 steps).
+    let w = Walker::paper(Model::B);
+    let cycle = paper_limit_cycle(&w).unwrap();
+    let sigma = 0.04;
+    let p = WalkerProcess::new(&w, sigma).unwrap();
+    let k = walker_kernel(&w, &cycle, sigma, 4.0, DEFAULT_RANK_TOL).unwrap();
+    let d = direct(
+        &p,
+        &cycle.xi,
+        &DirectOptions {
+            episodes: 400,
+            max_steps: 100_000,
+            seed: 31,
+        },
+    )
+    .unwrap();
+    let am = mfpt_ams(
+        &p,
+        &cycle.xi,
+        &k,
+        &AmsOptions {
+            particles: 50,
+            runs: 4,
+            seed: 32,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    for r in [&d, &am] {
+        eprintln!(
+            "{:>9} {:7.2} [{:7.2}, {:7.2}] steps {} {:.1}s",
+            r.method, r.estimate, r.ci95.0, r.ci95.1, r.total_steps, r.wall_time_s
+        );
+    }
+    assert_eq!(am.diagnostics["runs_extinct"], 0.0, "{am:?}");
+    assert!(am.estimate.is_finite() && am.ci95.1.is_finite());
+    assert!(overlap(&d, &am), "direct {:?} vs ams {:?}", d.ci95, am.ci95);
+}
+
 #[test]
 fn bad_inputs_are_invalid_arguments() {
     let w = Walker::paper(Model::A);
@@ -339,11 +489,11 @@ fn bad_inputs_are_invalid_arguments() {
         "excursions",
     );
     assert_arg(
-        rare_event(
+        mfpt_ams(
             &p,
             &XI0,
             &k,
-            &RareOptions {
+            &AmsOptions {
                 particles: 1,
                 ..Default::default()
             },
@@ -351,11 +501,11 @@ fn bad_inputs_are_invalid_arguments() {
         "particles",
     );
     assert_arg(
-        rare_event(
+        mfpt_ams(
             &p,
             &XI0,
             &k,
-            &RareOptions {
+            &AmsOptions {
                 runs: 1,
                 ..Default::default()
             },
@@ -387,12 +537,7 @@ fn bad_inputs_are_invalid_arguments() {
         "excursions",
     );
     assert_arg(
-        rare_is(
-            &GeometricProcess::new(0.1).unwrap(),
-            &XI0,
-            &k,
-            &IsOptions::default(),
-        ),
+        rare_is(&Deterministic { steps: 0 }, &XI0, &k, &IsOptions::default()),
         "tilt",
     );
     assert_arg(

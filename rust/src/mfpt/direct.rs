@@ -1,14 +1,10 @@
 //! Direct Monte Carlo: independent episodes from the start state until a fall or a step cap.
 
-use std::time::Instant;
-
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::stats::{chi2_quantile, mean_var, Z975};
-use super::{
-    check_count, check_sigma, check_xi, empty_reasons, MfptResult, StepOutcome, StepProcess, Stream,
-};
+use super::{empty_reasons, EstimatorRun, MfptResult, StepOutcome, StepProcess, Stream, Tally};
 use crate::error::Result;
 use crate::events::Fall;
 use crate::walker::NXI;
@@ -76,11 +72,15 @@ pub fn direct<P: StepProcess>(
     xi_start: &[f64; NXI],
     opts: &DirectOptions,
 ) -> Result<MfptResult> {
-    check_sigma(proto.sigma())?;
-    check_xi(xi_start)?;
-    check_count("episodes", opts.episodes, 1)?;
-    check_count("max_steps", opts.max_steps, 1)?;
-    let t0 = Instant::now();
+    let run = EstimatorRun::start(
+        proto,
+        xi_start,
+        opts.seed,
+        &[
+            ("episodes", opts.episodes, 1),
+            ("max_steps", opts.max_steps, 1),
+        ],
+    )?;
     let eps: Vec<Episode> = (0..opts.episodes)
         .into_par_iter()
         .map(|i| {
@@ -92,13 +92,16 @@ pub fn direct<P: StepProcess>(
             )
         })
         .collect::<Result<_>>()?;
-    let mut r = summarize(&eps, opts.seed, proto.sigma());
-    r.wall_time_s = t0.elapsed().as_secs_f64();
-    Ok(r)
+    Ok(summarize_run(&eps, run))
 }
 
-/// The direct estimate from episodes (public for reuse on externally simulated episodes).
+/// The direct estimate from episodes (public for reuse on externally simulated episodes; wall
+/// time 0).
 pub fn summarize(eps: &[Episode], seed: u64, sigma: f64) -> MfptResult {
+    summarize_run(eps, EstimatorRun::untimed(seed, sigma))
+}
+
+fn summarize_run(eps: &[Episode], run: EstimatorRun) -> MfptResult {
     let n = eps.len() as u64;
     let mut reasons = empty_reasons();
     let mut falls = 0u64;
@@ -151,19 +154,17 @@ pub fn summarize(eps: &[Episode], seed: u64, sigma: f64) -> MfptResult {
             "censored episodes: geometric (constant hazard) MLE S/f, chi-square 95% interval",
         )
     };
-    MfptResult {
-        method: "direct".into(),
-        estimate,
-        ci95: ci,
-        episodes: n,
-        falls,
-        censored,
-        total_steps: total,
-        wall_time_s: 0.0,
-        seed,
-        sigma,
-        fall_reasons: reasons,
-        diagnostics: diag,
-        notes: vec![note.into()],
-    }
+    run.finish(
+        "direct",
+        (estimate, ci),
+        Tally {
+            episodes: n,
+            falls,
+            censored,
+            total_steps: total,
+            fall_reasons: reasons,
+        },
+        diag,
+        vec![note.into()],
+    )
 }

@@ -17,16 +17,15 @@
 //! slowly with `1 / p_f` instead of like it.
 
 use std::collections::BTreeMap;
-use std::time::Instant;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
-use super::stats::{lognormal_ci95, mean_var};
+use super::stats::mean_var;
 use super::{
-    check_count, check_sigma, check_xi, empty_reasons, Kernel, Kick, MfptResult, StepProcess,
-    Stream, Tilt,
+    empty_reasons, renewal_mfpt, EstimatorRun, Kernel, Kick, MfptResult, StepProcess, Stream,
+    Tally, Tilt,
 };
 use crate::error::{HeadstabError, Result};
 use crate::walker::NXI;
@@ -217,27 +216,31 @@ fn is_fall(w: &WeightedExcursion) -> bool {
 }
 
 /// Rare-event MFPT estimate by cross-entropy importance sampling (module docs). `proto` must
-/// support [`StepProcess::set_tilt`] (the walker and AR(1) processes do).
+/// support [`StepProcess::set_tilt`] (every process with a [`StepProcess::noise`] does).
 pub fn rare_is<P: StepProcess>(
     proto: &P,
     xi_l: &[f64; NXI],
     kernel: &Kernel,
     opts: &IsOptions,
 ) -> Result<MfptResult> {
-    check_sigma(proto.sigma())?;
-    check_xi(xi_l)?;
-    check_count("pilot", opts.pilot, 10)?;
-    check_count("ce_iters", opts.ce_iters, 1)?;
-    check_count("ce_updates", opts.ce_updates, 1)?;
-    check_count("excursions", opts.excursions, 2)?;
-    check_count("max_excursion_steps", opts.max_excursion_steps, 1)?;
+    let run = EstimatorRun::start(
+        proto,
+        xi_l,
+        opts.seed,
+        &[
+            ("pilot", opts.pilot, 10),
+            ("ce_iters", opts.ce_iters, 1),
+            ("ce_updates", opts.ce_updates, 1),
+            ("excursions", opts.excursions, 2),
+            ("max_excursion_steps", opts.max_excursion_steps, 1),
+        ],
+    )?;
     if !(opts.elite > 0.0 && opts.elite < 1.0) {
         return Err(HeadstabError::arg(
             "elite",
             format!("must be in (0, 1), got {}", opts.elite),
         ));
     }
-    let t0 = Instant::now();
     let mut total_steps = 0u64;
     let mut censored = 0u64;
     let mut tilt = Tilt::IDENTITY;
@@ -316,10 +319,7 @@ pub fn rare_is<P: StepProcess>(
     } else {
         0.0
     };
-    let r = (1.0 - p) / p;
-    let estimate = r * n_l + n_f;
-    let rel = ((r * n_l * se_p / (p * (1.0 - p))).powi(2) + (r * se_nl).powi(2)).sqrt() / estimate;
-    let ci = lognormal_ci95(estimate, rel, p > 0.0);
+    let (estimate, ci, r) = renewal_mfpt((p, se_p, 1.0), (n_l, se_nl), (n_f, 0.0));
     let mut diag = BTreeMap::new();
     diag.insert("p_f".into(), p);
     diag.insert("p_f_se".into(), se_p);
@@ -341,25 +341,23 @@ pub fn rare_is<P: StepProcess>(
     );
     diag.insert("ess_falls".into(), ess);
     diag.insert("d0".into(), kernel.d0);
-    Ok(MfptResult {
-        method: "rare_is".into(),
-        estimate,
-        ci95: ci,
-        episodes: opts.pilot * ce_done + opts.excursions,
-        falls,
-        censored,
-        total_steps,
-        wall_time_s: t0.elapsed().as_secs_f64(),
-        seed: opts.seed,
-        sigma: proto.sigma(),
-        fall_reasons: reasons,
-        diagnostics: diag,
-        notes: vec![
+    Ok(run.finish(
+        "rare_is",
+        (estimate, ci),
+        Tally {
+            episodes: opts.pilot * ce_done + opts.excursions,
+            falls,
+            censored,
+            total_steps,
+            fall_reasons: reasons,
+        },
+        diag,
+        vec![
             format!("kernel: {}", kernel.source),
             "p_f by importance sampling of the standardised slopes, tilt by cross-entropy; \
              falls counted under the tilted measure"
                 .into(),
             "MFPT = r n_l + n_f; 95% CI log-normal, delta method".into(),
         ],
-    })
+    ))
 }

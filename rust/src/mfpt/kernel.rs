@@ -298,3 +298,47 @@ pub fn linearized_covariance(walker: &Walker, cycle: &LimitCycle) -> Result<Vec<
         .map(|i| (0..n).map(|j| sig[(i, j)]).collect())
         .collect())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn from_samples_is_the_sample_mahalanobis_distance() {
+        // Four states on components 0 and 3 (the others ignored): mean (1, 2), sample covariance
+        // [[2/3, 2/3], [2/3, 4/3]] (n - 1 = 3), inverse [[3, -1.5], [-1.5, 1.5]].
+        let pts = [(0.0, 1.0), (2.0, 3.0), (1.0, 3.0), (1.0, 1.0)];
+        let samples: Vec<[f64; NXI]> = pts
+            .iter()
+            .map(|&(a, b)| {
+                let mut s = [7.0; NXI];
+                s[0] = a;
+                s[3] = b;
+                s
+            })
+            .collect();
+        let k = Kernel::from_samples(&samples, vec![0, 3], 2.5, "four states").unwrap();
+        assert_eq!(k.indices, vec![0, 3]);
+        assert!((k.mean[0] - 1.0).abs() < 1e-15 && (k.mean[1] - 2.0).abs() < 1e-15);
+        let expect = [[3.0, -1.5], [-1.5, 1.5]];
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!((k.c[i][j] - expect[i][j]).abs() < 1e-12, "{:?}", k.c);
+            }
+        }
+        // (dx, dy) = (1, 0.5): 3 - 1.5 + 0.375 = 1.875 < 2.5; (1, -1): 3 + 3 + 1.5 = 7.5.
+        let mut x = [0.0; NXI];
+        x[0] = 2.0;
+        x[3] = 2.5;
+        assert!((k.distance(&x) - 1.875).abs() < 1e-12);
+        assert!(k.contains(&x));
+        x[3] = 1.0;
+        assert!((k.distance(&x) - 7.5).abs() < 1e-12);
+        assert!(!k.contains(&x));
+        assert!(k.source.starts_with("four states [rank 2 of 2"));
+        match Kernel::from_samples(&samples[..1], vec![0], 1.0, "one") {
+            Err(HeadstabError::InvalidArgument { name, .. }) => assert_eq!(name, "samples"),
+            other => panic!("{other:?}"),
+        }
+    }
+}

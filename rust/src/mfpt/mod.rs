@@ -23,37 +23,52 @@
 //!   on falls. Falls of the walkers from the limit cycle are sudden (one large slope, then a
 //!   two-to-three-step cascade), which this family captures; its cost does not grow with the
 //!   MFPT, and it measures Model B at sigma = 0.01.
-//! - [`rare`] (`rare_event`): renewal + adaptive multilevel splitting (AMS) of `p_f` with the
+//! - [`ams`] ([`mfpt_ams()`], `which = "ams"` in Python; its results say `method = "rare_ams"`):
+//!   renewal + adaptive multilevel splitting (AMS) of `p_f` with the
 //!   kernel's Mahalanobis distance as the score. Unbiased for any score, cost ~ `N log(1/p_f)`,
 //!   and accurate on chains whose state carries the danger (AR(1) test chain, Model B at
 //!   sigma >= 0.02); on the walkers at small sigma the distance does not anticipate a fall (the
 //!   map contracts fast and the fall is driven by the next slopes), the population degenerates
 //!   onto tied levels and the runs go extinct (estimate 0 => MFPT infinite): do not use it there.
+//!
+//! Naming: in Rust "AMS" is [`ams`] and "importance sampling" is [`importance`] (`rare_is`); the
+//! Python layer's `method="rare"` means importance sampling (`rare_is`), and its `"ams"` is
+//! [`mfpt_ams()`].
+//!
+//! Layout: [`process`] (the [`StepProcess`] trait, [`Stream`], [`WalkerProcess`]), [`tilt`]
+//! (the changes of measure), [`chains`] (synthetic test chains), the estimators
+//! ([`direct`](mod@direct), [`renewal`](mod@renewal), [`ams`], [`importance`]) sharing this
+//! module's prologue (`EstimatorRun::start`: the sigma, start-state and count checks) and
+//! epilogue (`EstimatorRun::finish`: the [`MfptResult`]); the terrain noise the processes draw
+//! from is [`crate::terrain::TerrainNoise`].
 
+pub mod ams;
+pub mod chains;
 pub mod direct;
 pub mod importance;
 pub mod kernel;
 pub mod process;
-pub mod rare;
 pub mod renewal;
 pub mod stats;
+pub mod tilt;
 
 use std::collections::BTreeMap;
+use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
+use crate::walker::NXI;
 
+pub use ams::{mfpt_ams, AmsOptions};
+pub use chains::{Ar1Process, GeometricProcess};
 pub use direct::{direct, DirectOptions};
 pub use importance::{rare_is, IsOptions};
 pub use kernel::{walker_kernel, Kernel};
-pub use process::{
-    Ar1Process, GeometricProcess, Kick, NoiseStats, StepOutcome, StepProcess, Stream, Tilt,
-    TiltedNormal, WalkerProcess,
-};
-pub use rare::{rare_event, RareOptions};
+pub use process::{StepOutcome, StepProcess, Stream, WalkerProcess};
 pub use renewal::{renewal, RenewalOptions};
+pub use tilt::{Kick, NoiseStats, Tilt, TiltedNormal};
 
 /// One MFPT estimate (serializable; the same shape for every method).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -123,6 +138,8 @@ pub(crate) fn check_count(name: &str, n: u64, min: u64) -> Result<()> {
     Ok(())
 }
 
+/// The one check of a slope texture (rad): finite and >= 0. Every process constructor (through
+/// [`crate::terrain::TerrainNoise::new`]), the estimators' prologue and the kernel use it.
 pub(crate) fn check_sigma(sigma: f64) -> Result<()> {
     if !sigma.is_finite() || sigma < 0.0 {
         return Err(HeadstabError::arg(
@@ -138,4 +155,105 @@ pub(crate) fn check_xi(xi: &[f64]) -> Result<()> {
         return Err(HeadstabError::arg("xi_start", "start state must be finite"));
     }
     Ok(())
+}
+
+/// What an estimator simulated, for its [`MfptResult`].
+#[derive(Debug, Clone)]
+pub(crate) struct Tally {
+    /// See [`MfptResult::episodes`].
+    pub episodes: u64,
+    /// See [`MfptResult::falls`].
+    pub falls: u64,
+    /// See [`MfptResult::censored`].
+    pub censored: u64,
+    /// See [`MfptResult::total_steps`].
+    pub total_steps: u64,
+    /// See [`MfptResult::fall_reasons`].
+    pub fall_reasons: BTreeMap<String, u64>,
+}
+
+/// The shared prologue and epilogue of the estimators: [`EstimatorRun::start`] checks the
+/// arguments every estimator takes and starts the clock, [`EstimatorRun::finish`] assembles the
+/// result.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct EstimatorRun {
+    t0: Option<Instant>,
+    seed: u64,
+    sigma: f64,
+}
+
+impl EstimatorRun {
+    /// Check the process's texture, the start state `xi` and each `(name, value, minimum)`
+    /// count, in that order; start the wall clock.
+    pub(crate) fn start<P: StepProcess>(
+        proto: &P,
+        xi: &[f64; NXI],
+        seed: u64,
+        counts: &[(&str, u64, u64)],
+    ) -> Result<Self> {
+        check_sigma(proto.sigma())?;
+        check_xi(xi)?;
+        for &(name, n, min) in counts {
+            check_count(name, n, min)?;
+        }
+        Ok(EstimatorRun {
+            t0: Some(Instant::now()),
+            seed,
+            sigma: proto.sigma(),
+        })
+    }
+
+    /// A result assembled outside an estimator run (wall time 0).
+    pub(crate) fn untimed(seed: u64, sigma: f64) -> Self {
+        EstimatorRun {
+            t0: None,
+            seed,
+            sigma,
+        }
+    }
+
+    /// The result: `method`, the estimate and its 95 % interval, the tally, the diagnostics and
+    /// notes; seed, sigma and wall time from the run.
+    pub(crate) fn finish(
+        self,
+        method: &str,
+        (estimate, ci95): (f64, (f64, f64)),
+        tally: Tally,
+        diagnostics: BTreeMap<String, f64>,
+        notes: Vec<String>,
+    ) -> MfptResult {
+        MfptResult {
+            method: method.into(),
+            estimate,
+            ci95,
+            episodes: tally.episodes,
+            falls: tally.falls,
+            censored: tally.censored,
+            total_steps: tally.total_steps,
+            wall_time_s: self.t0.map_or(0.0, |t| t.elapsed().as_secs_f64()),
+            seed: self.seed,
+            sigma: self.sigma,
+            fall_reasons: tally.fall_reasons,
+            diagnostics,
+            notes,
+        }
+    }
+}
+
+/// The renewal-type MFPT `r n_l + n_f`, `r = (1 - p) / p`, from a per-excursion fall probability
+/// `p` (standard error `se_p`, inflated by `t_factor` for a Student interval), the mean returning
+/// excursion length `n_l` (s.e. `se_nl`) and the mean falling one `n_f` (s.e. `se_f`), with the
+/// log-normal 95 % interval of the delta-method relative error (shared by AMS and importance
+/// sampling). Returns `(estimate, ci95, r)`.
+pub(crate) fn renewal_mfpt(
+    (p, se_p, t_factor): (f64, f64, f64),
+    (n_l, se_nl): (f64, f64),
+    (n_f, se_f): (f64, f64),
+) -> (f64, (f64, f64), f64) {
+    let r = (1.0 - p) / p;
+    let estimate = r * n_l + n_f;
+    let rel_p = r * n_l * se_p / (p * (1.0 - p)) / estimate * t_factor;
+    let rel_rest = ((r * se_nl).powi(2) + se_f * se_f).sqrt() / estimate;
+    let rel = (rel_p * rel_p + rel_rest * rel_rest).sqrt();
+    (estimate, stats::lognormal_ci95(estimate, rel, p > 0.0), r)
 }

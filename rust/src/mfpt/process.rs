@@ -7,12 +7,13 @@
 //! process and [`StepProcess::reseed`]s the clone, so the branch shares the past and draws a fresh
 //! future.
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
+use super::tilt::{NoiseStats, Tilt};
 use crate::error::{HeadstabError, Result};
-use crate::events::{Fall, FallReason};
+use crate::events::Fall;
+use crate::terrain::TerrainNoise;
 use crate::walker::{Walker, WalkerState, NXI};
 
 /// A random stream: ChaCha8 key `seed`, stream number `index` (as [`crate::RoughTerrain::new`]).
@@ -68,221 +69,6 @@ pub enum StepOutcome {
     Fall(Fall),
 }
 
-/// One Gaussian component of a [`Tilt`] (standardised units).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Kick {
-    /// Mixture weight.
-    pub weight: f64,
-    /// Mean.
-    pub mean: f64,
-    /// Std (> 0).
-    pub scale: f64,
-}
-
-/// Change of measure of the standardised noise: each draw `e` (the slope is `sigma e`) comes from
-/// the mixture `base N(0, 1) + sum_c kicks[c].weight N(kicks[c].mean, kicks[c].scale^2)` instead
-/// of `N(0, 1)`. With `base > 0` the likelihood ratio of a draw is at most `1 / base` (a
-/// defensive mixture). The identity is `base = 1`.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Tilt {
-    /// Weight of the nominal N(0, 1).
-    pub base: f64,
-    /// The other components.
-    pub kicks: [Kick; 2],
-}
-
-const NO_KICK: Kick = Kick {
-    weight: 0.0,
-    mean: 0.0,
-    scale: 1.0,
-};
-
-impl Tilt {
-    /// No change of measure.
-    pub const IDENTITY: Tilt = Tilt {
-        base: 1.0,
-        kicks: [NO_KICK, NO_KICK],
-    };
-
-    /// Every draw from `N(mean, scale^2)`.
-    pub fn gaussian(mean: f64, scale: f64) -> Tilt {
-        Tilt {
-            base: 0.0,
-            kicks: [
-                Kick {
-                    weight: 1.0,
-                    mean,
-                    scale,
-                },
-                NO_KICK,
-            ],
-        }
-    }
-
-    /// Weights >= 0 summing to 1, finite means, positive scales.
-    pub fn check(&self) -> Result<()> {
-        let w = self.base + self.kicks.iter().map(|k| k.weight).sum::<f64>();
-        let ok = self.base >= 0.0
-            && (w - 1.0).abs() < 1e-9
-            && self.kicks.iter().all(|k| {
-                k.weight >= 0.0 && k.mean.is_finite() && k.scale.is_finite() && k.scale > 0.0
-            });
-        if !ok {
-            return Err(HeadstabError::arg(
-                "tilt",
-                "weights >= 0 summing to 1, finite means, scales > 0 required",
-            ));
-        }
-        Ok(())
-    }
-
-    /// `log N(e; 0, 1) - log q(e)` (the log likelihood ratio of one draw).
-    pub fn log_ratio(&self, e: f64) -> f64 {
-        let l0 = -0.5 * e * e;
-        let mut terms = [f64::NEG_INFINITY; 3];
-        if self.base > 0.0 {
-            terms[0] = self.base.ln() + l0;
-        }
-        for (c, k) in self.kicks.iter().enumerate() {
-            if k.weight > 0.0 {
-                let u = (e - k.mean) / k.scale;
-                terms[c + 1] = k.weight.ln() - 0.5 * u * u - k.scale.ln();
-            }
-        }
-        let m = terms.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let lq = m + terms.iter().map(|t| (t - m).exp()).sum::<f64>().ln();
-        l0 - lq
-    }
-}
-
-/// Sufficient statistics of the standardised draws since `reset` (for cross-entropy updates).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct NoiseStats {
-    /// Draws.
-    pub n: u64,
-    /// Sum of the draws.
-    pub sum: f64,
-    /// Sum of their squares.
-    pub sum2: f64,
-}
-
-/// A tilted standard-normal source: draws `e` under `tilt`, accumulating the log likelihood
-/// ratio `log N(e; 0, 1) - log N(e; mean, scale^2)` and the [`NoiseStats`]. Untilted it draws
-/// exactly what [`crate::RoughTerrain`] draws on the same stream.
-#[derive(Debug, Clone)]
-pub struct TiltedNormal {
-    rng: ChaCha8Rng,
-    tilt: Tilt,
-    /// Accumulated log likelihood ratio.
-    pub log_w: f64,
-    /// Draw statistics.
-    pub stats: NoiseStats,
-    /// Whether the draws are recorded (set by `set_tilt`).
-    pub record: bool,
-    /// The draws since the start (when recorded).
-    pub draws: Vec<f64>,
-}
-
-impl TiltedNormal {
-    /// A source on `stream` under `tilt`.
-    pub fn new(stream: Stream, tilt: Tilt) -> Self {
-        TiltedNormal {
-            rng: stream.rng(),
-            tilt,
-            log_w: 0.0,
-            stats: NoiseStats::default(),
-            record: tilt != Tilt::IDENTITY,
-            draws: Vec::new(),
-        }
-    }
-
-    /// One standardised draw.
-    pub fn draw(&mut self) -> f64 {
-        let z: f64 = StandardNormal.sample(&mut self.rng);
-        let t = self.tilt;
-        let e = if t == Tilt::IDENTITY {
-            z
-        } else {
-            let u: f64 = self.rng.random();
-            let e = if u < t.base {
-                z
-            } else if u < t.base + t.kicks[0].weight {
-                t.kicks[0].mean + t.kicks[0].scale * z
-            } else {
-                t.kicks[1].mean + t.kicks[1].scale * z
-            };
-            self.log_w += t.log_ratio(e);
-            e
-        };
-        self.stats.n += 1;
-        self.stats.sum += e;
-        self.stats.sum2 += e * e;
-        if self.record {
-            self.draws.push(e);
-        }
-        e
-    }
-
-    /// Replace the stream, keeping the tilt, weight and statistics.
-    pub fn reseed(&mut self, stream: Stream) {
-        self.rng = stream.rng();
-    }
-}
-
-/// The slopes of one episode (`sigma` times a [`TiltedNormal`]), one draw ahead: the env may show
-/// the next slope in the observation before the heel strike that uses it. Untilted the sequence is
-/// exactly [`crate::RoughTerrain`]'s on the same stream; the draw order (k-th draw at the k-th heel
-/// strike) does not depend on whether anybody looks ahead.
-#[derive(Debug, Clone)]
-pub struct LookaheadSlopes {
-    /// The standardised draws.
-    pub noise: TiltedNormal,
-    /// Slope texture (rad).
-    pub sigma: f64,
-    /// The slope the next heel strike will use (rad).
-    pub next: f64,
-}
-
-impl LookaheadSlopes {
-    /// Slopes of texture `sigma` on `stream` under `tilt`; `record` keeps the draws.
-    pub fn new(sigma: f64, stream: Stream, tilt: Tilt, record: bool) -> Self {
-        let mut noise = TiltedNormal::new(stream, tilt);
-        noise.record = record;
-        let next = sigma * noise.draw();
-        LookaheadSlopes { noise, sigma, next }
-    }
-
-    /// Untilted slopes of episode `episode` of a run seeded `seed` (the env's terrain).
-    pub fn episode(sigma: f64, seed: u64, episode: u64) -> Self {
-        LookaheadSlopes::new(sigma, Stream::episode(seed, episode), Tilt::IDENTITY, false)
-    }
-
-    /// New stream for the future draws; the pending slope is redrawn (it was not used yet).
-    pub fn reseed(&mut self, stream: Stream) {
-        self.noise.reseed(stream);
-        self.next = self.sigma * self.noise.draw();
-    }
-}
-
-impl crate::terrain::SlopeSource for LookaheadSlopes {
-    fn next_slope(&mut self) -> f64 {
-        let s = self.next;
-        self.next = self.sigma * self.noise.draw();
-        s
-    }
-}
-
-struct Slopes<'a> {
-    src: &'a mut TiltedNormal,
-    sigma: f64,
-}
-
-impl crate::terrain::SlopeSource for Slopes<'_> {
-    fn next_slope(&mut self) -> f64 {
-        self.sigma * self.src.draw()
-    }
-}
-
 /// A walking process the MFPT estimators can simulate, branch and re-seed.
 ///
 /// Contract: after [`reset`](StepProcess::reset) the process is just after a heel strike from the
@@ -290,6 +76,20 @@ impl crate::terrain::SlopeSource for Slopes<'_> {
 /// `section() == xi`; each [`step`](StepProcess::step) that returns `Step(xi)` counts one heel
 /// strike and leaves `section() == xi`. A learned controller (with internal state such as a
 /// control phase) implements this trait by carrying that state in `Self`.
+///
+/// Shape: `reset`, `step`, `section` and `steps` are what differs between processes and must be
+/// written. A process whose randomness is a [`TerrainNoise`] returns it from
+/// [`noise`](StepProcess::noise) / [`noise_mut`](StepProcess::noise_mut) and gets the rest
+/// (`reseed`, `sigma`, `set_tilt`, `log_weight`, `noise_draws`) from the default methods; the
+/// defaults without a noise (`None`) describe a process with no random draws at all (sigma 0,
+/// `reseed` does nothing, no importance sampling), so a random process that keeps its randomness
+/// elsewhere must override `reseed` and `sigma` itself.
+///
+/// `set_tilt` timing: the default (through [`TerrainNoise::set_tilt`]) applies the tilt from the
+/// next draw on, inside the current episode too ([`WalkerProcess`] and the synthetic chains);
+/// [`crate::variants::LiftoffFallProcess`] and [`crate::policy::PolicyProcess`] apply it from the
+/// next `reset` on. The estimators only tilt a prototype before resetting its clones, where the
+/// two agree.
 pub trait StepProcess: Clone + Send + Sync {
     /// Start an episode from the pre-impact state `xi` on the random stream `stream`.
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()>;
@@ -297,41 +97,51 @@ pub trait StepProcess: Clone + Send + Sync {
     fn step(&mut self) -> Result<StepOutcome>;
     /// The last pre-impact section state (the start state right after `reset`).
     fn section(&self) -> [f64; NXI];
-    /// Replace the random stream of future draws (splitting branches).
-    fn reseed(&mut self, stream: Stream);
     /// Heel strikes since `reset`.
     fn steps(&self) -> u64;
+    /// The slope noise the process draws from (`None`: no random draws; see the trait docs).
+    fn noise(&self) -> Option<&TerrainNoise> {
+        None
+    }
+    /// The slope noise, mutably (the same one as [`noise`](StepProcess::noise)).
+    fn noise_mut(&mut self) -> Option<&mut TerrainNoise> {
+        None
+    }
+    /// Replace the random stream of future draws (splitting branches).
+    fn reseed(&mut self, stream: Stream) {
+        if let Some(n) = self.noise_mut() {
+            n.reseed(stream);
+        }
+    }
     /// Slope texture (rad) of the terrain.
-    fn sigma(&self) -> f64;
-    /// Draw the noise under `tilt` from now on (importance sampling); kept across `reset`.
-    fn set_tilt(&mut self, _tilt: Tilt) -> Result<()> {
-        Err(HeadstabError::arg(
-            "tilt",
-            "this process does not support importance sampling",
-        ))
+    fn sigma(&self) -> f64 {
+        self.noise().map_or(0.0, TerrainNoise::sigma)
+    }
+    /// Draw the noise under `tilt` (importance sampling); kept across `reset`. When it starts
+    /// applying: see the trait docs.
+    fn set_tilt(&mut self, tilt: Tilt) -> Result<()> {
+        match self.noise_mut() {
+            Some(n) => n.set_tilt(tilt),
+            None => Err(HeadstabError::arg(
+                "tilt",
+                "this process does not support importance sampling",
+            )),
+        }
     }
     /// Log likelihood ratio (nominal / tilted) of the draws since `reset`.
     fn log_weight(&self) -> f64 {
-        0.0
+        self.noise().map_or(0.0, TerrainNoise::log_weight)
     }
-    /// Statistics of the standardised draws since `reset`.
+    /// Statistics of the standardised draws since `reset`. Never called: see [`NoiseStats`]
+    /// (kept for `PolicyProcess`'s impl; to be removed with it).
     fn noise_stats(&self) -> NoiseStats {
-        NoiseStats::default()
+        self.noise()
+            .map_or(NoiseStats::default(), TerrainNoise::stats)
     }
     /// The standardised draws since `reset` (recorded once a tilt was set).
     fn noise_draws(&self) -> &[f64] {
-        &[]
+        self.noise().map_or(&[], TerrainNoise::draws)
     }
-}
-
-fn check_sigma(sigma: f64) -> Result<()> {
-    if !sigma.is_finite() || sigma < 0.0 {
-        return Err(HeadstabError::arg(
-            "sigma",
-            format!("slope std must be finite and >= 0, got {sigma}"),
-        ));
-    }
-    Ok(())
 }
 
 /// The exact walker (any model, parameters and built-in [`crate::NeckControl`]) on
@@ -340,9 +150,7 @@ fn check_sigma(sigma: f64) -> Result<()> {
 #[derive(Debug, Clone)]
 pub struct WalkerProcess<'w> {
     walker: &'w Walker,
-    sigma: f64,
-    noise: TiltedNormal,
-    tilt: Tilt,
+    noise: TerrainNoise,
     state: Option<WalkerState>,
     xi: [f64; NXI],
 }
@@ -350,12 +158,9 @@ pub struct WalkerProcess<'w> {
 impl<'w> WalkerProcess<'w> {
     /// A process for `walker` on terrain of texture `sigma` (validated: finite, >= 0).
     pub fn new(walker: &'w Walker, sigma: f64) -> Result<Self> {
-        check_sigma(sigma)?;
         Ok(WalkerProcess {
             walker,
-            sigma,
-            noise: TiltedNormal::new(Stream::episode(0, 0), Tilt::IDENTITY),
-            tilt: Tilt::IDENTITY,
+            noise: TerrainNoise::new(sigma)?,
             state: None,
             xi: [0.0; NXI],
         })
@@ -374,10 +179,8 @@ impl<'w> WalkerProcess<'w> {
 
 impl StepProcess for WalkerProcess<'_> {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
-        let record = self.noise.record;
-        self.noise = TiltedNormal::new(stream, self.tilt);
-        self.noise.record = record;
-        let first = self.sigma * self.noise.draw();
+        self.noise.restart(stream);
+        let first = self.noise.slope();
         self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
         self.xi = *xi;
         Ok(())
@@ -388,11 +191,7 @@ impl StepProcess for WalkerProcess<'_> {
             .state
             .as_mut()
             .ok_or_else(|| HeadstabError::arg("process", "step() before reset()"))?;
-        let mut slopes = Slopes {
-            src: &mut self.noise,
-            sigma: self.sigma,
-        };
-        match self.walker.walk_step(st, &mut slopes, None)? {
+        match self.walker.walk_step(st, &mut self.noise, None)? {
             Ok(rec) => {
                 self.xi = rec.xi;
                 Ok(StepOutcome::Step(rec.xi))
@@ -405,197 +204,15 @@ impl StepProcess for WalkerProcess<'_> {
         self.xi
     }
 
-    fn reseed(&mut self, stream: Stream) {
-        self.noise.reseed(stream);
-    }
-
     fn steps(&self) -> u64 {
         self.state.as_ref().map_or(0, |s| s.steps)
     }
 
-    fn sigma(&self) -> f64 {
-        self.sigma
+    fn noise(&self) -> Option<&TerrainNoise> {
+        Some(&self.noise)
     }
 
-    fn set_tilt(&mut self, tilt: Tilt) -> Result<()> {
-        tilt.check()?;
-        self.tilt = tilt;
-        self.noise.tilt = tilt;
-        self.noise.record = true;
-        Ok(())
-    }
-
-    fn log_weight(&self) -> f64 {
-        self.noise.log_w
-    }
-
-    fn noise_stats(&self) -> NoiseStats {
-        self.noise.stats
-    }
-    fn noise_draws(&self) -> &[f64] {
-        &self.noise.draws
-    }
-}
-
-/// Synthetic chain with a constant fall probability `p` per step: MFPT = (1 - p) / p exactly
-/// (heel strikes before the fall; a fall before the first one scores 0). For tests.
-#[derive(Debug, Clone)]
-pub struct GeometricProcess {
-    p: f64,
-    rng: ChaCha8Rng,
-    steps: u64,
-}
-
-impl GeometricProcess {
-    /// Fall probability `p` in (0, 1].
-    pub fn new(p: f64) -> Result<Self> {
-        if !(p > 0.0 && p <= 1.0) {
-            return Err(HeadstabError::arg(
-                "p",
-                format!("must be in (0, 1], got {p}"),
-            ));
-        }
-        Ok(GeometricProcess {
-            p,
-            rng: Stream::episode(0, 0).rng(),
-            steps: 0,
-        })
-    }
-
-    /// The exact MFPT, (1 - p) / p.
-    pub fn exact_mfpt(&self) -> f64 {
-        (1.0 - self.p) / self.p
-    }
-}
-
-impl StepProcess for GeometricProcess {
-    fn reset(&mut self, _xi: &[f64; NXI], stream: Stream) -> Result<()> {
-        self.rng = stream.rng();
-        self.steps = 0;
-        Ok(())
-    }
-    fn step(&mut self) -> Result<StepOutcome> {
-        if self.rng.random::<f64>() < self.p {
-            Ok(StepOutcome::Fall(Fall {
-                reason: FallReason::Toppled,
-                forward: false,
-                step_time: 0.0,
-            }))
-        } else {
-            self.steps += 1;
-            Ok(StepOutcome::Step([0.0; NXI]))
-        }
-    }
-    fn section(&self) -> [f64; NXI] {
-        [0.0; NXI]
-    }
-    fn reseed(&mut self, stream: Stream) {
-        self.rng = stream.rng();
-    }
-    fn steps(&self) -> u64 {
-        self.steps
-    }
-    fn sigma(&self) -> f64 {
-        0.0
-    }
-}
-
-/// Synthetic metastable chain `x' = a x + sigma z` (z standard normal), falling when
-/// `|x'| > limit`; the section is `[x, 0, ...]`. Its MFPT grows like exp(limit^2 / (2 var)), so
-/// it exercises the rare-event estimator cheaply. Stationary variance sigma^2 / (1 - a^2).
-#[derive(Debug, Clone)]
-pub struct Ar1Process {
-    a: f64,
-    sigma: f64,
-    limit: f64,
-    x: f64,
-    noise: TiltedNormal,
-    tilt: Tilt,
-    steps: u64,
-}
-
-impl Ar1Process {
-    /// `|a| < 1`, `sigma >= 0`, `limit > 0`.
-    pub fn new(a: f64, sigma: f64, limit: f64) -> Result<Self> {
-        check_sigma(sigma)?;
-        if !(a.is_finite() && a.abs() < 1.0) {
-            return Err(HeadstabError::arg("a", "need |a| < 1"));
-        }
-        if !(limit.is_finite() && limit > 0.0) {
-            return Err(HeadstabError::arg("limit", "need a finite limit > 0"));
-        }
-        Ok(Ar1Process {
-            a,
-            sigma,
-            limit,
-            x: 0.0,
-            noise: TiltedNormal::new(Stream::episode(0, 0), Tilt::IDENTITY),
-            tilt: Tilt::IDENTITY,
-            steps: 0,
-        })
-    }
-
-    /// Stationary variance of the unkilled chain.
-    pub fn stationary_variance(&self) -> f64 {
-        self.sigma * self.sigma / (1.0 - self.a * self.a)
-    }
-}
-
-impl StepProcess for Ar1Process {
-    fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
-        let record = self.noise.record;
-        self.noise = TiltedNormal::new(stream, self.tilt);
-        self.noise.record = record;
-        self.x = xi[0];
-        self.steps = 0;
-        Ok(())
-    }
-    fn step(&mut self) -> Result<StepOutcome> {
-        let z = self.noise.draw();
-        let x = self.a * self.x + self.sigma * z;
-        if x.abs() > self.limit {
-            return Ok(StepOutcome::Fall(Fall {
-                reason: if x > 0.0 {
-                    FallReason::Toppled
-                } else {
-                    FallReason::BodyContact
-                },
-                forward: x > 0.0,
-                step_time: 0.0,
-            }));
-        }
-        self.x = x;
-        self.steps += 1;
-        Ok(StepOutcome::Step(self.section()))
-    }
-    fn section(&self) -> [f64; NXI] {
-        let mut s = [0.0; NXI];
-        s[0] = self.x;
-        s
-    }
-    fn reseed(&mut self, stream: Stream) {
-        self.noise.reseed(stream);
-    }
-    fn steps(&self) -> u64 {
-        self.steps
-    }
-    fn sigma(&self) -> f64 {
-        self.sigma
-    }
-    fn set_tilt(&mut self, tilt: Tilt) -> Result<()> {
-        tilt.check()?;
-        self.tilt = tilt;
-        self.noise.tilt = tilt;
-        self.noise.record = true;
-        Ok(())
-    }
-    fn log_weight(&self) -> f64 {
-        self.noise.log_w
-    }
-    fn noise_stats(&self) -> NoiseStats {
-        self.noise.stats
-    }
-    fn noise_draws(&self) -> &[f64] {
-        &self.noise.draws
+    fn noise_mut(&mut self) -> Option<&mut TerrainNoise> {
+        Some(&mut self.noise)
     }
 }

@@ -13,15 +13,13 @@
 //! at xi_l) is itself a bias, which shrinks with the kernel; measure it against [`super::direct`](mod@super::direct).
 
 use std::collections::BTreeMap;
-use std::time::Instant;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::stats::{chi2_quantile, lognormal_ci95};
 use super::{
-    check_count, check_sigma, check_xi, empty_reasons, Kernel, MfptResult, StepOutcome,
-    StepProcess, Stream,
+    empty_reasons, EstimatorRun, Kernel, MfptResult, StepOutcome, StepProcess, Stream, Tally,
 };
 use crate::error::Result;
 use crate::events::Fall;
@@ -229,11 +227,15 @@ pub fn renewal<P: StepProcess>(
     kernel: &Kernel,
     opts: &RenewalOptions,
 ) -> Result<MfptResult> {
-    check_sigma(proto.sigma())?;
-    check_xi(xi_l)?;
-    check_count("excursions", opts.excursions, 1)?;
-    check_count("max_excursion_steps", opts.max_excursion_steps, 1)?;
-    let t0 = Instant::now();
+    let run = EstimatorRun::start(
+        proto,
+        xi_l,
+        opts.seed,
+        &[
+            ("excursions", opts.excursions, 1),
+            ("max_excursion_steps", opts.max_excursion_steps, 1),
+        ],
+    )?;
     let ex: Vec<Excursion> = (0..opts.excursions)
         .into_par_iter()
         .map(|i| {
@@ -278,20 +280,18 @@ pub fn renewal<P: StepProcess>(
     diag.insert("returns".into(), s.returns as f64);
     diag.insert("mean_excursion_steps".into(), lbar);
     diag.insert("d0".into(), kernel.d0);
-    Ok(MfptResult {
-        method: "renewal".into(),
-        estimate,
-        ci95: ci,
-        episodes: s.n,
-        falls: s.falls,
-        censored: s.censored,
-        total_steps: s.steps,
-        wall_time_s: t0.elapsed().as_secs_f64(),
-        seed: opts.seed,
-        sigma: proto.sigma(),
-        fall_reasons: s.reasons,
-        diagnostics: diag,
-        notes: vec![
+    Ok(run.finish(
+        "renewal",
+        (estimate, ci),
+        Tally {
+            episodes: s.n,
+            falls: s.falls,
+            censored: s.censored,
+            total_steps: s.steps,
+            fall_reasons: s.reasons,
+        },
+        diag,
+        vec![
             format!("kernel: {}", kernel.source),
             format!(
                 "return rule: {}",
@@ -303,5 +303,5 @@ pub fn renewal<P: StepProcess>(
             ),
             "MFPT = r n_l + n_f = mean(L)/mean(F); 95% CI: delta method on log".into(),
         ],
-    })
+    ))
 }

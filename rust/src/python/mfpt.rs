@@ -20,8 +20,8 @@ use crate::events::{Fall, FallReason};
 use crate::mfpt::direct::{run_one, summarize, Episode};
 use crate::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
 use crate::mfpt::{
-    rare_event, rare_is, renewal, walker_kernel, IsOptions, MfptResult, RareOptions,
-    RenewalOptions, Stream, WalkerProcess,
+    mfpt_ams, rare_is, renewal, walker_kernel, AmsOptions, IsOptions, MfptResult, RenewalOptions,
+    Stream, WalkerProcess,
 };
 use crate::model::Model;
 use crate::params::WalkerParams;
@@ -306,7 +306,7 @@ struct KernelOptions {
     q: f64,
     rank_tol: f64,
     renewal: RenewalOptions,
-    rare: RareOptions,
+    ams: AmsOptions,
     is: IsOptions,
 }
 
@@ -322,9 +322,9 @@ fn kernel_options(
             seed,
             ..RenewalOptions::default()
         },
-        rare: RareOptions {
+        ams: AmsOptions {
             seed,
-            ..RareOptions::default()
+            ..AmsOptions::default()
         },
         is: IsOptions {
             seed,
@@ -353,7 +353,7 @@ fn kernel_options(
             "max_excursion_steps" => {
                 let n = int(&value)?;
                 k.renewal.max_excursion_steps = n;
-                k.rare.max_excursion_steps = n;
+                k.ams.max_excursion_steps = n;
                 k.is.max_excursion_steps = n;
             }
             "require_exit" => {
@@ -361,12 +361,12 @@ fn kernel_options(
                     .extract()
                     .map_err(|_| arg_err(py, &key, "must be a bool"))?;
                 k.renewal.require_exit = b;
-                k.rare.require_exit = b;
+                k.ams.require_exit = b;
                 k.is.require_exit = b;
             }
-            "particles" => k.rare.particles = int(&value)?,
-            "runs" => k.rare.runs = int(&value)?,
-            "max_iter" => k.rare.max_iter = int(&value)?,
+            "particles" => k.ams.particles = int(&value)?,
+            "runs" => k.ams.runs = int(&value)?,
+            "max_iter" => k.ams.max_iter = int(&value)?,
             "pilot" => k.is.pilot = int(&value)?,
             "ce_iters" => k.is.ce_iters = int(&value)?,
             "ce_updates" => k.is.ce_updates = int(&value)?,
@@ -447,7 +447,7 @@ fn mfpt_kernel_method(
         let kernel = walker_kernel(&pd, &cycle, sigma, opts.q, opts.rank_tol)?;
         let r = with_process!(&target, sigma, |p| match which.as_str() {
             "renewal" => renewal(&p, &xi, &kernel, &opts.renewal)?,
-            "ams" => rare_event(&p, &xi, &kernel, &opts.rare)?,
+            "ams" => mfpt_ams(&p, &xi, &kernel, &opts.ams)?,
             _ => rare_is(&p, &xi, &kernel, &opts.is)?,
         });
         result_json(&r)

@@ -1,5 +1,6 @@
-//! Rare-event MFPT: renewal + adaptive multilevel splitting (AMS) of the per-excursion fall
-//! probability.
+//! Rare-event MFPT by adaptive multilevel splitting (AMS) of the per-excursion fall probability,
+//! on top of renewal: [`mfpt_ams`] (Python: `which = "ams"`; its results say
+//! `method = "rare_ams"`).
 //!
 //! Excursions are those of [`super::renewal`](mod@super::renewal) (from xi_l to a return into the kernel or a fall).
 //! The score of a state is its kernel distance (squared Mahalanobis distance from xi_l in the
@@ -20,16 +21,15 @@
 //! renewal approximation (restart at xi_l at each return) is a bias shared with [`super::renewal`](mod@super::renewal).
 
 use std::collections::BTreeMap;
-use std::time::Instant;
 
 use rand::Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
-use super::stats::{lognormal_ci95, mean_var, t975, Z975};
+use super::stats::{mean_var, t975, Z975};
 use super::{
-    check_count, check_sigma, check_xi, empty_reasons, Kernel, MfptResult, StepProcess, Stream,
+    empty_reasons, renewal_mfpt, EstimatorRun, Kernel, MfptResult, StepProcess, Stream, Tally,
 };
 use crate::error::Result;
 use crate::walker::NXI;
@@ -38,9 +38,9 @@ const TAG_INIT: u64 = 0x616D_7369;
 const TAG_BRANCH: u64 = 0x616D_7362;
 const TAG_SELECT: u64 = 0x616D_7373;
 
-/// Options of [`rare_event`].
+/// Options of [`mfpt_ams`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct RareOptions {
+pub struct AmsOptions {
     /// Particles per AMS run (>= 2).
     pub particles: u64,
     /// Independent AMS runs (>= 2, for the interval).
@@ -55,9 +55,9 @@ pub struct RareOptions {
     pub require_exit: bool,
 }
 
-impl Default for RareOptions {
+impl Default for AmsOptions {
     fn default() -> Self {
-        RareOptions {
+        AmsOptions {
             particles: 100,
             runs: 8,
             max_iter: 1_000_000,
@@ -104,7 +104,7 @@ fn simulate<P: StepProcess>(
     mut p: P,
     mut records: Vec<(f64, P)>,
     kernel: &Kernel,
-    opts: &RareOptions,
+    opts: &AmsOptions,
 ) -> Result<(Particle<P>, u64)> {
     let start = p.steps();
     let (rmax, _) = records
@@ -129,7 +129,7 @@ pub fn ams_run<P: StepProcess>(
     proto: &P,
     xi_l: &[f64; NXI],
     kernel: &Kernel,
-    opts: &RareOptions,
+    opts: &AmsOptions,
     run: u64,
 ) -> Result<AmsRun> {
     let n = opts.particles as usize;
@@ -234,40 +234,32 @@ pub fn ams_run<P: StepProcess>(
     })
 }
 
-/// Rare-event MFPT estimate (module docs) of `proto` from `xi_l` with kernel `kernel`.
-pub fn rare_event<P: StepProcess>(
+/// AMS MFPT estimate (module docs) of `proto` from `xi_l` with kernel `kernel`.
+pub fn mfpt_ams<P: StepProcess>(
     proto: &P,
     xi_l: &[f64; NXI],
     kernel: &Kernel,
-    opts: &RareOptions,
+    opts: &AmsOptions,
 ) -> Result<MfptResult> {
-    check_sigma(proto.sigma())?;
-    check_xi(xi_l)?;
-    check_count("particles", opts.particles, 2)?;
-    check_count("runs", opts.runs, 2)?;
-    check_count("max_iter", opts.max_iter, 1)?;
-    check_count("max_excursion_steps", opts.max_excursion_steps, 1)?;
-    let t0 = Instant::now();
+    let run = EstimatorRun::start(
+        proto,
+        xi_l,
+        opts.seed,
+        &[
+            ("particles", opts.particles, 2),
+            ("runs", opts.runs, 2),
+            ("max_iter", opts.max_iter, 1),
+            ("max_excursion_steps", opts.max_excursion_steps, 1),
+        ],
+    )?;
     let runs: Vec<AmsRun> = (0..opts.runs)
         .into_par_iter()
         .map(|r| ams_run(proto, xi_l, kernel, opts, r))
         .collect::<Result<_>>()?;
-    Ok(combine(
-        &runs,
-        kernel,
-        opts,
-        proto.sigma(),
-        t0.elapsed().as_secs_f64(),
-    ))
+    Ok(combine(&runs, kernel, opts, run))
 }
 
-fn combine(
-    runs: &[AmsRun],
-    kernel: &Kernel,
-    opts: &RareOptions,
-    sigma: f64,
-    wall: f64,
-) -> MfptResult {
+fn combine(runs: &[AmsRun], kernel: &Kernel, opts: &AmsOptions, run: EstimatorRun) -> MfptResult {
     let ps: Vec<f64> = runs.iter().map(|r| r.p_f).collect();
     let (p, var_p) = mean_var(&ps);
     let nr = runs.len() as f64;
@@ -294,14 +286,9 @@ fn combine(
             *reasons.entry(k.clone()).or_default() += v;
         }
     }
-    let r_ret = (1.0 - p) / p;
-    let estimate = r_ret * n_l + n_f;
-    let tq = t975(runs.len() - 1);
     // Log-normal interval; the p_f part uses Student t with R - 1 d.o.f.
-    let rel_p = r_ret * n_l * se_p / (p * (1.0 - p)) / estimate * (tq / Z975);
-    let rel_rest = ((r_ret * se_nl).powi(2) + se_f * se_f).sqrt() / estimate;
-    let rel = (rel_p * rel_p + rel_rest * rel_rest).sqrt();
-    let ci = lognormal_ci95(estimate, rel, p > 0.0);
+    let tq = t975(runs.len() - 1);
+    let (estimate, ci, r_ret) = renewal_mfpt((p, se_p, tq / Z975), (n_l, se_nl), (n_f, se_f));
     let mut diag = BTreeMap::new();
     diag.insert("p_f".into(), p);
     diag.insert("p_f_se".into(), se_p);
@@ -323,20 +310,18 @@ fn combine(
     diag.insert("runs_extinct".into(), extinct as f64);
     diag.insert("d0".into(), kernel.d0);
     let total_steps: u64 = runs.iter().map(|r| r.steps).sum();
-    MfptResult {
-        method: "rare_ams".into(),
-        estimate,
-        ci95: ci,
-        episodes: opts.particles * opts.runs,
-        falls: fallen.len() as u64,
-        censored: runs.iter().map(|r| r.censored).sum(),
-        total_steps,
-        wall_time_s: wall,
-        seed: opts.seed,
-        sigma,
-        fall_reasons: reasons,
-        diagnostics: diag,
-        notes: vec![
+    run.finish(
+        "rare_ams",
+        (estimate, ci),
+        Tally {
+            episodes: opts.particles * opts.runs,
+            falls: fallen.len() as u64,
+            censored: runs.iter().map(|r| r.censored).sum(),
+            total_steps,
+            fall_reasons: reasons,
+        },
+        diag,
+        vec![
             format!("kernel: {}", kernel.source),
             "score: kernel distance; AMS last-particle with ties; p_f from R independent runs"
                 .into(),
@@ -347,5 +332,5 @@ fn combine(
                 runs.len()
             ),
         ],
-    }
+    )
 }
