@@ -73,15 +73,16 @@ pub use tilt::{Kick, NoiseStats, Tilt, TiltedNormal};
 /// One MFPT estimate (serializable; the same shape for every method).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MfptResult {
-    /// "direct", "renewal" or "rare_ams".
+    /// "direct", "renewal", "rare_ams" (AMS) or "rare_is" (importance sampling).
     pub method: String,
     /// Estimated MFPT (walking steps); infinite when nothing fell.
     pub estimate: f64,
     /// 95 % confidence interval (lo, hi).
     pub ci95: (f64, f64),
-    /// Episodes (direct), excursions (renewal) or initial particles over all repetitions (rare).
+    /// Episodes (direct), excursions (renewal, IS: pilot and final) or initial particles over all
+    /// repetitions (AMS).
     pub episodes: u64,
-    /// Falls observed (rare: fallen particles in the final populations).
+    /// Falls observed (AMS: fallen particles in the final populations).
     pub falls: u64,
     /// Episodes or excursions stopped by the step cap.
     pub censored: u64,
@@ -97,7 +98,7 @@ pub struct MfptResult {
     pub fall_reasons: BTreeMap<String, u64>,
     /// Method-specific numbers (p_f, n_l, n_f, levels, ...), by name.
     pub diagnostics: BTreeMap<String, f64>,
-    /// Where the kernel's covariance came from (renewal and rare), and other notes.
+    /// Where the kernel's covariance came from (renewal, AMS, IS), and other notes.
     pub notes: Vec<String>,
 }
 
