@@ -27,10 +27,9 @@ use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 use crate::limit_cycle::{paper_limit_cycle, LimitCycle};
 mod config;
-use crate::mfpt::process::LookaheadSlopes;
 use crate::model::Model;
 use crate::params::WalkerParams;
-use crate::terrain::SlopeSource;
+use crate::terrain::{LookaheadSlopes, SlopeSource};
 use crate::walker::{free_components, Advance, Walker, WalkerState, NXI, XI_ETA};
 pub use config::{
     AutoReset, EnvConfig, DEFAULT_CTRL_COST_WEIGHT, DEFAULT_FALL_PENALTY, DEFAULT_STEP_REWARD,

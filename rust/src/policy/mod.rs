@@ -19,10 +19,10 @@ pub use mlp::{Activation, Dense, Mlp, MlpNet, ObsNorm, MAX_WEIGHT, MAX_WIDTH};
 use crate::control_loop::HeldAction;
 use crate::env_spec::{ControlSpec, NeckMode, MAX_ACTION_DIM};
 use crate::error::{HeadstabError, Result};
-use crate::mfpt::process::{LookaheadSlopes, NoiseStats, StepOutcome, StepProcess, Stream, Tilt};
+use crate::mfpt::{StepOutcome, StepProcess, Stream, Tilt};
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
-use crate::terrain::SlopeSource;
+use crate::terrain::{LookaheadSlopes, SlopeSource, TerrainNoise};
 use crate::walker::{Advance, Walker, WalkerState, NXI};
 
 /// Format tag of the policy files written by this version.
@@ -174,9 +174,7 @@ pub struct PolicyProcess {
     walker: Walker,
     policy: Arc<dyn NeckPolicy>,
     control: ControlSpec,
-    sigma: f64,
     terrain: LookaheadSlopes,
-    tilt: Tilt,
     state: Option<WalkerState>,
     xi: [f64; NXI],
     held: HeldAction,
@@ -192,7 +190,7 @@ impl PolicyProcess {
         control: ControlSpec,
         sigma: f64,
     ) -> Result<Self> {
-        crate::mfpt::check_sigma(sigma)?;
+        let noise = TerrainNoise::new(sigma)?;
         control.validate()?;
         if !control.mode.is_actuated() {
             return Err(HeadstabError::arg(
@@ -207,9 +205,7 @@ impl PolicyProcess {
             walker,
             policy,
             control,
-            sigma,
-            terrain: LookaheadSlopes::new(sigma, Stream::episode(0, 0), Tilt::IDENTITY, false),
-            tilt: Tilt::IDENTITY,
+            terrain: LookaheadSlopes::over(noise),
             state: None,
             xi: [0.0; NXI],
             held: HeldAction::default(),
@@ -243,8 +239,7 @@ impl PolicyProcess {
 
 impl StepProcess for PolicyProcess {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
-        let record = self.terrain.noise.record;
-        self.terrain = LookaheadSlopes::new(self.sigma, stream, self.tilt, record);
+        self.terrain.restart(stream);
         let first = self.terrain.next_slope();
         self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
         self.xi = *xi;
@@ -278,38 +273,27 @@ impl StepProcess for PolicyProcess {
         self.xi
     }
 
+    fn steps(&self) -> u64 {
+        self.state.as_ref().map_or(0, |s| s.steps)
+    }
+
+    fn noise(&self) -> Option<&TerrainNoise> {
+        Some(&self.terrain.noise)
+    }
+
+    fn noise_mut(&mut self) -> Option<&mut TerrainNoise> {
+        Some(&mut self.terrain.noise)
+    }
+
     fn reseed(&mut self, stream: Stream) {
         // the pending slope was not observed yet (splitting happens at heel strikes)
         self.terrain.reseed(stream);
     }
 
-    fn steps(&self) -> u64 {
-        self.state.as_ref().map_or(0, |s| s.steps)
-    }
-
-    fn sigma(&self) -> f64 {
-        self.sigma
-    }
-
     /// The tilt applies from the next [`reset`](StepProcess::reset) on (the importance sampler
     /// tilts its prototype, then resets a clone per excursion).
     fn set_tilt(&mut self, tilt: Tilt) -> Result<()> {
-        tilt.check()?;
-        self.tilt = tilt;
-        self.terrain.noise.record = true;
-        Ok(())
-    }
-
-    fn log_weight(&self) -> f64 {
-        self.terrain.noise.log_w
-    }
-
-    fn noise_stats(&self) -> NoiseStats {
-        self.terrain.noise.stats
-    }
-
-    fn noise_draws(&self) -> &[f64] {
-        &self.terrain.noise.draws
+        self.terrain.noise.set_tilt_at_reset(tilt)
     }
 }
 
