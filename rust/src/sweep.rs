@@ -96,9 +96,7 @@ impl SweepOptions {
         if self.viability_steps == 0 {
             return Err(HeadstabError::arg("viability_steps", "must be >= 1"));
         }
-        if !(self.sigma.is_finite() && self.sigma >= 0.0) {
-            return Err(HeadstabError::arg("sigma", "must be finite and >= 0"));
-        }
+        crate::terrain::check_sigma(self.sigma)?;
         if self.max_steps == 0 {
             return Err(HeadstabError::arg("max_steps", "must be >= 1"));
         }

@@ -12,8 +12,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::error::Result;
-use crate::mfpt::{check_sigma, Stream, Tilt, TiltedNormal};
+use crate::error::{HeadstabError, Result};
+use crate::mfpt::{Stream, Tilt, TiltedNormal};
 
 /// Where the slopes of successive steps come from.
 pub trait SlopeSource {
@@ -52,6 +52,31 @@ impl SlopeSource for RoughTerrain {
         let z: f64 = StandardNormal.sample(&mut self.rng);
         self.sigma * z
     }
+}
+
+/// The one check of a slope texture `sigma` (rad): finite and >= 0. The process constructors
+/// (through [`TerrainNoise::new`]), the estimators, the kernel, the sweeps and the bindings use it.
+pub fn check_sigma(sigma: f64) -> Result<()> {
+    if !sigma.is_finite() || sigma < 0.0 {
+        return Err(HeadstabError::arg(
+            "sigma",
+            format!("slope std must be finite and >= 0, got {sigma}"),
+        ));
+    }
+    Ok(())
+}
+
+/// [`check_sigma`], and rough (`sigma > 0`): what `needs` it (the limit kernel, a rare-event
+/// estimator) has nothing to work with on flat ground.
+pub fn check_rough_sigma(sigma: f64, needs: &str) -> Result<()> {
+    check_sigma(sigma)?;
+    if sigma == 0.0 {
+        return Err(HeadstabError::arg(
+            "sigma",
+            format!("{needs} needs sigma > 0 (rough terrain), got 0"),
+        ));
+    }
+    Ok(())
 }
 
 /// The slope noise of a [`crate::mfpt::StepProcess`] without look-ahead: texture `sigma` times

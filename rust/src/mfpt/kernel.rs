@@ -224,10 +224,7 @@ pub fn walker_kernel(
     q: f64,
     rank_tol: f64,
 ) -> Result<Kernel> {
-    super::check_sigma(sigma)?;
-    if sigma == 0.0 {
-        return Err(HeadstabError::arg("sigma", "the kernel needs sigma > 0"));
-    }
+    crate::terrain::check_rough_sigma(sigma, "the limit kernel")?;
     if !(q.is_finite() && q > 0.0) {
         return Err(HeadstabError::arg(
             "q",

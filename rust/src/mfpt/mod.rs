@@ -139,18 +139,6 @@ pub(crate) fn check_count(name: &str, n: u64, min: u64) -> Result<()> {
     Ok(())
 }
 
-/// The one check of a slope texture (rad): finite and >= 0. Every process constructor (through
-/// [`crate::terrain::TerrainNoise::new`]), the estimators' prologue and the kernel use it.
-pub(crate) fn check_sigma(sigma: f64) -> Result<()> {
-    if !sigma.is_finite() || sigma < 0.0 {
-        return Err(HeadstabError::arg(
-            "sigma",
-            format!("slope std must be finite and >= 0, got {sigma}"),
-        ));
-    }
-    Ok(())
-}
-
 pub(crate) fn check_xi(xi: &[f64]) -> Result<()> {
     if xi.iter().any(|v| !v.is_finite()) {
         return Err(HeadstabError::arg("xi_start", "start state must be finite"));
@@ -192,7 +180,7 @@ impl EstimatorRun {
         seed: u64,
         counts: &[(&str, u64, u64)],
     ) -> Result<Self> {
-        check_sigma(proto.sigma())?;
+        crate::terrain::check_sigma(proto.sigma())?;
         check_xi(xi)?;
         for &(name, n, min) in counts {
             check_count(name, n, min)?;

@@ -26,6 +26,8 @@ use crate::mfpt::{
 use crate::model::Model;
 use crate::params::WalkerParams;
 use crate::policy::{MlpNet, NeckPolicy, PolicyFile, PolicyProcess};
+use crate::python::errors::to_py;
+use crate::terrain::{check_rough_sigma, check_sigma};
 use crate::walker::{Walker, NXI};
 use pyo3::types::PyDict;
 
@@ -146,13 +148,7 @@ fn direct_episodes<'py>(
     max_steps: u64,
     params: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyArray1<u64>>, Bound<'py, PyList>)> {
-    if !sigma.is_finite() || sigma < 0.0 {
-        return Err(arg_err(
-            py,
-            "sigma",
-            format!("must be finite and >= 0, got {sigma}"),
-        ));
-    }
+    check_sigma(sigma).map_err(|e| to_py(py, e))?;
     if max_steps == 0 {
         return Err(arg_err(py, "max_steps", "must be >= 1"));
     }
@@ -403,13 +399,7 @@ fn mfpt_kernel_method(
     params: Option<&Bound<'_, PyAny>>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<String> {
-    if !sigma.is_finite() || sigma <= 0.0 {
-        return Err(arg_err(
-            py,
-            "sigma",
-            format!("must be finite and > 0, got {sigma}"),
-        ));
-    }
+    check_rough_sigma(sigma, "a rare-event estimator").map_err(|e| to_py(py, e))?;
     if !matches!(which, "renewal" | "ams" | "is") {
         return Err(arg_err(
             py,

@@ -14,7 +14,9 @@ use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 use crate::mfpt::direct::{summarize, Episode};
 use crate::mfpt::{rare_is, walker_kernel, IsOptions, Stream};
+use crate::python::errors::to_py;
 use crate::sweep::{SampleResult, Sweep, SweepOptions, GAIN_NAMES, GAIN_RANGES, V_REF_SPLIT};
+use crate::terrain::{check_rough_sigma, check_sigma};
 use crate::upper_body::{
     bode, head_pd_crossover, impulse_response_linear, impulse_response_nonlinear, Appendix,
     CartModel, ImpulseResponse, StateSpace, APPENDIX_TYPOS,
@@ -441,9 +443,7 @@ fn liftoff_fall_mfpt(
 ) -> PyResult<String> {
     let m = model_arg(py, model)?;
     let p = params_arg(py, params)?;
-    if !(sigma.is_finite() && sigma >= 0.0) {
-        return Err(arg_err(py, "sigma", "must be finite and >= 0"));
-    }
+    check_sigma(sigma).map_err(|e| to_py(py, e))?;
     if episodes == 0 || max_steps == 0 || excursions == 0 {
         return Err(arg_err(
             py,
@@ -461,8 +461,8 @@ fn liftoff_fall_mfpt(
             ))
         }
     };
-    if method == "is" && sigma == 0.0 {
-        return Err(arg_err(py, "sigma", "importance sampling needs sigma > 0"));
+    if method == "is" {
+        check_rough_sigma(sigma, "importance sampling").map_err(|e| to_py(py, e))?;
     }
     guarded_interruptible(py, move || {
         let t0 = std::time::Instant::now();

@@ -18,6 +18,8 @@ use crate::events::FallReason;
 use crate::limit_cycle::LimitCycle;
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
+use crate::python::errors::to_py;
+use crate::terrain::check_sigma;
 use crate::terrain::{RoughTerrain, SlopeSource};
 use crate::walker::{Trajectory, Walker, NXI};
 
@@ -287,13 +289,7 @@ impl PyWalker {
         xi0: Option<PyArrayLike1<'py, f64, AllowTypeChange>>,
         progress: Option<Py<PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        if !(sigma.is_finite() && sigma >= 0.0) {
-            return Err(arg_err(
-                py,
-                "sigma",
-                format!("must be finite and >= 0, got {sigma}"),
-            ));
-        }
+        check_sigma(sigma).map_err(|e| to_py(py, e))?;
         if stride == 0 {
             return Err(arg_err(py, "stride", "must be >= 1"));
         }
