@@ -22,7 +22,11 @@ def test_direct_is_deterministic_and_chunk_invariant() -> None:
     c = mfpt("A", 0.03, "direct", episodes=40, seed=6)
     assert c.estimate != a.estimate  # another seed, other terrain
     assert isinstance(a, MfptResult) and a.method == "direct" and a.falls == 40
-    assert a.ci95[0] < a.estimate < a.ci95[1]
+    # no censoring: the sample mean with the normal interval, by hand from the episode lengths
+    x = steps_a.astype(float)
+    half = 1.959963984540054 * x.std(ddof=1) / np.sqrt(len(x))
+    assert a.estimate == pytest.approx(x.mean(), rel=1e-12)
+    assert a.ci95 == pytest.approx((max(x.mean() - half, 0.0), x.mean() + half), rel=1e-9)
     assert sum(a.fall_reasons.values()) == a.falls
     assert a.total_steps == int(steps_a.sum())
 
@@ -111,7 +115,9 @@ def test_cli_mfpt_and_resumable_curve(tmp_path, capsys) -> None:
 def test_kernel_methods_run_and_validate_options() -> None:
     ren = mfpt("A", 0.03, "renewal", excursions=200, seed=1)
     assert ren.method == "renewal" and ren.episodes == 200
-    assert ren.ci95[0] < ren.estimate < ren.ci95[1]
+    # the interval is a real interval around a positive estimate (its coverage is tested on the
+    # AR(1) chain, whose exact MFPT is known: rust/tests/mfpt_coverage.rs)
+    assert 0 < ren.ci95[0] < ren.ci95[1] and ren.relative_ci < 1.0
     assert any("lyapunov" in n for n in ren.notes)
     direct = mfpt("A", 0.03, "direct", episodes=400, seed=1)
     # the renewal approximation (restart at the cycle) is biased by ~10 % here; same scale

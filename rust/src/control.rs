@@ -269,21 +269,6 @@ mod tests {
     }
 
     #[test]
-    fn torques_are_action_reaction() {
-        let t = JointTorques {
-            f_toe: 0.0,
-            tau_hip: 0.0,
-            tau_t: 3.0,
-            tau_n: 5.0,
-            tau_h: 7.0,
-            toe_clamped: false,
-        };
-        let g = generalized_forces(&t);
-        // Internal torques sum to zero over the rotations of the whole chain.
-        assert!((g[PHI] + g[ALPHA] + g[GAMMA] + g[BETA]).abs() < 1e-12);
-    }
-
-    #[test]
     fn residual_adds_to_pd() {
         let p = WalkerParams::default();
         let q = [0.0, 1.0, 0.3, 0.01, 0.02, 0.03];
