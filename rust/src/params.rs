@@ -43,122 +43,139 @@ impl Integrator {
     }
 }
 
-/// All parameters of one walker. SI units throughout; angles in radians, measured from the
-/// vertical, positive leaning forward (MODEL.md section 2).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct WalkerParams {
-    /// Gravitational acceleration (m/s^2), along -y.
-    pub g: f64,
-    /// Head link length (m): neck-head joint to the head mass at the top end. Paper: 0.09.
-    pub l_h: f64,
-    /// Neck link length (m); its mass sits at the middle. Paper: 0.07.
-    pub l_n: f64,
-    /// Torso link length (m), hip to neck base; its mass sits at the middle. Paper: 0.75.
-    pub l_t: f64,
-    /// Rest length of each leg's prismatic toe spring (m), hip to toe. Paper: 1.0.
-    pub l_p0: f64,
-    /// Distance from the hip to each leg's point mass (m). Paper: 0.40.
-    pub l_l: f64,
-    /// Head mass (kg). Paper: 4.
-    pub m_h: f64,
-    /// Neck mass (kg). Paper: 1.
-    pub m_n: f64,
-    /// Torso mass (kg). Paper: 45.
-    pub m_t: f64,
-    /// Mass of each leg (kg). Paper: 15.
-    pub m_l: f64,
-    /// Optional rotational inertia of the head about its mass point (kg m^2). MODEL.md: 0.
-    pub i_h: f64,
-    /// Optional rotational inertia of the neck about its mass point (kg m^2). MODEL.md: 0.
-    pub i_n: f64,
-    /// Optional rotational inertia of the torso about its mass point (kg m^2). MODEL.md: 0.
-    pub i_t: f64,
-    /// Optional rotational inertia of each leg about its mass point (kg m^2). MODEL.md: 0.
-    pub i_l: f64,
-    /// Toe spring stiffness K_toe,p (N/m). Paper: 50000.
-    pub k_toe_p: f64,
-    /// Toe damping K_toe,d (N s/m). Paper: 2000.
-    pub k_toe_d: f64,
-    /// Toe-off reference leg-extension velocity l_p,r' (m/s), reached by the velocity-driven impulse
-    /// at heel strike. Paper: 1.
-    pub v_ref: f64,
-    /// Hip (inter-leg) stiffness K_hip,p (N m/rad). Paper: 10.
-    pub k_hip_p: f64,
-    /// Hip damping K_hip,d (N m s/rad). Paper: 1.5.
-    pub k_hip_d: f64,
-    /// Hip reference inter-leg angle theta_r (rad). Paper: 0.3.
-    pub theta_r: f64,
-    /// Trunk stiffness K_t,p (N m/rad), torque between stance leg and torso. Paper: 300.
-    pub k_t_p: f64,
-    /// Trunk damping K_t,d (N m s/rad). Paper: 150.
-    pub k_t_d: f64,
-    /// Neck stiffness K_n,p (N m/rad), torso-neck joint, on the absolute neck angle gamma. Paper: 50.
-    pub k_n_p: f64,
-    /// Neck damping K_n,d (N m s/rad). Paper: 0.6.
-    pub k_n_d: f64,
-    /// Head stiffness K_h,p (N m/rad), neck-head joint, on the absolute head angle beta. Paper: 150.
-    pub k_h_p: f64,
-    /// Head damping K_h,d (N m s/rad). Paper: 1.
-    pub k_h_d: f64,
-    /// Clearance threshold theta_c (rad): heel strikes are ignored while theta <= theta_c. 0.1.
-    pub theta_c: f64,
-    /// Fall threshold on |phi| (rad): beyond it the walker has toppled. MODEL.md: 1.2.
-    pub phi_max: f64,
-    /// Longest single support (s) before the walk counts as stalled. MODEL.md: 3.
-    pub t_max: f64,
-    /// Integration step (s) of RK4, and the first trial step of the adaptive scheme. 1 ms.
-    pub dt: f64,
-    /// Integrator of the single-support phase.
-    pub integrator: Integrator,
-    /// Heel-strike location tolerance (m) on the swing-toe height. MODEL.md: 1e-12.
-    pub heel_strike_tol: f64,
-    /// The ground only pushes (true, MODEL.md). `false` makes the toe spring bilateral, which with
-    /// zero dampers makes the single-support dynamics conservative (energy tests).
-    pub toe_unilateral: bool,
-    /// Apply the velocity-driven toe-off impulse at heel strike (MODEL.md section 6.1).
-    pub toe_off_impulse: bool,
+/// How a numeric field of [`WalkerParams`] is bounded (every numeric field must also be finite).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Bound {
+    /// Any finite value.
+    Finite,
+    /// `> 0`.
+    Positive,
+    /// `>= 0`.
+    NonNegative,
+    /// `> 0` and below the named field (checked after every single-field bound).
+    PositiveBelow(&'static str),
+    /// In the open interval `(lo, hi)`.
+    Open(f64, f64),
+    /// In the closed interval `[lo, hi]`.
+    Closed(f64, f64),
+    /// Not a number (the integrator, the flags): no bound of its own.
+    NotNumeric,
 }
 
-impl Default for WalkerParams {
-    fn default() -> Self {
-        WalkerParams {
-            g: 9.81,
-            l_h: 0.09,
-            l_n: 0.07,
-            l_t: 0.75,
-            l_p0: 1.0,
-            l_l: 0.40,
-            m_h: 4.0,
-            m_n: 1.0,
-            m_t: 45.0,
-            m_l: 15.0,
-            i_h: 0.0,
-            i_n: 0.0,
-            i_t: 0.0,
-            i_l: 0.0,
-            k_toe_p: 50_000.0,
-            k_toe_d: 2_000.0,
-            v_ref: 1.0,
-            k_hip_p: 10.0,
-            k_hip_d: 1.5,
-            theta_r: 0.3,
-            k_t_p: 300.0,
-            k_t_d: 150.0,
-            k_n_p: 50.0,
-            k_n_d: 0.6,
-            k_h_p: 150.0,
-            k_h_d: 1.0,
-            theta_c: 0.1,
-            phi_max: 1.2,
-            t_max: 3.0,
-            dt: 1e-3,
-            integrator: Integrator::Rk4,
-            heel_strike_tol: 1e-12,
-            toe_unilateral: true,
-            toe_off_impulse: true,
+/// `x` as the bounds and messages print it (`pi/2` by name).
+fn bound_value(x: f64) -> String {
+    if x == std::f64::consts::FRAC_PI_2 {
+        "pi/2".into()
+    } else if x.is_infinite() {
+        if x > 0.0 { "inf" } else { "-inf" }.into()
+    } else if x != 0.0 && x.abs() < 1e-3 {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+impl Bound {
+    /// The admissible set in interval notation: `(0, inf)`, `[0, inf)`, `(0, pi/2)`,
+    /// `[1e-7, 0.1]`, `(0, l_p0)`, `(-inf, inf)`; empty for a non-numeric field.
+    pub fn interval(&self) -> String {
+        match *self {
+            Bound::Finite => "(-inf, inf)".into(),
+            Bound::Positive => "(0, inf)".into(),
+            Bound::NonNegative => "[0, inf)".into(),
+            Bound::PositiveBelow(other) => format!("(0, {other})"),
+            Bound::Open(lo, hi) => format!("({}, {})", bound_value(lo), bound_value(hi)),
+            Bound::Closed(lo, hi) => format!("[{}, {}]", bound_value(lo), bound_value(hi)),
+            Bound::NotNumeric => String::new(),
         }
     }
+
+    /// Check the single-field part of the bound (finiteness is checked before, the field
+    /// comparison of [`Bound::PositiveBelow`] after, by [`WalkerParams::validate`]).
+    fn check(&self, name: &'static str, unit: &str, v: f64) -> Result<()> {
+        let fail = |reason: String| Err(HeadstabError::param(name, reason));
+        match *self {
+            Bound::Finite | Bound::NotNumeric => Ok(()),
+            Bound::Positive | Bound::PositiveBelow(_) if v <= 0.0 => {
+                fail(format!("must be > 0, got {v}"))
+            }
+            Bound::NonNegative if v < 0.0 => fail(format!("must be >= 0, got {v}")),
+            Bound::Open(lo, hi) if !(v > lo && v < hi) => {
+                fail(format!("must lie in {}, got {v}", self.interval()))
+            }
+            Bound::Closed(lo, hi) if !(lo..=hi).contains(&v) => {
+                let unit = if unit.is_empty() {
+                    String::new()
+                } else {
+                    format!(" {unit}")
+                };
+                fail(format!("must lie in {}{unit}, got {v}", self.interval()))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// What a field of [`WalkerParams`] holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FieldKind {
+    /// A real number (`f64`): in [`NUMERIC_FIELDS`], with get/set by name.
+    Number,
+    /// A flag (`bool`).
+    Flag,
+    /// The [`Integrator`].
+    Integrator,
+}
+
+/// One row of the parameter table: [`FIELDS`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FieldSpec {
+    /// Field name (Rust, JSON and Python).
+    pub name: &'static str,
+    /// SI unit (`rad` for angles, `1` for dimensionless numbers, `-` for flags and the
+    /// integrator).
+    pub unit: &'static str,
+    /// The validation bound.
+    pub bound: Bound,
+    /// One-line description.
+    pub doc: &'static str,
+    /// What the field holds.
+    pub kind: FieldKind,
+}
+
+/// The types a field of [`WalkerParams`] may have; numbers are reachable by name.
+pub(crate) trait FieldValue {
+    const KIND: FieldKind;
+    fn as_f64(&self) -> Option<f64> {
+        None
+    }
+    fn as_f64_mut(&mut self) -> Option<&mut f64> {
+        None
+    }
+    fn as_flag_mut(&mut self) -> Option<&mut bool> {
+        None
+    }
+}
+
+impl FieldValue for f64 {
+    const KIND: FieldKind = FieldKind::Number;
+    fn as_f64(&self) -> Option<f64> {
+        Some(*self)
+    }
+    fn as_f64_mut(&mut self) -> Option<&mut f64> {
+        Some(self)
+    }
+}
+
+impl FieldValue for bool {
+    const KIND: FieldKind = FieldKind::Flag;
+    fn as_flag_mut(&mut self) -> Option<&mut bool> {
+        Some(self)
+    }
+}
+
+impl FieldValue for Integrator {
+    const KIND: FieldKind = FieldKind::Integrator;
 }
 
 /// Smallest admissible integration step (s): at 0.1 us one walking step is already about five
@@ -166,195 +183,226 @@ impl Default for WalkerParams {
 /// time would no longer advance.
 pub const MIN_DT: f64 = 1e-7;
 
+/// THE table of the walker's parameters, the one place each is defined: one row per field, in
+/// declaration order (also the JSON order),
+///
+/// `name / python_setter: type = default, "unit", bound, "one-line doc";`
+///
+/// handed to the macro `$callback`. It generates the struct [`WalkerParams`], its `Default`,
+/// [`FIELDS`], [`NUMERIC_FIELDS`], get/set by name and the single-field part of
+/// [`WalkerParams::validate`] (here), and the Python class's properties, their docstrings and
+/// `WalkerParams.field_table()` (`python/params.rs`), from which `scripts/gen_stub.py` writes
+/// the stub's field section. Defaults are the paper's (Table "parameters of our simulated
+/// walker"; gains: supplementary "Actuation Models"); MODEL.md sections 1-8.
+macro_rules! walker_params_table {
+    ($callback:ident) => {
+        $callback! {
+            g / set_g: f64 = 9.81, "m/s^2", Bound::Positive,
+                "Gravitational acceleration, along -y.";
+            l_h / set_l_h: f64 = 0.09, "m", Bound::Positive,
+                "Head link length: neck-head joint to the head mass at its top end (paper: 0.09).";
+            l_n / set_l_n: f64 = 0.07, "m", Bound::Positive,
+                "Neck link length; its mass sits at the middle (paper: 0.07).";
+            l_t / set_l_t: f64 = 0.75, "m", Bound::Positive,
+                "Torso link length, hip to neck base; its mass sits at the middle (paper: 0.75).";
+            l_p0 / set_l_p0: f64 = 1.0, "m", Bound::Positive,
+                "Rest length of each leg's prismatic toe spring, hip to toe (paper: 1.0).";
+            l_l / set_l_l: f64 = 0.40, "m", Bound::PositiveBelow("l_p0"),
+                "Distance from the hip to each leg's point mass, between hip and toe: < l_p0 (paper: 0.40).";
+            m_h / set_m_h: f64 = 4.0, "kg", Bound::Positive,
+                "Head mass (paper: 4).";
+            m_n / set_m_n: f64 = 1.0, "kg", Bound::Positive,
+                "Neck mass (paper: 1).";
+            m_t / set_m_t: f64 = 45.0, "kg", Bound::Positive,
+                "Torso mass (paper: 45).";
+            m_l / set_m_l: f64 = 15.0, "kg", Bound::Positive,
+                "Mass of each leg (paper: 15).";
+            i_h / set_i_h: f64 = 0.0, "kg m^2", Bound::NonNegative,
+                "Optional rotational inertia of the head about its mass point (MODEL.md: 0).";
+            i_n / set_i_n: f64 = 0.0, "kg m^2", Bound::NonNegative,
+                "Optional rotational inertia of the neck about its mass point (MODEL.md: 0).";
+            i_t / set_i_t: f64 = 0.0, "kg m^2", Bound::NonNegative,
+                "Optional rotational inertia of the torso about its mass point (MODEL.md: 0).";
+            i_l / set_i_l: f64 = 0.0, "kg m^2", Bound::NonNegative,
+                "Optional rotational inertia of each leg about its mass point (MODEL.md: 0).";
+            k_toe_p / set_k_toe_p: f64 = 50000.0, "N/m", Bound::NonNegative,
+                "Toe spring stiffness K_toe,p (paper: 50000).";
+            k_toe_d / set_k_toe_d: f64 = 2000.0, "N s/m", Bound::NonNegative,
+                "Toe damping K_toe,d (paper: 2000).";
+            v_ref / set_v_ref: f64 = 1.0, "m/s", Bound::NonNegative,
+                "Toe-off reference leg-extension velocity l_p,r', reached by the impulse at heel strike (paper: 1).";
+            k_hip_p / set_k_hip_p: f64 = 10.0, "N m/rad", Bound::NonNegative,
+                "Hip (inter-leg) stiffness K_hip,p (paper: 10).";
+            k_hip_d / set_k_hip_d: f64 = 1.5, "N m s/rad", Bound::NonNegative,
+                "Hip damping K_hip,d (paper: 1.5).";
+            theta_r / set_theta_r: f64 = 0.3, "rad", Bound::Finite,
+                "Hip reference inter-leg angle theta_r (paper: 0.3).";
+            k_t_p / set_k_t_p: f64 = 300.0, "N m/rad", Bound::NonNegative,
+                "Trunk stiffness K_t,p, torque between stance leg and torso (paper: 300).";
+            k_t_d / set_k_t_d: f64 = 150.0, "N m s/rad", Bound::NonNegative,
+                "Trunk damping K_t,d (paper: 150).";
+            k_n_p / set_k_n_p: f64 = 50.0, "N m/rad", Bound::NonNegative,
+                "Neck stiffness K_n,p at the torso-neck joint, on the absolute neck angle gamma (paper: 50).";
+            k_n_d / set_k_n_d: f64 = 0.6, "N m s/rad", Bound::NonNegative,
+                "Neck damping K_n,d (paper: 0.6).";
+            k_h_p / set_k_h_p: f64 = 150.0, "N m/rad", Bound::NonNegative,
+                "Head stiffness K_h,p at the neck-head joint, on the absolute head angle beta (paper: 150).";
+            k_h_d / set_k_h_d: f64 = 1.0, "N m s/rad", Bound::NonNegative,
+                "Head damping K_h,d (paper: 1).";
+            theta_c / set_theta_c: f64 = 0.1, "rad", Bound::Open(0.0, std::f64::consts::FRAC_PI_2),
+                "Clearance threshold theta_c: heel strikes are ignored while theta <= theta_c.";
+            phi_max / set_phi_max: f64 = 1.2, "rad", Bound::Open(0.0, std::f64::consts::FRAC_PI_2),
+                "Fall threshold on |phi|: beyond it the walker has toppled (MODEL.md: 1.2).";
+            t_max / set_t_max: f64 = 3.0, "s", Bound::Positive,
+                "Longest single support before the walk counts as stalled (MODEL.md: 3).";
+            dt / set_dt: f64 = 1e-3, "s", Bound::Closed(MIN_DT, 0.1),
+                "Integration step of RK4, and the first trial step of the adaptive scheme.";
+            integrator / set_integrator: Integrator = Integrator::Rk4, "-", Bound::NotNumeric,
+                "Integrator of the single-support phase: {'kind': 'rk4'} or {'kind': 'dormand_prince', 'rtol', 'atol', 'h_max'} (Python also takes 'rk4' / 'dormand_prince').";
+            heel_strike_tol / set_heel_strike_tol: f64 = 1e-12, "m", Bound::Positive,
+                "Heel-strike location tolerance on the swing-toe height (MODEL.md: 1e-12).";
+            toe_unilateral / set_toe_unilateral: bool = true, "-", Bound::NotNumeric,
+                "The ground only pushes (MODEL.md); False makes the toe spring bilateral (conservative with zero dampers).";
+            toe_off_impulse / set_toe_off_impulse: bool = true, "-", Bound::NotNumeric,
+                "Apply the velocity-driven toe-off impulse at heel strike (MODEL.md section 6.1).";
+        }
+    };
+}
+pub(crate) use walker_params_table;
+
+/// The Rust side of the table: the struct, its defaults, [`FIELDS`] and access by name.
+macro_rules! define_walker_params {
+    ($($f:ident / $set:ident : $ty:ty = $def:expr, $unit:literal, $bound:expr, $doc:literal;)*) => {
+        /// All parameters of one walker. SI units throughout; angles in radians, measured from
+        /// the vertical, positive leaning forward (MODEL.md section 2). Generated from the table
+        /// `walker_params_table!` (each field's unit, default, bound and doc: [`FIELDS`]).
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[serde(default, deny_unknown_fields)]
+        pub struct WalkerParams {
+            $(
+                #[doc = concat!($doc, " Unit: `", $unit, "`. Default: `", stringify!($def), "`.")]
+                pub $f: $ty,
+            )*
+        }
+
+        impl Default for WalkerParams {
+            fn default() -> Self {
+                WalkerParams { $($f: $def,)* }
+            }
+        }
+
+        /// Every field of [`WalkerParams`] (name, unit, bound, doc, kind), in declaration order.
+        pub const FIELDS: [FieldSpec; [$(stringify!($f)),*].len()] = [
+            $(
+                FieldSpec {
+                    name: stringify!($f),
+                    unit: $unit,
+                    bound: $bound,
+                    doc: $doc,
+                    kind: <$ty as FieldValue>::KIND,
+                },
+            )*
+        ];
+
+        impl WalkerParams {
+            /// Value of a numeric field by name.
+            pub fn get(&self, name: &str) -> Option<f64> {
+                match name {
+                    $(stringify!($f) => FieldValue::as_f64(&self.$f),)*
+                    _ => None,
+                }
+            }
+
+            fn number_mut(&mut self, name: &str) -> Option<&mut f64> {
+                match name {
+                    $(stringify!($f) => FieldValue::as_f64_mut(&mut self.$f),)*
+                    _ => None,
+                }
+            }
+
+            /// A flag by name, to set it (`None` for any other name).
+            pub fn flag_mut(&mut self, name: &str) -> Option<&mut bool> {
+                match name {
+                    $(stringify!($f) => FieldValue::as_flag_mut(&mut self.$f),)*
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+walker_params_table!(define_walker_params);
+
+const fn count_numeric() -> usize {
+    let mut n = 0;
+    let mut i = 0;
+    while i < FIELDS.len() {
+        if matches!(FIELDS[i].kind, FieldKind::Number) {
+            n += 1;
+        }
+        i += 1;
+    }
+    n
+}
+
 /// Names of the numeric fields, in declaration order (used by the Python mirror and sweeps).
-pub const NUMERIC_FIELDS: [&str; 31] = [
-    "g",
-    "l_h",
-    "l_n",
-    "l_t",
-    "l_p0",
-    "l_l",
-    "m_h",
-    "m_n",
-    "m_t",
-    "m_l",
-    "i_h",
-    "i_n",
-    "i_t",
-    "i_l",
-    "k_toe_p",
-    "k_toe_d",
-    "v_ref",
-    "k_hip_p",
-    "k_hip_d",
-    "theta_r",
-    "k_t_p",
-    "k_t_d",
-    "k_n_p",
-    "k_n_d",
-    "k_h_p",
-    "k_h_d",
-    "theta_c",
-    "phi_max",
-    "t_max",
-    "dt",
-    "heel_strike_tol",
-];
+pub const NUMERIC_FIELDS: [&str; count_numeric()] = {
+    let mut out = [""; count_numeric()];
+    let (mut i, mut j) = (0, 0);
+    while i < FIELDS.len() {
+        if matches!(FIELDS[i].kind, FieldKind::Number) {
+            out[j] = FIELDS[i].name;
+            j += 1;
+        }
+        i += 1;
+    }
+    out
+};
 
 impl WalkerParams {
-    /// Validating constructor: returns `params` if every field is admissible, else an
-    /// [`HeadstabError::InvalidParameter`] naming the first offending field.
-    pub fn new(params: WalkerParams) -> Result<Self> {
-        params.validate()?;
-        Ok(params)
-    }
-
-    /// Value of a numeric field by name.
-    pub fn get(&self, name: &str) -> Option<f64> {
-        Some(match name {
-            "g" => self.g,
-            "l_h" => self.l_h,
-            "l_n" => self.l_n,
-            "l_t" => self.l_t,
-            "l_p0" => self.l_p0,
-            "l_l" => self.l_l,
-            "m_h" => self.m_h,
-            "m_n" => self.m_n,
-            "m_t" => self.m_t,
-            "m_l" => self.m_l,
-            "i_h" => self.i_h,
-            "i_n" => self.i_n,
-            "i_t" => self.i_t,
-            "i_l" => self.i_l,
-            "k_toe_p" => self.k_toe_p,
-            "k_toe_d" => self.k_toe_d,
-            "v_ref" => self.v_ref,
-            "k_hip_p" => self.k_hip_p,
-            "k_hip_d" => self.k_hip_d,
-            "theta_r" => self.theta_r,
-            "k_t_p" => self.k_t_p,
-            "k_t_d" => self.k_t_d,
-            "k_n_p" => self.k_n_p,
-            "k_n_d" => self.k_n_d,
-            "k_h_p" => self.k_h_p,
-            "k_h_d" => self.k_h_d,
-            "theta_c" => self.theta_c,
-            "phi_max" => self.phi_max,
-            "t_max" => self.t_max,
-            "dt" => self.dt,
-            "heel_strike_tol" => self.heel_strike_tol,
-            _ => return None,
-        })
+    /// The table row of field `name`.
+    pub fn spec(name: &str) -> Option<&'static FieldSpec> {
+        FIELDS.iter().find(|f| f.name == name)
     }
 
     /// Set a numeric field by name (no validation; call [`WalkerParams::validate`] afterwards).
     pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
-        let slot = match name {
-            "g" => &mut self.g,
-            "l_h" => &mut self.l_h,
-            "l_n" => &mut self.l_n,
-            "l_t" => &mut self.l_t,
-            "l_p0" => &mut self.l_p0,
-            "l_l" => &mut self.l_l,
-            "m_h" => &mut self.m_h,
-            "m_n" => &mut self.m_n,
-            "m_t" => &mut self.m_t,
-            "m_l" => &mut self.m_l,
-            "i_h" => &mut self.i_h,
-            "i_n" => &mut self.i_n,
-            "i_t" => &mut self.i_t,
-            "i_l" => &mut self.i_l,
-            "k_toe_p" => &mut self.k_toe_p,
-            "k_toe_d" => &mut self.k_toe_d,
-            "v_ref" => &mut self.v_ref,
-            "k_hip_p" => &mut self.k_hip_p,
-            "k_hip_d" => &mut self.k_hip_d,
-            "theta_r" => &mut self.theta_r,
-            "k_t_p" => &mut self.k_t_p,
-            "k_t_d" => &mut self.k_t_d,
-            "k_n_p" => &mut self.k_n_p,
-            "k_n_d" => &mut self.k_n_d,
-            "k_h_p" => &mut self.k_h_p,
-            "k_h_d" => &mut self.k_h_d,
-            "theta_c" => &mut self.theta_c,
-            "phi_max" => &mut self.phi_max,
-            "t_max" => &mut self.t_max,
-            "dt" => &mut self.dt,
-            "heel_strike_tol" => &mut self.heel_strike_tol,
-            _ => return Err(HeadstabError::param(name, "unknown parameter")),
-        };
+        let slot = self
+            .number_mut(name)
+            .ok_or_else(|| HeadstabError::param(name, "unknown parameter"))?;
         *slot = value;
         Ok(())
     }
 
-    /// Check every field; the error names the first offending one.
+    /// Check every field against its bound in [`FIELDS`], then the bounds between fields and the
+    /// integrator's tolerances; the error names the first offending field.
     pub fn validate(&self) -> Result<()> {
-        for name in NUMERIC_FIELDS {
-            let v = self.get(name).expect("listed field");
+        let numeric = || FIELDS.iter().filter(|f| f.kind == FieldKind::Number);
+        for f in numeric() {
+            let v = self.get(f.name).expect("numeric field");
             if !v.is_finite() {
                 return Err(HeadstabError::param(
-                    name,
+                    f.name,
                     format!("must be finite, got {v}"),
                 ));
             }
         }
-        let positive = [
-            "g",
-            "l_h",
-            "l_n",
-            "l_t",
-            "l_p0",
-            "l_l",
-            "m_h",
-            "m_n",
-            "m_t",
-            "m_l",
-            "t_max",
-            "dt",
-            "heel_strike_tol",
-        ];
-        for name in positive {
-            let v = self.get(name).expect("listed field");
-            if v <= 0.0 {
-                return Err(HeadstabError::param(name, format!("must be > 0, got {v}")));
+        for f in numeric() {
+            f.bound
+                .check(f.name, f.unit, self.get(f.name).expect("numeric field"))?;
+        }
+        for f in numeric() {
+            if let Bound::PositiveBelow(other) = f.bound {
+                let (v, limit) = (self.get(f.name), self.get(other));
+                if let (Some(v), Some(limit)) = (v, limit) {
+                    if v >= limit {
+                        return Err(HeadstabError::param(
+                            f.name,
+                            format!("must be < {other} = {limit}, got {v}"),
+                        ));
+                    }
+                }
             }
-        }
-        let non_negative = [
-            "i_h", "i_n", "i_t", "i_l", "k_toe_p", "k_toe_d", "k_hip_p", "k_hip_d", "k_t_p",
-            "k_t_d", "k_n_p", "k_n_d", "k_h_p", "k_h_d", "v_ref",
-        ];
-        for name in non_negative {
-            let v = self.get(name).expect("listed field");
-            if v < 0.0 {
-                return Err(HeadstabError::param(name, format!("must be >= 0, got {v}")));
-            }
-        }
-        if self.l_l >= self.l_p0 {
-            return Err(HeadstabError::param(
-                "l_l",
-                format!(
-                    "leg mass must sit between hip and toe (l_l < l_p0 = {}), got {}",
-                    self.l_p0, self.l_l
-                ),
-            ));
-        }
-        if !(self.theta_c > 0.0 && self.theta_c < std::f64::consts::FRAC_PI_2) {
-            return Err(HeadstabError::param(
-                "theta_c",
-                format!("must lie in (0, pi/2), got {}", self.theta_c),
-            ));
-        }
-        if !(self.phi_max > 0.0 && self.phi_max < std::f64::consts::FRAC_PI_2) {
-            return Err(HeadstabError::param(
-                "phi_max",
-                format!("must lie in (0, pi/2), got {}", self.phi_max),
-            ));
-        }
-        if !(MIN_DT..=0.1).contains(&self.dt) {
-            return Err(HeadstabError::param(
-                "dt",
-                format!("must lie in [{MIN_DT:e}, 0.1] s, got {}", self.dt),
-            ));
         }
         if let Integrator::DormandPrince { rtol, atol, h_max } = self.integrator {
             for (name, v) in [
@@ -473,6 +521,80 @@ mod tests {
             Err(HeadstabError::InvalidParameter { field, .. }) if field == "integrator.rtol"
         ));
         assert!(WalkerParams::default().set("nope", 1.0).is_err());
+    }
+
+    #[test]
+    fn the_table_lists_every_field_once_with_unit_and_doc() {
+        let json: serde_json::Value =
+            serde_json::from_str(&WalkerParams::default().to_json()).unwrap();
+        let keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        let names: Vec<&str> = FIELDS.iter().map(|f| f.name).collect();
+        assert_eq!(keys, names, "the table is the struct, in order");
+        for f in FIELDS {
+            assert!(
+                !f.unit.is_empty() && !f.doc.is_empty() && !f.doc.contains('\n'),
+                "{}",
+                f.name
+            );
+            assert_eq!(WalkerParams::spec(f.name), Some(&f));
+            assert_eq!(
+                f.kind == FieldKind::Number,
+                f.bound != Bound::NotNumeric,
+                "{}: numbers and only numbers are bounded",
+                f.name
+            );
+        }
+        assert_eq!(NUMERIC_FIELDS.len(), 31);
+        assert_eq!(NUMERIC_FIELDS[30], "heel_strike_tol");
+    }
+
+    #[test]
+    fn bounds_are_the_validation() {
+        // just outside each finite end of every bound is rejected, the end itself or just inside
+        // accepted, with the field named
+        for f in FIELDS.iter().filter(|f| f.kind == FieldKind::Number) {
+            let (lo, hi, lo_in, hi_in) = match f.bound {
+                Bound::Finite => continue,
+                Bound::Positive => (0.0, f64::INFINITY, false, false),
+                Bound::NonNegative => (0.0, f64::INFINITY, true, false),
+                Bound::PositiveBelow(o) => {
+                    (0.0, WalkerParams::default().get(o).unwrap(), false, false)
+                }
+                Bound::Open(lo, hi) => (lo, hi, false, false),
+                Bound::Closed(lo, hi) => (lo, hi, true, true),
+                Bound::NotNumeric => unreachable!(),
+            };
+            let ok = |v: f64| {
+                let mut p = WalkerParams::default();
+                for g in FIELDS {
+                    if g.bound == Bound::PositiveBelow(f.name) {
+                        p.set(g.name, 1e-300).unwrap(); // keep the bound between fields met
+                    }
+                }
+                p.set(f.name, v).unwrap();
+                match p.validate() {
+                    Ok(()) => true,
+                    Err(HeadstabError::InvalidParameter { field, .. }) => {
+                        assert_eq!(field, f.name);
+                        false
+                    }
+                    Err(e) => panic!("{e}"),
+                }
+            };
+            let eps = |x: f64| 1e-9 * x.abs().max(1e-9);
+            assert_eq!(ok(lo), lo_in, "{} = {lo}", f.name);
+            assert!(!ok(lo - eps(lo)), "{}", f.name);
+            assert!(ok(lo + eps(lo)), "{}", f.name);
+            if hi.is_finite() {
+                assert_eq!(ok(hi), hi_in, "{} = {hi}", f.name);
+                assert!(!ok(hi + eps(hi)), "{}", f.name);
+            }
+        }
     }
 
     #[test]

@@ -1,27 +1,28 @@
 //! `WalkerParams`: every number of the model, validated on assignment.
 
 use pyo3::prelude::*;
-
-use crate::error::HeadstabError;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBool, PyDict, PyFloat};
 
 use super::*;
+use crate::error::HeadstabError;
 use crate::model::Model;
-use crate::params::{Integrator, WalkerParams, NUMERIC_FIELDS};
+use crate::params::{
+    walker_params_table, Bound as ParamBound, FieldKind, FieldSpec, Integrator, WalkerParams,
+    FIELDS, NUMERIC_FIELDS,
+};
 
 // ---------------------------------------------------------------------------------------------
 // WalkerParams
 
 /// All parameters of one walker (SI units, radians). Keyword arguments override the paper's
 /// defaults; every assignment is validated and a bad value raises `InvalidParameterError` naming
-/// the field (the object is left unchanged).
+/// the field (the object is left unchanged). Each field's unit, default, bounds and doc:
+/// `WalkerParams.field_table()`.
 #[pyclass(name = "WalkerParams", module = "headstab_gym._core")]
 #[derive(Clone)]
 pub struct PyWalkerParams {
     pub(crate) inner: WalkerParams,
 }
-
-pub(crate) const BOOL_FIELDS: [&str; 2] = ["toe_unilateral", "toe_off_impulse"];
 
 pub(crate) fn parse_integrator(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<Integrator> {
     let text: String = if let Ok(s) = v.extract::<String>() {
@@ -69,41 +70,43 @@ pub(crate) fn apply_field(
     name: &str,
     v: &Bound<'_, PyAny>,
 ) -> PyResult<()> {
-    if NUMERIC_FIELDS.contains(&name) {
-        if v.is_instance_of::<pyo3::types::PyBool>() {
-            return Err(param_err(py, name, "must be a number, got a bool"));
+    let Some(spec) = WalkerParams::spec(name) else {
+        return Err(param_err(py, name, "unknown parameter"));
+    };
+    match spec.kind {
+        FieldKind::Number => {
+            if v.is_instance_of::<PyBool>() {
+                return Err(param_err(py, name, "must be a number, got a bool"));
+            }
+            let x: f64 = v
+                .extract()
+                .map_err(|_| param_err(py, name, format!("must be a number, got {v}")))?;
+            p.set(name, x).map_err(|e| to_py(py, e))
         }
-        let x: f64 = v
-            .extract()
-            .map_err(|_| param_err(py, name, format!("must be a number, got {v}")))?;
-        p.set(name, x).map_err(|e| to_py(py, e))
-    } else if BOOL_FIELDS.contains(&name) {
-        let b: bool = v
-            .cast::<pyo3::types::PyBool>()
-            .map_err(|_| param_err(py, name, format!("must be a bool, got {v}")))?
-            .is_true();
-        if name == "toe_unilateral" {
-            p.toe_unilateral = b;
-        } else {
-            p.toe_off_impulse = b;
+        FieldKind::Flag => {
+            let b = v
+                .cast::<PyBool>()
+                .map_err(|_| param_err(py, name, format!("must be a bool, got {v}")))?
+                .is_true();
+            *p.flag_mut(name).expect("a flag of the table") = b;
+            Ok(())
         }
-        Ok(())
-    } else if name == "integrator" {
-        p.integrator = parse_integrator(py, v)?;
-        Ok(())
-    } else {
-        Err(param_err(py, name, "unknown parameter"))
+        FieldKind::Integrator => {
+            p.integrator = parse_integrator(py, v)?;
+            Ok(())
+        }
     }
 }
 
 /// A validation error caused by assigning `field`: when it names another field (a constraint
-/// between two fields), name the assigned one and say which constraint it broke.
+/// between two fields), name the assigned one and say which constraint it broke. An error on a
+/// part of the field (`integrator.rtol`) keeps its name.
 pub(crate) fn blame(e: HeadstabError, field: &str) -> HeadstabError {
     match e {
         HeadstabError::InvalidParameter {
             field: other,
             reason,
-        } if other != field => {
+        } if other != field && !other.starts_with(&format!("{field}.")) => {
             HeadstabError::param(field, format!("conflicts with `{other}`: {other} {reason}"))
         }
         e => e,
@@ -128,62 +131,75 @@ pub(crate) fn params_with(
     Ok(p)
 }
 
+/// A field's value as Python sees it: a float, a bool, or the integrator's dict.
+trait FieldPy {
+    fn to_py<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>>;
+}
+
+impl FieldPy for f64 {
+    fn to_py<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(PyFloat::new(py, *self).into_any())
+    }
+}
+
+impl FieldPy for bool {
+    fn to_py<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(PyBool::new(py, *self).to_owned().into_any())
+    }
+}
+
+impl FieldPy for Integrator {
+    fn to_py<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(integrator_dict(py, self)?.into_any())
+    }
+}
+
+/// Fields in the order `to_dict` and `field_names` list them: the numbers, the integrator, the
+/// flags (each group in declaration order).
+fn dict_order() -> impl Iterator<Item = &'static FieldSpec> {
+    [FieldKind::Number, FieldKind::Integrator, FieldKind::Flag]
+        .into_iter()
+        .flat_map(|k| FIELDS.iter().filter(move |f| f.kind == k))
+}
+
+/// The Python side of the parameter table (`crate::params::walker_params_table`): one property
+/// per field, its docstring the table's doc and unit, every assignment validated.
 macro_rules! params_class {
-    ($(($f:ident, $set:ident)),* $(,)?) => {
+    ($($f:ident / $set:ident : $ty:ty = $def:expr, $unit:literal, $bound:expr, $doc:literal;)*) => {
+        impl PyWalkerParams {
+            /// The Python value of field `name` (`None`: no such field).
+            fn field_object<'py>(
+                &self,
+                py: Python<'py>,
+                name: &str,
+            ) -> PyResult<Option<Bound<'py, PyAny>>> {
+                match name {
+                    $(stringify!($f) => FieldPy::to_py(&self.inner.$f, py).map(Some),)*
+                    _ => Ok(None),
+                }
+            }
+        }
+
         #[pymethods]
         impl PyWalkerParams {
             $(
+                #[doc = concat!($doc, " [", $unit, "]")]
                 #[getter]
-                fn $f(&self) -> f64 {
-                    self.inner.$f
+                fn $f<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+                    FieldPy::to_py(&self.inner.$f, py)
                 }
                 #[setter]
                 fn $set(&mut self, py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<()> {
-                    let mut p = self.inner.clone();
-                    apply_field(py, &mut p, stringify!($f), v)?;
-                    p.validate().map_err(|e| to_py(py, blame(e, stringify!($f))))?;
-                    self.inner = p;
-                    Ok(())
+                    self.assign(py, stringify!($f), v)
                 }
             )*
 
             #[new]
             #[pyo3(signature = (**kwargs))]
             fn new(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-                Ok(PyWalkerParams { inner: params_with(py, &WalkerParams::default(), kwargs)? })
-            }
-
-            /// Integrator: `{"kind": "rk4"}` or `{"kind": "dormand_prince", "rtol", "atol",
-            /// "h_max"}`; assign a dict or the strings "rk4" / "dormand_prince".
-            #[getter]
-            fn integrator<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-                integrator_dict(py, &self.inner.integrator)
-            }
-            #[setter]
-            fn set_integrator(&mut self, py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<()> {
-                let mut p = self.inner.clone();
-                apply_field(py, &mut p, "integrator", v)?;
-                p.validate().map_err(|e| to_py(py, e))?;
-                self.inner = p;
-                Ok(())
-            }
-            /// The ground only pushes (unilateral toe spring).
-            #[getter]
-            fn toe_unilateral(&self) -> bool {
-                self.inner.toe_unilateral
-            }
-            #[setter]
-            fn set_toe_unilateral(&mut self, py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<()> {
-                apply_field(py, &mut self.inner, "toe_unilateral", v)
-            }
-            /// Apply the velocity-driven toe-off impulse at heel strike.
-            #[getter]
-            fn toe_off_impulse(&self) -> bool {
-                self.inner.toe_off_impulse
-            }
-            #[setter]
-            fn set_toe_off_impulse(&mut self, py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<()> {
-                apply_field(py, &mut self.inner, "toe_off_impulse", v)
+                Ok(PyWalkerParams {
+                    inner: params_with(py, &WalkerParams::default(), kwargs)?,
+                })
             }
 
             /// Names of the numeric fields, in declaration order.
@@ -192,30 +208,56 @@ macro_rules! params_class {
                 NUMERIC_FIELDS.to_vec()
             }
 
-            /// Names of every field (numeric, integrator, flags).
+            /// Names of every field: the numbers, the integrator, the flags.
             #[staticmethod]
             fn field_names() -> Vec<&'static str> {
-                let mut v = NUMERIC_FIELDS.to_vec();
-                v.push("integrator");
-                v.extend(BOOL_FIELDS);
-                v
+                dict_order().map(|f| f.name).collect()
+            }
+
+            /// The parameter table, one ``(name, unit, default, bounds, doc)`` per field in declaration
+            /// order: ``bounds`` is the admissible set in interval notation (``"(0, inf)"``,
+            /// ``"[1e-7, 0.1]"``, ``"(0, l_p0)"``: below another field), ``None`` for the integrator and
+            /// the flags. Every numeric field must also be finite.
+            #[staticmethod]
+            #[allow(clippy::type_complexity)]
+            fn field_table(
+                py: Python<'_>,
+            ) -> PyResult<
+                Vec<(
+                    &'static str,
+                    &'static str,
+                    Bound<'_, PyAny>,
+                    Option<String>,
+                    &'static str,
+                )>,
+            > {
+                let d = PyWalkerParams {
+                    inner: WalkerParams::default(),
+                };
+                FIELDS
+                    .iter()
+                    .map(|f| {
+                        let default = d.field_object(py, f.name)?.expect("a field of the table");
+                        let bounds = (f.bound != ParamBound::NotNumeric).then(|| f.bound.interval());
+                        Ok((f.name, f.unit, default, bounds, f.doc))
+                    })
+                    .collect()
             }
 
             /// A copy with the given fields replaced (validated together).
             #[pyo3(signature = (**kwargs))]
             fn replace(&self, py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-                Ok(PyWalkerParams { inner: params_with(py, &self.inner, kwargs)? })
+                Ok(PyWalkerParams {
+                    inner: params_with(py, &self.inner, kwargs)?,
+                })
             }
 
             /// Plain dict of every field (JSON-compatible).
             fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
                 let d = PyDict::new(py);
-                for name in NUMERIC_FIELDS {
-                    d.set_item(name, self.inner.get(name).unwrap_or(f64::NAN))?;
+                for f in dict_order() {
+                    d.set_item(f.name, self.field_object(py, f.name)?)?;
                 }
-                d.set_item("integrator", integrator_dict(py, &self.inner.integrator)?)?;
-                d.set_item("toe_unilateral", self.inner.toe_unilateral)?;
-                d.set_item("toe_off_impulse", self.inner.toe_off_impulse)?;
                 Ok(d)
             }
 
@@ -223,7 +265,9 @@ macro_rules! params_class {
             /// ones raise `InvalidParameterError`.
             #[staticmethod]
             fn from_dict(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyResult<Self> {
-                Ok(PyWalkerParams { inner: params_with(py, &WalkerParams::default(), Some(d))? })
+                Ok(PyWalkerParams {
+                    inner: params_with(py, &WalkerParams::default(), Some(d))?,
+                })
             }
 
             /// Pretty JSON of every field (the core's serde format).
@@ -268,25 +312,20 @@ macro_rules! params_class {
                 }
             }
 
-            fn __repr__(&self) -> String {
-                let d = WalkerParams::default();
+            /// ``WalkerParams(...)`` with the fields that differ from the defaults.
+            fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+                let d = PyWalkerParams {
+                    inner: WalkerParams::default(),
+                };
                 let mut parts = Vec::new();
-                for name in NUMERIC_FIELDS {
-                    let v = self.inner.get(name).unwrap_or(f64::NAN);
-                    if Some(v) != d.get(name) {
-                        parts.push(format!("{name}={v}"));
+                for f in FIELDS.iter() {
+                    let v = self.field_object(py, f.name)?.expect("a field of the table");
+                    let dv = d.field_object(py, f.name)?.expect("a field of the table");
+                    if !v.eq(&dv)? {
+                        parts.push(format!("{}={}", f.name, v.repr()?));
                     }
                 }
-                if self.inner.integrator != d.integrator {
-                    parts.push(format!("integrator={:?}", self.inner.integrator));
-                }
-                if self.inner.toe_unilateral != d.toe_unilateral {
-                    parts.push(format!("toe_unilateral={}", self.inner.toe_unilateral));
-                }
-                if self.inner.toe_off_impulse != d.toe_off_impulse {
-                    parts.push(format!("toe_off_impulse={}", self.inner.toe_off_impulse));
-                }
-                format!("WalkerParams({})", parts.join(", "))
+                Ok(format!("WalkerParams({})", parts.join(", ")))
             }
 
             fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
@@ -297,39 +336,19 @@ macro_rules! params_class {
     };
 }
 
-params_class!(
-    (g, set_g),
-    (l_h, set_l_h),
-    (l_n, set_l_n),
-    (l_t, set_l_t),
-    (l_p0, set_l_p0),
-    (l_l, set_l_l),
-    (m_h, set_m_h),
-    (m_n, set_m_n),
-    (m_t, set_m_t),
-    (m_l, set_m_l),
-    (i_h, set_i_h),
-    (i_n, set_i_n),
-    (i_t, set_i_t),
-    (i_l, set_i_l),
-    (k_toe_p, set_k_toe_p),
-    (k_toe_d, set_k_toe_d),
-    (v_ref, set_v_ref),
-    (k_hip_p, set_k_hip_p),
-    (k_hip_d, set_k_hip_d),
-    (theta_r, set_theta_r),
-    (k_t_p, set_k_t_p),
-    (k_t_d, set_k_t_d),
-    (k_n_p, set_k_n_p),
-    (k_n_d, set_k_n_d),
-    (k_h_p, set_k_h_p),
-    (k_h_d, set_k_h_d),
-    (theta_c, set_theta_c),
-    (phi_max, set_phi_max),
-    (t_max, set_t_max),
-    (dt, set_dt),
-    (heel_strike_tol, set_heel_strike_tol),
-);
+walker_params_table!(params_class);
+
+impl PyWalkerParams {
+    /// Assign `v` to field `name`, validated with every other field; on error `self` is left
+    /// unchanged and the error names `name`.
+    fn assign(&mut self, py: Python<'_>, name: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut p = self.inner.clone();
+        apply_field(py, &mut p, name, v)?;
+        p.validate().map_err(|e| to_py(py, blame(e, name)))?;
+        self.inner = p;
+        Ok(())
+    }
+}
 
 pub(crate) fn params_arg(
     py: Python<'_>,
