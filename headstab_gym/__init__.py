@@ -28,12 +28,15 @@ from headstab_gym._core import (
 from headstab_gym._core import __version__ as __version__
 
 ENV_ID = "HeadStabWalker-v0"
-from headstab_gym.envs.walker import ENV_DEFAULTS  # noqa: E402  (after the native module)
+# after the native module
+from headstab_gym.config import DEFAULTS as ENV_DEFAULTS  # noqa: E402
+from headstab_gym.config import EnvConfig  # noqa: E402
 
 __all__ = [
     "COORD_NAMES",
     "ENV_DEFAULTS",
     "ENV_ID",
+    "EnvConfig",
     "FALL_REASONS",
     "NUMERIC_FIELDS",
     "SECTION_NAMES",
@@ -54,7 +57,7 @@ def register_envs() -> None:
     """Register ``HeadStabWalker-v0`` with Gymnasium (idempotent)."""
     import gymnasium as gym
 
-    from headstab_gym.envs.walker import DEFAULT_MAX_EPISODE_STEPS
+    from headstab_gym.config import DEFAULT_MAX_EPISODE_STEPS
 
     if ENV_ID in gym.registry:
         return

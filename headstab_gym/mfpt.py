@@ -22,13 +22,12 @@ through the native vector env (direct only; slower: a Python call per control pe
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -140,28 +139,24 @@ class MfptResult:
         return d
 
     @classmethod
-    def _from_core(cls, text: str, target: str, wall: float | None = None) -> MfptResult:
-        d = json.loads(text)
+    def _from_core(cls, r: _core.MfptResult, target: str, wall: float | None = None) -> MfptResult:
+        """The Python result of the core's typed result ``r`` for ``target`` (``wall``: the wall
+        time of the whole call, when it is longer than the estimator's own)."""
         return cls(
             target=target,
-            method=d["method"],
-            estimate=float(d["estimate"]) if d["estimate"] is not None else math.inf,
-            ci95=(
-                float(d["ci95"][0]),
-                float(d["ci95"][1]) if d["ci95"][1] is not None else math.inf,
-            ),
-            episodes=int(d["episodes"]),
-            falls=int(d["falls"]),
-            censored=int(d["censored"]),
-            total_steps=int(d["total_steps"]),
-            wall_time_s=float(wall if wall is not None else d["wall_time_s"]),
-            seed=int(d["seed"]),
-            sigma=float(d["sigma"]),
-            fall_reasons={k: int(v) for k, v in d["fall_reasons"].items()},
-            diagnostics={
-                k: (math.inf if v is None else float(v)) for k, v in d["diagnostics"].items()
-            },
-            notes=list(d["notes"]),
+            method=r.method,
+            estimate=r.estimate,
+            ci95=r.ci95,
+            episodes=r.episodes,
+            falls=r.falls,
+            censored=r.censored,
+            total_steps=r.total_steps,
+            wall_time_s=float(wall if wall is not None else r.wall_time_s),
+            seed=r.seed,
+            sigma=r.sigma,
+            fall_reasons=r.fall_reasons,
+            diagnostics=r.diagnostics,
+            notes=r.notes,
         )
 
 
@@ -332,8 +327,8 @@ def _direct_python(
     venv.close()
     if bar is not None:
         bar.close()
-    text = _core.summarize_direct(steps, reasons, seed, sigma)
-    return MfptResult._from_core(text, "python_policy", time.perf_counter() - t0)
+    core_result = _core.summarize_direct(steps, reasons, seed, sigma)
+    return MfptResult._from_core(core_result, "python_policy", time.perf_counter() - t0)
 
 
 def mfpt(
@@ -532,15 +527,19 @@ def _rare_or_renewal(
     branches make theirs open-ended, so the bar shows the count and the rate)."""
     if sigma <= 0:
         raise ValueError("renewal and rare-event estimators need sigma > 0")
-    which = method if method == "renewal" else rare_method
-    if which not in ("renewal", "is", "ams"):
+    which: Literal["renewal", "is", "ams"]
+    if method == "renewal":
+        which = "renewal"
+    elif rare_method in ("is", "ams"):
+        which = "is" if rare_method == "is" else "ams"
+    else:
         raise ValueError(f"rare_method must be 'is' or 'ams', got {rare_method!r}")
     n = options.get("excursions", 2000)  # the core's default for renewal
     total = int(n) if which == "renewal" and isinstance(n, int) else None
     bar = _progress(total, f"MFPT {name} sigma={sigma:g} ({which})", progress, unit="exc")
     t0 = time.perf_counter()
     try:
-        text = _core.mfpt_kernel_method(
+        core_result = _core.mfpt_kernel_method(
             core_target,
             sigma,
             which,
@@ -554,7 +553,7 @@ def _rare_or_renewal(
     finally:
         if bar is not None:
             bar.close()
-    return MfptResult._from_core(text, name, time.perf_counter() - t0)
+    return MfptResult._from_core(core_result, name, time.perf_counter() - t0)
 
 
 __all__ = ["METHODS", "MfptResult", "mfpt"]

@@ -21,7 +21,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from headstab_gym._core import FALL_REASONS, BatchEnv
-from headstab_gym.envs.walker import DEFAULT_CONTROL_DT, check_action, spaces_of
+from headstab_gym.config import DEFAULT_MAX_EPISODE_STEPS, DEFAULTS, make_core
+from headstab_gym.envs.walker import check_action, spaces_of
 
 _FALLS = np.array([*FALL_REASONS, None], dtype=object)  # index -1 -> None
 _FAST_DTYPES = (np.dtype(np.float64), np.dtype(np.float32))
@@ -84,7 +85,7 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     metadata: dict[str, Any] = {
         "autoreset_mode": AutoresetMode.NEXT_STEP,
         "render_modes": ["rgb_array"],
-        "render_fps": int(round(1.0 / DEFAULT_CONTROL_DT)),
+        "render_fps": int(round(1.0 / DEFAULTS.control_dt)),
     }
 
     def __init__(
@@ -112,13 +113,12 @@ class HeadStabVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             AutoresetMode.SAME_STEP: "same_step",
             AutoresetMode.DISABLED: "disabled",
         }[mode]
-        self._core = BatchEnv(num_envs, autoreset=core_mode, **config)
+        self._core, self.config = make_core(num_envs, core_mode, config)
         self.num_envs = self._core.num_envs
-        self.config: dict[str, Any] = self._core.config()
-        self.neck_control: str = self._core.neck_control
-        self.control_dt: float = self._core.control_dt
-        self.torque_limits = self._core.torque_limits
-        self.params = self._core.params
+        self.neck_control: str = self.config.neck_control
+        self.control_dt: float = self.config.control_dt
+        self.torque_limits: tuple[float, float] = self.config.torque_limits
+        self.params = self.config.params
         self.obs_names: list[str] = list(self._core.obs_names)
         self.single_action_space, self.single_observation_space = spaces_of(self._core)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -259,8 +259,6 @@ def make_sb3_vec_env(num_envs: int = 8, seed: int | None = None, **env_kwargs: A
     ends are reset within the step (SB3 semantics): ``infos[i]["terminal_observation"]`` holds the
     last observation and ``infos[i]["TimeLimit.truncated"]`` says whether it was a truncation.
     """
-    from headstab_gym.envs.walker import DEFAULT_MAX_EPISODE_STEPS
-
     env_kwargs.setdefault("max_episode_steps", DEFAULT_MAX_EPISODE_STEPS)
     cls = _sb3_class()
     venv = cls(num_envs, **env_kwargs)
@@ -282,12 +280,11 @@ def _sb3_class() -> type:
         """Stable-Baselines3 ``VecEnv`` over the Rust engine (same-step autoreset)."""
 
         def __init__(self, num_envs: int = 8, render_mode: str | None = None, **kw: Any) -> None:
-            self._core = BatchEnv(num_envs, autoreset="same_step", **kw)
-            self.config: dict[str, Any] = self._core.config()
-            self.neck_control: str = self._core.neck_control
-            self.control_dt = self._core.control_dt
-            self.torque_limits = self._core.torque_limits
-            self.params = self._core.params
+            self._core, self.config = make_core(num_envs, "same_step", kw)
+            self.neck_control: str = self.config.neck_control
+            self.control_dt = self.config.control_dt
+            self.torque_limits: tuple[float, float] = self.config.torque_limits
+            self.params = self.config.params
             self.obs_names: list[str] = list(self._core.obs_names)
             act_space, obs_space = spaces_of(self._core)
             self.render_mode = render_mode

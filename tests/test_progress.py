@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -88,14 +87,10 @@ def test_kernel_methods_report_finished_excursions(capsys) -> None:
     from headstab_gym.mfpt import mfpt
 
     seen: list[int] = []
-    text = _core.mfpt_kernel_method("A", 0.03, "renewal", 1, {"excursions": 300}, None, seen.append)
-    quiet = _core.mfpt_kernel_method("A", 0.03, "renewal", 1, {"excursions": 300}, None)
-    a, b = json.loads(text), json.loads(quiet)  # the callback changes no result
-    assert (a["estimate"], a["ci95"], a["total_steps"]) == (
-        b["estimate"],
-        b["ci95"],
-        b["total_steps"],
-    )
+    a = _core.mfpt_kernel_method("A", 0.03, "renewal", 1, {"excursions": 300}, None, seen.append)
+    b = _core.mfpt_kernel_method("A", 0.03, "renewal", 1, {"excursions": 300}, None)
+    # the callback changes no result
+    assert (a.estimate, a.ci95, a.total_steps) == (b.estimate, b.ci95, b.total_steps)
     assert seen == sorted(seen) and all(0 < n <= 300 for n in seen)
     r = mfpt("A", 0.03, "renewal", excursions=300, seed=1, progress=True)
     err = capsys.readouterr().err

@@ -8,20 +8,20 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from headstab_gym._core import BatchEnv, env_defaults
+from headstab_gym._core import BatchEnv
+from headstab_gym.config import DEFAULT_MAX_EPISODE_STEPS as DEFAULT_MAX_EPISODE_STEPS
+from headstab_gym.config import DEFAULTS, EnvConfig, make_core
 
-#: The env's default arguments, defined once in the Rust core (``headstab_gym._core.env_defaults``).
-ENV_DEFAULTS: dict[str, Any] = env_defaults()
+#: The env's default arguments (:data:`headstab_gym.config.DEFAULTS`, from the Rust core).
+ENV_DEFAULTS: EnvConfig = DEFAULTS
 #: Neck and head torques (N m) of action +1 in ``"torque"`` and ``"residual"`` modes.
-TORQUE_LIMITS: tuple[float, float] = tuple(ENV_DEFAULTS["torque_limits"])  # type: ignore[assignment]
+TORQUE_LIMITS: tuple[float, float] = DEFAULTS.torque_limits
 #: Default control period (s).
-DEFAULT_CONTROL_DT: float = float(ENV_DEFAULTS["control_dt"])
+DEFAULT_CONTROL_DT: float = DEFAULTS.control_dt
 #: Default action mode.
-DEFAULT_NECK_CONTROL: str = str(ENV_DEFAULTS["neck_control"])
+DEFAULT_NECK_CONTROL: str = DEFAULTS.neck_control
 #: Default terrain texture (rad).
-DEFAULT_TERRAIN_SIGMA: float = float(ENV_DEFAULTS["terrain_sigma"])
-#: Env-step limit of the registered id (TimeLimit): 60 s of walking at the default period.
-DEFAULT_MAX_EPISODE_STEPS: int = int(round(60.0 / DEFAULT_CONTROL_DT))
+DEFAULT_TERRAIN_SIGMA: float = DEFAULTS.terrain_sigma
 
 NECK_CONTROLS = ("torque", "residual", "setpoint", "pd", "rigid")
 
@@ -80,13 +80,13 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
       at the physics rate, so the zero action is exactly Model B at any control period.
     - ``"residual"``: ``a * torque_limits`` (N m, default 50) is added to the PD torques; the
       zero action is also exactly Model B.
-
-    In every actuated mode the applied neck and head torques saturate at ``torque_limits`` (the
-    actuators' strength; the paper's PD stays far below it).
     - ``"torque"``: ``a * torque_limits`` replaces the neck and head torques, held over the
       control period.
     - ``"pd"``: Model B (or ``neck_law``); the action is ignored.
     - ``"rigid"``: Model A (rigid neck); the action is ignored.
+
+    In every actuated mode the applied neck and head torques saturate at ``torque_limits`` (the
+    actuators' strength; the paper's PD stays far below it).
 
     ``neck_law`` (a dict of gains, see ``headstab_gym.policies.TunedPD``) replaces the paper's PD
     as the law that ``"setpoint"``, ``"residual"`` and ``"pd"`` act on.
@@ -126,6 +126,8 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
     Gaussian noise of that standard deviation to every free entry of the pre-impact state before
     the heel strike. Everything is a deterministic function of the seed: ``reset(seed=s)`` starts
     episode 0 of terrain stream ``s``; later ``reset()`` calls start episodes 1, 2, ... of it.
+    ``reset`` takes no options (``options`` must be None or empty; anything else raises
+    ``ValueError``). ``info`` holds ``walking_steps`` (0), ``slope``, ``seed`` and ``episode``.
 
     ## Episode End
 
@@ -150,8 +152,9 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
              reset_noise_scale=0.0, render_mode=None)
     ```
 
-    The defaults are ``headstab_gym.ENV_DEFAULTS`` (defined once, in the Rust core); an unknown
-    argument or a value of the wrong type raises ``InvalidArgumentError`` naming it.
+    The defaults are ``headstab_gym.config.DEFAULTS`` (an ``EnvConfig``, defined once in the Rust
+    core); ``env.unwrapped.config`` is the resolved ``EnvConfig`` of an env. An unknown argument
+    or a value of the wrong type raises ``InvalidArgumentError`` naming it.
     ``render_mode``: ``"rgb_array"`` (uint8 H x W x 3) or ``"human"`` (a matplotlib window);
     ``metadata["render_fps"] = 1 / control_dt``. ``docs/ARENA.md`` records how the defaults were
     chosen, with the commands that measured them.
@@ -176,12 +179,11 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(
                 f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}"
             )
-        self._core = BatchEnv(1, autoreset="disabled", **config)
-        self.config: dict[str, Any] = self._core.config()
-        self.neck_control: str = self._core.neck_control
-        self.control_dt: float = self._core.control_dt
-        self.params = self._core.params
-        self.torque_limits = self._core.torque_limits
+        self._core, self.config = make_core(1, "disabled", config)
+        self.neck_control: str = self.config.neck_control
+        self.control_dt: float = self.config.control_dt
+        self.params = self.config.params
+        self.torque_limits: tuple[float, float] = self.config.torque_limits
         self.obs_names: list[str] = list(self._core.obs_names)
         self.action_space, self.observation_space = spaces_of(self._core)
         self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.control_dt)))}
@@ -199,6 +201,8 @@ class HeadStabWalkerEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        if options:
+            raise ValueError(f"HeadStabWalker-v0 takes no reset options, got {sorted(options)}")
         super().reset(seed=seed)
         if seed is not None:
             self._core.reset_one(0, int(seed))

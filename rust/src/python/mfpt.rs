@@ -15,7 +15,7 @@ use super::{
 };
 use crate::batch::cached_limit_cycle;
 use crate::control::NeckControl;
-use crate::error::{HeadstabError, Result};
+use crate::error::Result;
 use crate::events::{Fall, FallReason};
 use crate::mfpt::direct::{run_one, summarize, Episode};
 use crate::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
@@ -124,8 +124,107 @@ macro_rules! with_process {
     };
 }
 
-fn result_json(r: &MfptResult) -> Result<String> {
-    serde_json::to_string(r).map_err(|e| HeadstabError::Serde(e.to_string()))
+/// One MFPT estimate of the Rust estimators, as they return it (``headstab_gym.mfpt.MfptResult``
+/// adds the target's name and the wall time of the whole call). Non-finite numbers stay what they
+/// are: ``estimate`` and the interval's upper end are ``inf`` when nothing fell.
+#[pyclass(name = "MfptResult", module = "headstab_gym._core", frozen)]
+pub struct PyMfptResult {
+    pub(crate) inner: MfptResult,
+}
+
+impl From<MfptResult> for PyMfptResult {
+    fn from(inner: MfptResult) -> Self {
+        PyMfptResult { inner }
+    }
+}
+
+#[pymethods]
+impl PyMfptResult {
+    /// The estimator: ``"direct"``, ``"renewal"``, ``"rare_is"`` or ``"rare_ams"``.
+    #[getter]
+    fn method(&self) -> &str {
+        &self.inner.method
+    }
+
+    /// Estimated MFPT (walking steps); ``inf`` when nothing fell.
+    #[getter]
+    fn estimate(&self) -> f64 {
+        self.inner.estimate
+    }
+
+    /// 95 % confidence interval ``(lo, hi)`` (walking steps).
+    #[getter]
+    fn ci95(&self) -> (f64, f64) {
+        self.inner.ci95
+    }
+
+    /// Episodes (direct), excursions (renewal) or initial particles over all repetitions (rare).
+    #[getter]
+    fn episodes(&self) -> u64 {
+        self.inner.episodes
+    }
+
+    /// Falls observed.
+    #[getter]
+    fn falls(&self) -> u64 {
+        self.inner.falls
+    }
+
+    /// Episodes or excursions stopped by the step cap.
+    #[getter]
+    fn censored(&self) -> u64 {
+        self.inner.censored
+    }
+
+    /// Walking steps simulated in all.
+    #[getter]
+    fn total_steps(&self) -> u64 {
+        self.inner.total_steps
+    }
+
+    /// Wall-clock time of the estimator (s).
+    #[getter]
+    fn wall_time_s(&self) -> f64 {
+        self.inner.wall_time_s
+    }
+
+    /// Run seed.
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.inner.seed
+    }
+
+    /// Slope texture (rad).
+    #[getter]
+    fn sigma(&self) -> f64 {
+        self.inner.sigma
+    }
+
+    /// Falls by reason (every reason of ``FALL_REASONS`` listed, zeros included).
+    #[getter]
+    fn fall_reasons(&self) -> std::collections::BTreeMap<String, u64> {
+        self.inner.fall_reasons.clone()
+    }
+
+    /// Method-specific numbers (``p_f``, ``n_l``, ``ess_falls``, ...), by name.
+    #[getter]
+    fn diagnostics(&self) -> std::collections::BTreeMap<String, f64> {
+        self.inner.diagnostics.clone()
+    }
+
+    /// How the estimate was made.
+    #[getter]
+    fn notes(&self) -> Vec<String> {
+        self.inner.notes.clone()
+    }
+
+    fn __repr__(&self) -> String {
+        let r = &self.inner;
+        format!(
+            "MfptResult(method={:?}, estimate={}, ci95=({}, {}), episodes={}, falls={})",
+            r.method, r.estimate, r.ci95.0, r.ci95.1, r.episodes, r.falls
+        )
+    }
 }
 
 /// Direct episodes ``first .. first + count`` of a run seeded ``seed`` (episode ``i`` on terrain
@@ -169,7 +268,7 @@ fn direct_episodes<'py>(
 }
 
 /// The direct estimate (sample mean, or the censored geometric MLE) of externally simulated
-/// episodes, as a JSON result. ``fall_reasons[i]`` is ``None`` for a censored episode.
+/// episodes. ``fall_reasons[i]`` is ``None`` for a censored episode.
 #[pyfunction]
 fn summarize_direct(
     py: Python<'_>,
@@ -177,7 +276,7 @@ fn summarize_direct(
     fall_reasons: Vec<Option<String>>,
     seed: u64,
     sigma: f64,
-) -> PyResult<String> {
+) -> PyResult<PyMfptResult> {
     let steps: Vec<u64> = steps.as_array().iter().copied().collect();
     if steps.len() != fall_reasons.len() || steps.is_empty() {
         return Err(arg_err(
@@ -207,7 +306,7 @@ fn summarize_direct(
         };
         eps.push(Episode { steps: *s, fall });
     }
-    guarded(py, move || result_json(&summarize(&eps, seed, sigma)))
+    guarded(py, move || Ok(summarize(&eps, seed, sigma).into()))
 }
 
 /// A neck controller exported by `headstab_gym.export`, evaluated in Rust: a learned network, or
@@ -384,7 +483,7 @@ fn kernel_options(
     Ok(k)
 }
 
-/// A kernel-based MFPT estimate as JSON: ``which`` is ``"renewal"`` (the paper's limit-kernel
+/// A kernel-based MFPT estimate: ``which`` is ``"renewal"`` (the paper's limit-kernel
 /// estimator), ``"ams"`` (renewal + adaptive multilevel splitting of the per-excursion fall
 /// probability) or ``"is"`` (renewal + importance sampling of the slopes). The kernel is the
 /// linearised stationary covariance of the paper-PD walker of the target's model at ``sigma``
@@ -402,7 +501,7 @@ fn mfpt_kernel_method(
     options: Option<&Bound<'_, PyDict>>,
     params: Option<&Bound<'_, PyAny>>,
     progress: Option<Py<PyAny>>,
-) -> PyResult<String> {
+) -> PyResult<PyMfptResult> {
     if !sigma.is_finite() || sigma <= 0.0 {
         return Err(arg_err(
             py,
@@ -450,13 +549,14 @@ fn mfpt_kernel_method(
             "ams" => rare_event(&p, &xi, &kernel, &opts.rare)?,
             _ => rare_is(&p, &xi, &kernel, &opts.is)?,
         });
-        result_json(&r)
+        Ok(PyMfptResult::from(r))
     })
 }
 
 /// Register this file's classes and functions on the module.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyNativePolicy>()?;
+    m.add_class::<PyMfptResult>()?;
     m.add_function(wrap_pyfunction!(direct_episodes, m)?)?;
     m.add_function(wrap_pyfunction!(summarize_direct, m)?)?;
     m.add_function(wrap_pyfunction!(mfpt_kernel_method, m)?)?;
