@@ -234,3 +234,71 @@ def test_render_rgb_array():
     frame = env.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
     assert frame.std() > 5
+
+
+def test_docstring_has_gymnasiums_sections_and_nothing_else():
+    import re
+
+    doc = HeadStabWalkerEnv.__doc__ or ""
+    heads = re.findall(r"^\s*## (.+)$", doc, flags=re.M)
+    assert heads == [
+        "Description",
+        "Action Space",
+        "Observation Space",
+        "Rewards",
+        "Starting State",
+        "Episode End",
+        "Arguments",
+        "Version History",
+    ]
+    assert doc.lstrip().startswith("## Description")
+
+
+def test_docstring_arguments_are_the_defaults():
+    """The ``gym.make`` call of the Arguments section spells out the real defaults."""
+    import ast
+    import re
+    import textwrap
+
+    from headstab_gym.config import DEFAULTS, EnvConfig
+
+    block = re.search(r"```python\n(.*?)```", HeadStabWalkerEnv.__doc__ or "", flags=re.S)
+    assert block is not None
+    call = ast.parse(textwrap.dedent(block.group(1))).body[0].value
+    assert isinstance(call, ast.Call)
+    listed = {k.arg: ast.literal_eval(k.value) for k in call.keywords}
+    assert listed.pop("render_mode") is None
+    assert listed.pop("params") is None  # None: the default WalkerParams
+    expected = {k: v for k, v in DEFAULTS.items() if k not in ("params", "max_episode_steps")}
+    assert listed == expected
+    assert isinstance(HeadStabWalkerEnv().config, EnvConfig)
+
+
+def test_reset_options_are_refused_not_ignored():
+    env = HeadStabWalkerEnv()
+    env.reset(seed=0, options=None)
+    env.reset(options={})
+    with pytest.raises(ValueError, match="reset options"):
+        env.reset(options={"reset_mask": [True]})
+
+
+def test_one_default_for_every_constructor():
+    """Every constructor takes its defaults from the core's env_defaults() (env_spec.rs), the
+    torque limits included (once (10, 10) in the core binding, (50, 50) elsewhere)."""
+    from headstab_gym import _core
+    from headstab_gym.config import DEFAULTS, EnvConfig
+    from headstab_gym.vector import HeadStabVectorEnv
+
+    core = _core.env_defaults()
+    assert dict(DEFAULTS) == dict(core) and list(DEFAULTS) == list(core)
+    assert EnvConfig() == DEFAULTS and hg.ENV_DEFAULTS is DEFAULTS
+    assert tuple(core["torque_limits"]) == TORQUE_LIMITS == (50.0, 50.0)
+    assert EnvConfig.from_core(_core.BatchEnv()) == DEFAULTS
+    assert HeadStabWalkerEnv().config == DEFAULTS
+    assert HeadStabVectorEnv(2).config == DEFAULTS
+    assert HeadStabWalkerEnv().torque_limits == TORQUE_LIMITS
+    assert _core.BatchEnv().torque_limits == TORQUE_LIMITS
+    assert tuple(PDHeadStabilization().torque_limits) == TORQUE_LIMITS
+    control = __import__("json").loads(_core.control_spec_json())
+    assert tuple(control["torque_limits"]) == TORQUE_LIMITS
+    assert gym.make("HeadStabWalker-v0").spec.max_episode_steps == round(60 / DEFAULTS.control_dt)

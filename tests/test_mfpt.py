@@ -185,3 +185,41 @@ def test_auto_keeps_a_neck_law_off_the_pd_kernel_within_its_budget() -> None:
     assert r.ci95[0] > 0 and r.estimate == float("inf")
     assert any("kernel" in n for n in r.notes)
     assert time.perf_counter() - t0 < 30  # the pilot plus about the budget, not hours
+
+
+def test_results_cross_the_boundary_typed() -> None:
+    """The core hands back a typed result (no JSON text to parse), with every number as the
+    estimator computed it: ``inf`` stays ``inf``, counts are ints."""
+    from headstab_gym import FALL_REASONS, _core
+
+    steps = np.array([12, 7, 30], dtype=np.uint64)
+    r = _core.summarize_direct(steps, ["toppled", None, None], 3, 0.02)
+    assert isinstance(r, _core.MfptResult) and not isinstance(r, str)
+    assert (r.method, r.episodes, r.falls, r.censored, r.total_steps) == ("direct", 3, 1, 2, 49)
+    assert (r.seed, r.sigma) == (3, 0.02)
+    assert r.estimate == 49.0  # the geometric MLE: exposure / falls
+    assert isinstance(r.ci95, tuple) and r.ci95[0] < 49.0 < r.ci95[1]
+    assert set(r.fall_reasons) == set(FALL_REASONS) and r.fall_reasons["toppled"] == 1
+    assert all(type(v) is int for v in r.fall_reasons.values())
+    assert all(type(v) is float for v in r.diagnostics.values())
+    assert r.diagnostics["max_steps_seen"] == 30.0
+    none = _core.summarize_direct(steps, [None, None, None], 3, 0.02)
+    assert math.isinf(none.estimate) and math.isinf(none.ci95[1])
+    assert math.isinf(none.diagnostics["geometric_mle"])
+    # the Python result is built from it field by field
+    py = MfptResult._from_core(r, "B", wall=1.5)
+    assert (py.target, py.wall_time_s, py.estimate, py.ci95) == ("B", 1.5, 49.0, r.ci95)
+    assert py.fall_reasons == r.fall_reasons and py.notes == r.notes
+    assert json.loads(json.dumps(py.to_dict()))["falls"] == 1
+    k = _core.mfpt_kernel_method("A", 0.03, "renewal", 1, {"excursions": 50})
+    assert isinstance(k, _core.MfptResult) and k.method == "renewal" and k.episodes == 50
+
+
+def test_the_python_package_parses_no_core_json() -> None:
+    """The estimators' results are never JSON text on the way to Python."""
+    import inspect
+
+    import headstab_gym.mfpt as m
+
+    src = inspect.getsource(m)
+    assert "json.loads" not in src and "import json" not in src

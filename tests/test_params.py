@@ -66,3 +66,93 @@ def test_unknown_and_mistyped_fields():
 def test_replace_validates_together():
     p = hg.WalkerParams().replace(l_p0=0.9, l_l=0.35)
     assert (p.l_p0, p.l_l) == (0.9, 0.35)
+
+
+def _gen_stub():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "gen_stub.py"
+    spec = importlib.util.spec_from_file_location("gen_stub", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_table_is_every_field_with_unit_default_and_doc():
+    table = hg.WalkerParams.field_table()
+    names = [row[0] for row in table]
+    assert sorted(names) == sorted(hg.WalkerParams.field_names())
+    assert [n for n, _, d, _, _ in table if type(d) is float] == hg.NUMERIC_FIELDS
+    assert names == list(__import__("json").loads(hg.WalkerParams().to_json()))  # decl. order
+    p = hg.WalkerParams()
+    for name, unit, default, bounds, doc in table:
+        assert unit and doc and "\n" not in doc, name
+        assert getattr(p, name) == default, name
+        assert (bounds is None) == (name not in hg.NUMERIC_FIELDS), name
+        # help(WalkerParams) shows each property's doc and unit
+        prop_doc = getattr(hg.WalkerParams, name).__doc__
+        assert doc in prop_doc and f"[{unit}]" in prop_doc, (name, prop_doc)
+
+
+def test_the_committed_stub_is_generated_from_the_table():
+    gen = _gen_stub()
+    stub = gen.STUB.read_text()
+    table = hg.WalkerParams.field_table()
+    assert gen.render(stub, table) == stub, "run: python scripts/gen_stub.py"
+    section = stub[stub.index(gen.BEGIN) : stub.index(gen.END)]
+    flat = " ".join(line.strip().strip('"') for line in section.splitlines())
+    for name, unit, _, bounds, doc in table:
+        assert f"{name}: " in section or f"def {name}(" in section, name
+        assert doc in flat, name
+        assert unit == "-" or f"Unit: {unit}." in flat, name
+        assert bounds is None or f"Bounds: {bounds}." in flat, name
+
+
+def _interval(bounds: str, p: hg.WalkerParams) -> tuple[float, float, bool, bool]:
+    import math
+
+    def num(s: str) -> float:
+        s = s.strip()
+        if s == "pi/2":
+            return math.pi / 2
+        if s in hg.NUMERIC_FIELDS:
+            return getattr(p, s)
+        return float(s)
+
+    lo, hi = bounds[1:-1].split(",")
+    return num(lo), num(hi), bounds[0] == "[", bounds[-1] == "]"
+
+
+@pytest.mark.parametrize("name", hg.NUMERIC_FIELDS)
+def test_the_table_bounds_are_the_validation(name):
+    """Each numeric field's advertised bounds are exactly what assignment accepts."""
+    import math
+
+    row = next(r for r in hg.WalkerParams.field_table() if r[0] == name)
+    lo, hi, lo_in, hi_in = _interval(row[3], hg.WalkerParams())
+
+    def accepted(v: float) -> bool:
+        p = hg.WalkerParams()
+        for other, *_, bounds, _doc in hg.WalkerParams.field_table():
+            if bounds == f"(0, {name})":
+                setattr(p, other, 1e-300)  # keep a bound between fields met
+        try:
+            setattr(p, name, v)
+        except hg.InvalidParameterError as e:
+            assert e.field == name
+            return False
+        return True
+
+    def eps(x: float) -> float:
+        return 1e-9 * max(abs(x), 1e-9)
+
+    for edge, inside, sign in ((lo, lo_in, -1), (hi, hi_in, 1)):
+        if math.isinf(edge):
+            assert not accepted(edge)  # every number is finite
+            continue
+        assert accepted(edge) == inside, (name, edge)
+        assert not accepted(edge + sign * eps(edge)), (name, edge)
+        assert accepted(edge - sign * eps(edge)), (name, edge)
+    assert not accepted(float("nan"))

@@ -158,3 +158,16 @@ def test_vector_infos_masks_and_fall_reason():
         else:
             assert "fall_reason" not in info
     assert saw_fall
+
+
+def test_vector_envs_share_the_single_envs_config():
+    from headstab_gym.config import DEFAULTS, EnvConfig
+
+    v = HeadStabVectorEnv(3, terrain_sigma=0.02, neck_control="torque")
+    assert isinstance(v.config, EnvConfig)
+    assert v.config == DEFAULTS.replace(terrain_sigma=0.02, neck_control="torque")
+    assert v.config["terrain_sigma"] == 0.02 and v.torque_limits == DEFAULTS.torque_limits
+    sb3 = make_sb3_vec_env(2, terrain_sigma=0.02)
+    assert sb3.config == DEFAULTS.replace(terrain_sigma=0.02, max_episode_steps=6000)
+    with pytest.raises(ValueError, match="reset options"):
+        v.reset(options={"bogus": 1})

@@ -268,6 +268,8 @@ macro_rules! walker_params_table {
         }
     };
 }
+// used by the Python bindings (`python/params.rs`)
+#[cfg_attr(not(feature = "python"), allow(unused_imports))]
 pub(crate) use walker_params_table;
 
 /// The Rust side of the table: the struct, its defaults, [`FIELDS`] and access by name.
