@@ -603,5 +603,5 @@ def liftoff_fall_mfpt(
     max_steps: int = 1000000,
     excursions: int = 10000,
     params: _ParamsArg = None,
-) -> str:
-    """MFPT with lift-off counted as a fall, as JSON (``"direct"`` or ``"is"``)."""
+) -> MfptResult:
+    """MFPT with lift-off counted as a fall (``"direct"`` or ``"is"``)."""

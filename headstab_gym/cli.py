@@ -21,6 +21,7 @@ import argparse
 import csv
 import os
 import sys
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -75,7 +76,9 @@ def theta_dot_note(ours: Any, paper: Any) -> str | None:
     )
 
 
-def _frames(w: Walker, traj: dict[str, Any], fps: float, size: tuple[int, int]) -> list[np.ndarray]:
+def _frames(
+    w: Walker, traj: Mapping[str, Any], fps: float, size: tuple[int, int]
+) -> list[np.ndarray]:
     from headstab_gym.rendering import draw_walker
 
     t = traj["t"]

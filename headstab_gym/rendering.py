@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -19,7 +20,7 @@ def _pil() -> Any:
     return Image, ImageDraw
 
 
-def draw_walker(data: dict[str, Any], width: int = 640, height: int = 480) -> np.ndarray:
+def draw_walker(data: Mapping[str, Any], width: int = 640, height: int = 480) -> np.ndarray:
     """An ``height x width x 3`` uint8 picture of the walker (``BatchEnv.render_data``)."""
     image_cls, draw_mod = _pil()
     img = image_cls.new("RGB", (width, height), (245, 245, 240))

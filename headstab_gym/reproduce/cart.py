@@ -3,6 +3,7 @@ head-PD crossover and the velocity-jump response."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -32,7 +33,7 @@ def _cart(ctx: Context) -> None:
         fixed = _core.cart_linear_model(m, "appendix")
         printed = _core.cart_linear_model(m, "appendix_printed")
 
-        def diff(x: dict[str, Any], ref: dict[str, Any] = fd) -> float:
+        def diff(x: Mapping[str, Any], ref: Mapping[str, Any] = fd) -> float:
             return max(float(np.max(np.abs(np.asarray(x[k]) - np.asarray(ref[k])))) for k in "ABCD")
 
         eig = ", ".join(

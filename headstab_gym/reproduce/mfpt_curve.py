@@ -3,13 +3,12 @@ estimate."""
 
 from __future__ import annotations
 
-import json
 import math
 from typing import Any
 
 from headstab_gym import _core
 from headstab_gym._core import WalkerParams
-from headstab_gym.mfpt import mfpt
+from headstab_gym.mfpt import MfptResult, mfpt
 from headstab_gym.reproduce.common import (
     SEVERAL_MILLION,
     SIGMAS,
@@ -51,7 +50,7 @@ def _mfpt_estimate(
 
     def compute() -> dict[str, Any]:
         if variant == "liftoff_fall":
-            text = _core.liftoff_fall_mfpt(
+            native = _core.liftoff_fall_mfpt(
                 model,
                 sigma,
                 "direct",
@@ -60,9 +59,7 @@ def _mfpt_estimate(
                 max_steps=200_000,
                 params=params,
             )
-            d = json.loads(text)
-            d["estimate"] = math.inf if d["estimate"] is None else d["estimate"]
-            return d
+            return MfptResult._from_core(native, model).to_dict()
         kw: dict[str, Any] = {}
         if method in ("auto", "rare"):
             kw["excursions"] = opts.pop("excursions", pr.rare_excursions)

@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rayon::prelude::*;
 
+use super::mfpt::PyMfptResult;
 use super::{arg_err, guarded, guarded_interruptible, model_arg, params_arg, trajectory_dict};
 use crate::batch::cached_limit_cycle;
 use crate::control::NeckControl;
@@ -421,8 +422,8 @@ fn limit_cycle_record<'py>(
 // ---------------------------------------------------------------------------------------------
 // Lift-off counted as a fall
 
-/// MFPT of the walker with lift-off counted as a fall (``variants.rs``), as a JSON result of the
-/// same shape as ``mfpt_kernel_method``'s. ``method="direct"``: ``episodes`` episodes capped at
+/// MFPT of the walker with lift-off counted as a fall (``variants.rs``), as the typed result
+/// ``mfpt_kernel_method`` returns. ``method="direct"``: ``episodes`` episodes capped at
 /// ``max_steps`` (episode ``i`` on terrain stream ``(seed, i)``, as the direct estimator); the
 /// fall reasons count lift-off falls under ``"liftoff"``. ``method="is"``: renewal with
 /// importance sampling (``excursions`` excursions); there the lift-off falls are counted under
@@ -440,7 +441,7 @@ fn liftoff_fall_mfpt(
     max_steps: u64,
     excursions: u64,
     params: Option<&Bound<'_, PyAny>>,
-) -> PyResult<String> {
+) -> PyResult<PyMfptResult> {
     let m = model_arg(py, model)?;
     let p = params_arg(py, params)?;
     check_sigma(sigma).map_err(|e| to_py(py, e))?;
@@ -528,8 +529,9 @@ fn liftoff_fall_mfpt(
         r.notes
             .push("variant: lift-off (toe force clamped to zero) counted as a fall".to_string());
         r.wall_time_s = t0.elapsed().as_secs_f64();
-        serde_json::to_string(&r).map_err(|e| HeadstabError::Serde(e.to_string()))
+        Ok(r)
     })
+    .map(PyMfptResult::from)
 }
 
 /// Register this file's functions on the module.
