@@ -69,7 +69,7 @@ mod tests {
         clear();
         assert!(check().is_ok());
         request();
-        assert_eq!(check(), Err(HeadstabError::Interrupted));
+        assert!(matches!(check(), Err(HeadstabError::Interrupted)));
         clear();
         assert!(check().is_ok());
     }

@@ -107,10 +107,10 @@ fn map_free(walker: &Walker, z: &[f64]) -> Result<Vec<f64>> {
     let xi = embed(model, &[0.0; NXI], z);
     let (res, out) = walker.step_map(&xi, 0.0)?;
     if let Some(f) = res.fall {
-        return Err(HeadstabError::StepMap(format!(
-            "the walker fell ({}) from the trial state",
-            f.reason.name()
-        )));
+        return Err(HeadstabError::UnexpectedFall {
+            during: "from a Newton trial state".into(),
+            reason: f.reason,
+        });
     }
     Ok(restrict(model, &out))
 }
@@ -160,7 +160,7 @@ pub fn find_limit_cycle(
     let mut iterations = 0;
     while max_abs(&r) > opts.tol {
         if iterations >= opts.max_iter {
-            return Err(HeadstabError::NoFixedPoint(format!(
+            return Err(HeadstabError::no_fixed_point(format!(
                 "no convergence in {} iterations (residual {:.3e})",
                 opts.max_iter,
                 max_abs(&r)
@@ -173,9 +173,10 @@ pub fn find_limit_cycle(
         let delta = a
             .lu()
             .solve(&rhs)
-            .ok_or_else(|| HeadstabError::NoFixedPoint("singular Newton matrix".into()))?;
+            .ok_or_else(|| HeadstabError::no_fixed_point("singular Newton matrix"))?;
         let mut lam = 1.0;
         let base = max_abs(&r);
+        let mut last_failure = None;
         loop {
             let zt: Vec<f64> = (0..n).map(|i| z[i] + lam * delta[i]).collect();
             match map_free(&w, &zt) {
@@ -189,13 +190,14 @@ pub fn find_limit_cycle(
                 }
                 // a stop request is not a trial state that fell: unwind at once
                 Err(HeadstabError::Interrupted) => return Err(HeadstabError::Interrupted),
-                Err(_) => {}
+                Err(e) => last_failure = Some(Box::new(e)),
             }
             lam *= 0.5;
             if lam < 1e-4 {
-                return Err(HeadstabError::NoFixedPoint(
-                    "line search failed (the walker falls near the guess)".into(),
-                ));
+                return Err(HeadstabError::NoFixedPoint {
+                    reason: "line search failed (the walker falls near the guess)".into(),
+                    cause: last_failure,
+                });
             }
         }
     }
@@ -311,8 +313,8 @@ pub fn random_start_average(
         }
     }
     if count == 0 {
-        return Err(HeadstabError::NoFixedPoint(
-            "no random start walked to the averaging window".into(),
+        return Err(HeadstabError::no_fixed_point(
+            "no random start walked to the averaging window",
         ));
     }
     let mut mean = [0.0; NXI];

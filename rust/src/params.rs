@@ -437,7 +437,7 @@ impl WalkerParams {
     /// validate.
     pub fn from_json(text: &str) -> Result<Self> {
         let p: WalkerParams =
-            serde_json::from_str(text).map_err(|e| HeadstabError::Serde(e.to_string()))?;
+            serde_json::from_str(text).map_err(|e| HeadstabError::json("walker parameters", e))?;
         p.validate()?;
         Ok(p)
     }
@@ -487,7 +487,7 @@ mod tests {
     #[test]
     fn json_rejects_unknown_field() {
         let err = WalkerParams::from_json(r#"{"k_hip_q": 1.0}"#).unwrap_err();
-        assert!(matches!(err, HeadstabError::Serde(_)));
+        assert!(matches!(err, HeadstabError::Json { .. }));
     }
 
     #[test]

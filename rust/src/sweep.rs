@@ -243,10 +243,10 @@ impl Sweep {
             };
             // the 100th step again (deterministic), its heel strike drawing the first slope
             if let Err(f) = walker.walk_step(&mut s, &mut terrain, None)? {
-                return Err(HeadstabError::StepMap(format!(
-                    "sample {index}: replaying the last flat step fell ({})",
-                    f.reason.name()
-                )));
+                return Err(HeadstabError::UnexpectedFall {
+                    during: format!("replaying the last flat step of sample {index}"),
+                    reason: f.reason,
+                });
             }
             let mut walked = 0u64;
             let mut fell = false;

@@ -59,7 +59,7 @@ pub fn cached_limit_cycle(model: Model, params: &WalkerParams) -> Result<LimitCy
 }
 
 fn poisoned() -> HeadstabError {
-    HeadstabError::StepMap("limit-cycle cache poisoned by an earlier panic".into())
+    HeadstabError::CachePoisoned("limit-cycle")
 }
 
 /// One environment.

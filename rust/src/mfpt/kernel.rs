@@ -249,10 +249,11 @@ pub fn linearized_covariance(walker: &Walker, cycle: &LimitCycle) -> Result<Vec<
     let h = 1e-5;
     let eval = |xi: &[f64; NXI], s: f64| -> Result<[f64; NXI]> {
         let (res, out) = walker.step_map(xi, s)?;
-        if res.fall.is_some() {
-            return Err(HeadstabError::StepMap(
-                "fell during a finite difference".into(),
-            ));
+        if let Some(f) = res.fall {
+            return Err(HeadstabError::UnexpectedFall {
+                during: "in a finite-difference probe of the step map".into(),
+                reason: f.reason,
+            });
         }
         Ok(out)
     };
@@ -287,9 +288,10 @@ pub fn linearized_covariance(walker: &Walker, cycle: &LimitCycle) -> Result<Vec<
         }
     }
     if ak.amax() > 1e-6 {
-        return Err(HeadstabError::NoFixedPoint(
-            "linearised step map is not contracting: no stationary covariance".into(),
-        ));
+        return Err(HeadstabError::NotContracting(format!(
+            "the Lyapunov iteration's transition power still has entries of {:.1e}",
+            ak.amax()
+        )));
     }
     Ok((0..n)
         .map(|i| (0..n).map(|j| sig[(i, j)]).collect())

@@ -103,7 +103,7 @@ impl PolicyFile {
     /// Parse and validate.
     pub fn from_json(text: &str) -> Result<Self> {
         let mut f: PolicyFile =
-            serde_json::from_str(text).map_err(|e| HeadstabError::Serde(e.to_string()))?;
+            serde_json::from_str(text).map_err(|e| HeadstabError::json("policy file", e))?;
         match f.format.as_str() {
             POLICY_FORMAT => {}
             POLICY_FORMAT_V1 => {
@@ -163,7 +163,7 @@ impl PolicyFile {
 
     /// The JSON text.
     pub fn to_json(&self) -> Result<String> {
-        serde_json::to_string(self).map_err(|e| HeadstabError::Serde(e.to_string()))
+        serde_json::to_string(self).map_err(|e| HeadstabError::json("policy file", e))
     }
 }
 

@@ -113,10 +113,25 @@ pub(crate) fn obj<'py, T: IntoPyObject<'py>>(py: Python<'py>, v: T) -> PyObject 
     }
 }
 
+/// The error's message followed by its chain of causes (`a: b: c`), each named once.
+fn message_with_causes(e: &HeadstabError) -> String {
+    let mut msg = e.to_string();
+    let mut cause = std::error::Error::source(e);
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !msg.contains(&text) {
+            msg.push_str(": ");
+            msg.push_str(&text);
+        }
+        cause = c.source();
+    }
+    msg
+}
+
 /// Map a core error to its Python exception class.
 pub(crate) fn to_py(py: Python<'_>, e: HeadstabError) -> PyErr {
     let t = errors(py);
-    let msg = e.to_string();
+    let msg = message_with_causes(&e);
     match e {
         HeadstabError::InvalidParameter { field, reason } => instance(
             py,
@@ -130,15 +145,29 @@ pub(crate) fn to_py(py: Python<'_>, e: HeadstabError) -> PyErr {
             msg,
             &[("name", obj(py, name)), ("reason", obj(py, reason))],
         ),
+        HeadstabError::Json { what, source } => instance(
+            py,
+            &t.arg,
+            msg,
+            &[
+                ("name", obj(py, what)),
+                ("reason", obj(py, source.to_string())),
+            ],
+        ),
         HeadstabError::Diverged { t: time, steps } => instance(
             py,
             &t.diverged,
             msg,
             &[("t", obj(py, time)), ("steps", obj(py, steps))],
         ),
-        HeadstabError::NoFixedPoint(_) => instance(py, &t.no_fixed_point, msg, &[]),
+        HeadstabError::NoFixedPoint { .. } => instance(py, &t.no_fixed_point, msg, &[]),
+        HeadstabError::UnexpectedFall { reason, .. } => {
+            instance(py, &t.base, msg, &[("reason", obj(py, reason.name()))])
+        }
         HeadstabError::Interrupted => pyo3::exceptions::PyKeyboardInterrupt::new_err(msg),
-        HeadstabError::StepMap(_) | HeadstabError::Serde(_) => instance(py, &t.base, msg, &[]),
+        HeadstabError::NotContracting(_) | HeadstabError::CachePoisoned(_) => {
+            instance(py, &t.base, msg, &[])
+        }
     }
 }
 

@@ -387,11 +387,13 @@ fn limit_cycle_record<'py>(
         traj.record(&walker, &st);
         match walker.integrate(&mut st, f64::INFINITY, Some(&mut traj))? {
             Advance::PreImpact => {}
-            other => {
-                return Err(HeadstabError::StepMap(format!(
-                    "the limit cycle did not reach its heel strike: {other:?}"
-                )))
+            Advance::Fall(f) => {
+                return Err(HeadstabError::UnexpectedFall {
+                    during: "recording the limit cycle".into(),
+                    reason: f.reason,
+                })
             }
+            Advance::TimeUp => unreachable!("infinite duration"),
         }
         let xi_end = walker.section(&st);
         Ok((
