@@ -7,7 +7,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::terrain::RoughTerrain;
-use headstab::{Integrator, Model, NeckControl, Walker, WalkerParams};
+use headstab::{Integrator, Model, NeckDrive, Walker, WalkerParams};
 use std::hint::black_box;
 
 const STEPS: u64 = 50;
@@ -19,7 +19,7 @@ fn walker(model: Model, integrator: Integrator) -> Walker {
             integrator,
             ..WalkerParams::default()
         },
-        NeckControl::PaperPd,
+        NeckDrive::PaperPd,
     )
     .unwrap()
 }

@@ -4,7 +4,7 @@
 
 use headstab::limit_cycle::{paper_limit_cycle, paper_table};
 use headstab::walker::SECTION_NAMES;
-use headstab::{Integrator, Model, NeckControl, Walker, WalkerParams};
+use headstab::{Integrator, Model, NeckDrive, Walker, WalkerParams};
 use serde_json::{json, Map, Value};
 
 fn main() {
@@ -32,7 +32,7 @@ fn main() {
         i += 2;
     }
     let walker =
-        Walker::new(model, params, NeckControl::PaperPd).unwrap_or_else(|e| die(&e.to_string()));
+        Walker::new(model, params, NeckDrive::PaperPd).unwrap_or_else(|e| die(&e.to_string()));
     let cycle = paper_limit_cycle(&walker).unwrap_or_else(|e| die(&e.to_string()));
     let paper = paper_table(model);
     let mut fixed = Map::new();

@@ -126,10 +126,13 @@ impl SetPoint {
     };
 }
 
-/// Who sets the neck torque `tau_n` (torso-neck joint) and head torque `tau_h` (neck-head joint).
-/// Model A ties the neck and head to the torso, so these torques are internal there and ignored.
+/// What drives the neck torque `tau_n` (torso-neck joint) and head torque `tau_h` (neck-head
+/// joint) inside the dynamics, evaluated at every right-hand side. Not a mode: the env's one mode
+/// enum is [`crate::env_spec::NeckMode`] (Python's `neck_control=`), which resolves to a drive at
+/// each decision ([`crate::env_spec::ControlSpec::neck_control`]). Model A ties the neck and head
+/// to the torso, so these torques are internal there and ignored.
 #[derive(Clone, Default)]
-pub enum NeckControl {
+pub enum NeckDrive {
     /// The paper's head stabilization, [`NeckLaw::paper`] of the walker's parameters.
     #[default]
     PaperPd,
@@ -145,14 +148,14 @@ pub enum NeckControl {
     Feedback(NeckFeedback),
 }
 
-impl fmt::Debug for NeckControl {
+impl fmt::Debug for NeckDrive {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            NeckControl::PaperPd => write!(f, "PaperPd"),
-            NeckControl::Law(l) => write!(f, "Law({l:?})"),
-            NeckControl::External(t) => write!(f, "External({t:?})"),
-            NeckControl::SetPoint(l, s) => write!(f, "SetPoint({l:?}, {s:?})"),
-            NeckControl::Feedback(_) => write!(f, "Feedback(<fn>)"),
+            NeckDrive::PaperPd => write!(f, "PaperPd"),
+            NeckDrive::Law(l) => write!(f, "Law({l:?})"),
+            NeckDrive::External(t) => write!(f, "External({t:?})"),
+            NeckDrive::SetPoint(l, s) => write!(f, "SetPoint({l:?}, {s:?})"),
+            NeckDrive::Feedback(_) => write!(f, "Feedback(<fn>)"),
         }
     }
 }
@@ -163,22 +166,22 @@ pub fn paper_neck_pd(q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> [f64; 2
     NeckLaw::paper(p).torques(q, qd, [0.0, 0.0])
 }
 
-impl NeckControl {
+impl NeckDrive {
     /// Neck and head torques `(tau_n, tau_h)` (N m) at state `(q, q')`.
     #[inline]
     pub fn torques(&self, q: &[f64; NQ], qd: &[f64; NQ], p: &WalkerParams) -> [f64; 2] {
         match self {
-            NeckControl::PaperPd => paper_neck_pd(q, qd, p),
-            NeckControl::Law(l) => l.torques(q, qd, [0.0, 0.0]),
-            NeckControl::External(t) => *t,
-            NeckControl::SetPoint(l, s) => {
+            NeckDrive::PaperPd => paper_neck_pd(q, qd, p),
+            NeckDrive::Law(l) => l.torques(q, qd, [0.0, 0.0]),
+            NeckDrive::External(t) => *t,
+            NeckDrive::SetPoint(l, s) => {
                 let t = l.torques(q, qd, s.reference);
                 let j = |i: usize| {
                     (s.gain_scale[i] * t[i] + s.offset[i]).clamp(-s.limit[i], s.limit[i])
                 };
                 [j(0), j(1)]
             }
-            NeckControl::Feedback(f) => f(q, qd),
+            NeckDrive::Feedback(f) => f(q, qd),
         }
     }
 }
@@ -273,15 +276,15 @@ mod tests {
         let p = WalkerParams::default();
         let q = [0.0, 1.0, 0.3, 0.01, 0.02, 0.03];
         let qd = [0.0, 0.0, 0.0, 0.1, 0.2, 0.3];
-        let pd = NeckControl::PaperPd.torques(&q, &qd, &p);
+        let pd = NeckDrive::PaperPd.torques(&q, &qd, &p);
         let residual = SetPoint {
             offset: [1.0, -2.0],
             ..SetPoint::NONE
         };
-        let r = NeckControl::SetPoint(NeckLaw::paper(&p), residual).torques(&q, &qd, &p);
+        let r = NeckDrive::SetPoint(NeckLaw::paper(&p), residual).torques(&q, &qd, &p);
         assert!((r[0] - pd[0] - 1.0).abs() < 1e-12 && (r[1] - pd[1] + 2.0).abs() < 1e-12);
         assert_eq!(
-            NeckControl::External([4.0, 5.0]).torques(&q, &qd, &p),
+            NeckDrive::External([4.0, 5.0]).torques(&q, &qd, &p),
             [4.0, 5.0]
         );
     }
@@ -303,14 +306,14 @@ mod tests {
             limit: [50.0, 50.0],
             ..SetPoint::NONE
         };
-        assert_eq!(NeckControl::SetPoint(law, zero).torques(&q, &qd, &p), hand);
+        assert_eq!(NeckDrive::SetPoint(law, zero).torques(&q, &qd, &p), hand);
         let sp = SetPoint {
             reference: [0.2, -0.1],
             gain_scale: [2.0, 0.5],
             offset: [1.0, -2.0],
             limit: [50.0, 50.0],
         };
-        let t = NeckControl::SetPoint(law, sp).torques(&q, &qd, &p);
+        let t = NeckDrive::SetPoint(law, sp).torques(&q, &qd, &p);
         let want_n = 2.0 * (-50.0 * (0.027 - 0.2) - 0.6 * -17.3) + 1.0;
         let want_h = 0.5 * (-150.0 * (-0.0043 + 0.1) - 1.0 * 0.6) - 2.0;
         assert!((t[0] - want_n).abs() < 1e-12 && (t[1] - want_h).abs() < 1e-12);
@@ -320,13 +323,13 @@ mod tests {
             reference: [0.6, 0.6],
             ..sp
         };
-        let t = NeckControl::SetPoint(law, strong).torques(&q, &qd, &p);
+        let t = NeckDrive::SetPoint(law, strong).torques(&q, &qd, &p);
         assert_eq!(t, [50.0, 50.0]);
         // a cross term: tau_n on the torso angle
         let mut cross = law;
         cross.neck[0] = 10.0;
         cross.bias = [1.5, -0.5];
-        let t = NeckControl::Law(cross).torques(&q, &qd, &p);
+        let t = NeckDrive::Law(cross).torques(&q, &qd, &p);
         assert!((t[0] - (1.5 - 10.0 * -0.031 + hand[0])).abs() < 1e-12);
         assert!((t[1] - (-0.5 + hand[1])).abs() < 1e-12);
     }

@@ -6,7 +6,7 @@
 //! kinetic energy and a finite-difference Lagrangian. Model A is the 6x6 system with the alpha,
 //! gamma, beta rows and columns summed (`q_B = T q_A`, `M_A = T^T M_B T`).
 
-use crate::control::{generalized_forces, joint_torques, JointTorques, NeckControl};
+use crate::control::{generalized_forces, joint_torques, JointTorques, NeckDrive};
 use crate::error::{HeadstabError, Result};
 use crate::fastmath::sin_cos;
 use crate::model::{Model, ALPHA, BETA, GAMMA, LP, NQ, PHI, THETA};
@@ -308,12 +308,12 @@ pub struct Dynamics {
     /// Its parameters.
     pub params: WalkerParams,
     /// Source of the neck and head torques (ignored by Model A).
-    pub neck: NeckControl,
+    pub neck: NeckDrive,
 }
 
 impl Dynamics {
     /// New dynamics with validated parameters.
-    pub fn new(model: Model, params: WalkerParams, neck: NeckControl) -> Result<Self> {
+    pub fn new(model: Model, params: WalkerParams, neck: NeckDrive) -> Result<Self> {
         params.validate()?;
         Ok(Dynamics {
             model,
@@ -381,8 +381,8 @@ pub fn accelerations_with_neck(
     let mut qd = *qd;
     model.tie(&mut q, &mut qd);
     let control = match neck {
-        Some(t) => NeckControl::External(t),
-        None => NeckControl::PaperPd,
+        Some(t) => NeckDrive::External(t),
+        None => NeckDrive::PaperPd,
     };
     let dynamics = Dynamics {
         model,

@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{NeckControl, NeckLaw, SetPoint};
+use crate::control::{NeckDrive, NeckLaw, SetPoint};
 use crate::error::{HeadstabError, Result};
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
@@ -278,21 +278,21 @@ impl ControlSpec {
 
     /// The neck control of the built-in modes (`pd`, `rigid`) and of the zero action's start:
     /// what the walker runs before the first decision.
-    pub fn resting_control(&self, p: &WalkerParams) -> NeckControl {
+    pub fn resting_control(&self, p: &WalkerParams) -> NeckDrive {
         let a = [0.0; MAX_ACTION_DIM];
         self.neck_control(p, &a[..self.action_dim()])
     }
 
     /// The neck control of `action` (each entry clipped to [-1, 1]), around the law of `p`.
     /// The zero action gives the law itself in `residual` and `setpoint` modes.
-    pub fn neck_control(&self, p: &WalkerParams, action: &[f64]) -> NeckControl {
+    pub fn neck_control(&self, p: &WalkerParams, action: &[f64]) -> NeckDrive {
         let a = |i: usize| action.get(i).copied().unwrap_or(0.0).clamp(-1.0, 1.0);
         let law = self.law(p);
         match self.mode {
             NeckMode::Torque => {
-                NeckControl::External([a(0) * self.torque_limits[0], a(1) * self.torque_limits[1]])
+                NeckDrive::External([a(0) * self.torque_limits[0], a(1) * self.torque_limits[1]])
             }
-            NeckMode::Residual => NeckControl::SetPoint(
+            NeckMode::Residual => NeckDrive::SetPoint(
                 law,
                 SetPoint {
                     offset: [a(0) * self.torque_limits[0], a(1) * self.torque_limits[1]],
@@ -308,7 +308,7 @@ impl ControlSpec {
                         1.0
                     }
                 };
-                NeckControl::SetPoint(
+                NeckDrive::SetPoint(
                     law,
                     SetPoint {
                         reference: [a(0) * self.setpoint_range[0], a(1) * self.setpoint_range[1]],
@@ -319,8 +319,8 @@ impl ControlSpec {
                 )
             }
             NeckMode::Pd | NeckMode::Rigid => match self.neck_law {
-                Some(l) => NeckControl::Law(l),
-                None => NeckControl::PaperPd,
+                Some(l) => NeckDrive::Law(l),
+                None => NeckDrive::PaperPd,
             },
         }
     }

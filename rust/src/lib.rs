@@ -45,7 +45,7 @@ pub mod walker;
 #[cfg(feature = "python")]
 mod python;
 
-pub use control::{NeckControl, NeckLaw};
+pub use control::{NeckDrive, NeckLaw};
 pub use env_spec::{ActAt, ControlSpec, NeckMode};
 pub use error::{HeadstabError, Result};
 pub use events::{Fall, FallReason};

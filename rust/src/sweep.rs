@@ -24,7 +24,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::batch::cached_limit_cycle;
-use crate::control::NeckControl;
+use crate::control::NeckDrive;
 use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 use crate::mfpt::Stream;
@@ -200,7 +200,7 @@ impl Sweep {
 
     fn run_model(&self, model: Model, index: u64, params: &WalkerParams) -> Result<ModelOutcome> {
         let o = &self.opts;
-        let walker = Walker::new(model, params.clone(), NeckControl::PaperPd)?;
+        let walker = Walker::new(model, params.clone(), NeckDrive::PaperPd)?;
         let xi = self.start[if model == Model::A { 0 } else { 1 }];
         let mut st = walker.start_after_heel_strike(&xi, 0.0)?;
         let mut flat = crate::terrain::RoughTerrain::flat();
@@ -380,7 +380,7 @@ mod tests {
             (30.0, 0, 1)
         );
         // and it is the uninterrupted flat walk: 10 + 30 steps of the same walker
-        let walker = Walker::new(Model::B, p, NeckControl::PaperPd).unwrap();
+        let walker = Walker::new(Model::B, p, NeckDrive::PaperPd).unwrap();
         let mut st = walker
             .start_after_heel_strike(&sweep.start[1], 0.0)
             .unwrap();

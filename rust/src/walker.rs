@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::NeckControl;
+use crate::control::NeckDrive;
 use crate::dynamics::Dynamics;
 use crate::error::{HeadstabError, Result};
 use crate::events::{
@@ -134,7 +134,7 @@ fn unpack(x: &State) -> ([f64; NQ], [f64; NQ]) {
 
 impl Walker {
     /// A walker of `model` with validated `params` and neck control `neck`.
-    pub fn new(model: Model, params: WalkerParams, neck: NeckControl) -> Result<Self> {
+    pub fn new(model: Model, params: WalkerParams, neck: NeckDrive) -> Result<Self> {
         Ok(Walker {
             dynamics: Dynamics::new(model, params, neck)?,
         })
@@ -142,7 +142,7 @@ impl Walker {
 
     /// The paper's walker: Model A (rigid neck) or Model B (PD head stabilization), default gains.
     pub fn paper(model: Model) -> Self {
-        Walker::new(model, WalkerParams::default(), NeckControl::PaperPd).expect("defaults valid")
+        Walker::new(model, WalkerParams::default(), NeckDrive::PaperPd).expect("defaults valid")
     }
 
     /// Which model.
@@ -156,7 +156,7 @@ impl Walker {
     }
 
     /// Replace the neck control (e.g. a new held action).
-    pub fn set_neck(&mut self, neck: NeckControl) {
+    pub fn set_neck(&mut self, neck: NeckDrive) {
         self.dynamics.neck = neck;
     }
 

@@ -4,7 +4,7 @@ mod common;
 
 use common::{cycle, episodes};
 use headstab::mfpt::direct::Episode;
-use headstab::{HeadstabError, Model, NeckControl, Walker, WalkerParams};
+use headstab::{HeadstabError, Model, NeckDrive, Walker, WalkerParams};
 
 fn episodes_with_threads(threads: usize) -> Vec<Episode> {
     let w = Walker::paper(Model::A);
@@ -36,7 +36,7 @@ fn invalid_parameters_are_rejected_naming_the_field() {
     ] {
         let mut p = WalkerParams::default();
         p.set(field, value).unwrap();
-        match Walker::new(Model::B, p, NeckControl::PaperPd) {
+        match Walker::new(Model::B, p, NeckDrive::PaperPd) {
             Err(HeadstabError::InvalidParameter { field: f, reason }) => {
                 assert_eq!(f, field);
                 assert!(!reason.is_empty());

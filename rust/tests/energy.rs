@@ -3,7 +3,7 @@
 use headstab::control::spring_energy;
 use headstab::integrate::{rk4_step, State};
 use headstab::model::{gravitational_energy, kinetic_energy, Model};
-use headstab::{NeckControl, Walker, WalkerParams};
+use headstab::{NeckDrive, Walker, WalkerParams};
 
 /// Every damper and PD gain zero except the hip spring, toe spring bilateral.
 fn conservative() -> WalkerParams {
@@ -43,7 +43,7 @@ fn drift(model: Model, dt: f64) -> f64 {
 }
 
 fn drift_with(model: Model, dt: f64, p: WalkerParams) -> f64 {
-    let w = Walker::new(model, p.clone(), NeckControl::PaperPd).unwrap();
+    let w = Walker::new(model, p.clone(), NeckDrive::PaperPd).unwrap();
     let mut x = start();
     let mut q: [f64; 6] = x[..6].try_into().unwrap();
     let mut qd: [f64; 6] = x[6..].try_into().unwrap();
@@ -109,7 +109,7 @@ fn rk4_converges_at_fourth_order_on_a_swing() {
             toe_unilateral: false,
             ..WalkerParams::default()
         };
-        let w = Walker::new(model, p, NeckControl::PaperPd).unwrap();
+        let w = Walker::new(model, p, NeckDrive::PaperPd).unwrap();
         let f = |s: &State| w.dynamics.rhs(s);
         let mut x0 = [
             -0.25, 0.99, -0.5, -0.03, -0.026, -0.004, 1.3, 0.0, 1.1, -0.27, -0.06, -0.01,

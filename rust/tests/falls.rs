@@ -8,7 +8,7 @@ use common::{cycle, walker_dt};
 use headstab::events::{check_fall, within_envelope, FallReason, MAX_RATE};
 use headstab::model::{LP, NQ, PHI, THETA};
 use headstab::walker::Advance;
-use headstab::{Model, NeckControl, RoughTerrain, Trajectory, Walker, WalkerParams};
+use headstab::{Model, NeckDrive, RoughTerrain, Trajectory, Walker, WalkerParams};
 
 /// `e(u) = (sin u, cos u)` of MODEL.md section 2.
 fn e(u: f64) -> [f64; 2] {
@@ -130,7 +130,7 @@ fn stall_ends_a_step_longer_than_t_max() {
             t_max,
             ..WalkerParams::default()
         };
-        let w = Walker::new(Model::A, p.clone(), NeckControl::PaperPd).unwrap();
+        let w = Walker::new(Model::A, p.clone(), NeckDrive::PaperPd).unwrap();
         let mut st = w.start_after_heel_strike(&c.xi, 0.0).unwrap();
         let out = w.walk(&mut st, &mut RoughTerrain::flat(), 3, None).unwrap();
         if stalls {
@@ -155,7 +155,7 @@ fn diverged_under_extreme_neck_torques() {
     let w = Walker::new(
         Model::B,
         WalkerParams::default(),
-        NeckControl::External([2e4, -2e4]),
+        NeckDrive::External([2e4, -2e4]),
     )
     .unwrap();
     let mut st = w.start_after_heel_strike(&c.xi, 0.0).unwrap();
@@ -262,7 +262,7 @@ fn no_heel_strike_before_theta_c_and_re_arming_after_a_scuff() {
                     theta_c: theta_low.max(1e-3),
                     ..p.clone()
                 },
-                NeckControl::PaperPd,
+                NeckDrive::PaperPd,
             )
             .unwrap();
             let (adv_l, st_l, _) = one_step(&w_low, &c.xi, 0.0);
@@ -283,7 +283,7 @@ fn no_heel_strike_before_theta_c_and_re_arming_after_a_scuff() {
                 theta_c: st.q[THETA] + 0.05,
                 ..p.clone()
             },
-            NeckControl::PaperPd,
+            NeckDrive::PaperPd,
         )
         .unwrap();
         let (adv_h, st_h, _) = one_step(&w_high, &c.xi, 0.0);

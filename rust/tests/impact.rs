@@ -22,7 +22,7 @@ use common::kin::{
 use headstab::events::{apply_toe_off_impulse, leg_exchange};
 use headstab::limit_cycle::paper_table;
 use headstab::model::{ALPHA, BETA, GAMMA, LP, NQ, PHI, THETA};
-use headstab::{Model, NeckControl, Walker, WalkerParams};
+use headstab::{Model, NeckDrive, Walker, WalkerParams};
 
 /// Default parameters and a copy with segment inertias (kg m^2) of a plausible size.
 fn parameter_sets() -> [WalkerParams; 2] {
@@ -40,7 +40,7 @@ fn parameter_sets() -> [WalkerParams; 2] {
 
 /// The pre-impact state of the paper's table (the swing toe on the ground).
 fn pre_impact(model: Model, p: &WalkerParams) -> ([f64; NQ], [f64; NQ]) {
-    let w = Walker::new(model, p.clone(), NeckControl::PaperPd).unwrap();
+    let w = Walker::new(model, p.clone(), NeckDrive::PaperPd).unwrap();
     let st = w.state_from_section(&paper_table(model)).unwrap();
     (st.q, st.qd)
 }

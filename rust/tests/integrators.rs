@@ -8,7 +8,7 @@
 mod common;
 
 use common::{cycle, dist, episodes, walker_dt};
-use headstab::{Integrator, Model, NeckControl, Walker, WalkerParams};
+use headstab::{Integrator, Model, NeckDrive, Walker, WalkerParams};
 
 fn dp_walker(model: Model) -> Walker {
     Walker::new(
@@ -17,7 +17,7 @@ fn dp_walker(model: Model) -> Walker {
             integrator: Integrator::dormand_prince_default(),
             ..WalkerParams::default()
         },
-        NeckControl::PaperPd,
+        NeckDrive::PaperPd,
     )
     .unwrap()
 }

@@ -7,7 +7,7 @@ use common::{cycle, dist, kin, walker_dt};
 use headstab::events::{apply_toe_off_impulse, leg_exchange};
 use headstab::limit_cycle::{paper_table, random_start_average};
 use headstab::model::LP;
-use headstab::{Model, NeckControl, Walker, WalkerParams};
+use headstab::{Model, NeckDrive, Walker, WalkerParams};
 
 /// The Newton fixed point of the 1 ms RK4 map is a fixed point of the *exact* step-to-step map up
 /// to RK4's error: re-integrating one step from it with finer RK4 steps and with the adaptive
@@ -41,7 +41,7 @@ fn both_models_have_stable_fixed_points_from_the_paper_table() {
                 integrator: headstab::Integrator::dormand_prince_default(),
                 ..WalkerParams::default()
             },
-            NeckControl::PaperPd,
+            NeckDrive::PaperPd,
         )
         .unwrap();
         let (r_dp, s_dp) = residual(&dp);
@@ -180,7 +180,7 @@ fn stiff_relative_neck_springs_approach_model_a_in_single_support() {
                 dt,
                 ..WalkerParams::default()
             },
-            NeckControl::Feedback(neck),
+            NeckDrive::Feedback(neck),
         )
         .unwrap();
         let xb = flow(&w);

@@ -13,7 +13,7 @@ use common::kin::{
 use headstab::control::{generalized_forces, JointTorques};
 use headstab::dynamics::Dynamics;
 use headstab::model::{gravitational_energy, kinetic_energy, Model, ALPHA, BETA, GAMMA, NQ};
-use headstab::{NeckControl, WalkerParams};
+use headstab::{NeckDrive, WalkerParams};
 
 /// Generalized forces of the torques by virtual work on the skeleton: `Q_k = f dl/dq_k +
 /// sum_j tau_j d(relative angle_j)/dq_k`, with the relative angles of MODEL.md section 3:
@@ -132,7 +132,7 @@ fn each_joint_torque_does_work_at_the_relative_rotation_it_spans() {
 fn mechanical_power_is_the_sum_of_joint_powers() {
     let p = WalkerParams::default();
     for model in [Model::A, Model::B] {
-        let d = Dynamics::new(model, p.clone(), NeckControl::PaperPd).unwrap();
+        let d = Dynamics::new(model, p.clone(), NeckDrive::PaperPd).unwrap();
         for (q0, qd0) in states() {
             let (mut q, mut qd) = (q0, qd0);
             q[1] = 0.98; // compressed toe spring: a non-zero toe force
@@ -174,7 +174,7 @@ fn accelerations_satisfy_lagrange_with_virtual_work_forces() {
         for model in [Model::B, Model::A] {
             let (mut q, mut qd) = (q0, qd0);
             model.tie(&mut q, &mut qd);
-            let d = Dynamics::new(model, p.clone(), NeckControl::PaperPd).unwrap();
+            let d = Dynamics::new(model, p.clone(), NeckDrive::PaperPd).unwrap();
             let qdd = d.accelerations(&q, &qd).unwrap();
             let forces = virtual_work_forces(&q, &d.torques(&q, &qd), &p);
             let lag = |q: &[f64; NQ], qd: &[f64; NQ]| {

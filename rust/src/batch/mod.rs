@@ -20,7 +20,7 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::control::NeckControl;
+use crate::control::NeckDrive;
 use crate::control_loop::HeldAction;
 use crate::env_spec::MAX_ACTION_DIM;
 use crate::error::{HeadstabError, Result};
@@ -49,7 +49,7 @@ pub fn cached_limit_cycle(model: Model, params: &WalkerParams) -> Result<LimitCy
     if let Some(c) = cache.lock().map_err(|_| poisoned())?.get(&key) {
         return Ok(c.clone());
     }
-    let walker = Walker::new(model, params.clone(), NeckControl::PaperPd)?;
+    let walker = Walker::new(model, params.clone(), NeckDrive::PaperPd)?;
     let cycle = paper_limit_cycle(&walker)?;
     cache
         .lock()

@@ -138,7 +138,7 @@ pub trait StepProcess: Clone + Send + Sync {
     }
 }
 
-/// The exact walker (any model, parameters and built-in [`crate::NeckControl`]) on
+/// The exact walker (any model, parameters and built-in [`crate::NeckDrive`]) on
 /// rough terrain of texture `sigma` (slopes drawn exactly as [`crate::RoughTerrain`] draws them
 /// on the same stream, optionally tilted for importance sampling).
 #[derive(Debug, Clone)]

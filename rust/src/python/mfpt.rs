@@ -14,7 +14,7 @@ use super::{
     arg_err, guarded, guarded_gil, guarded_interruptible, guarded_interruptible_polling, params_arg,
 };
 use crate::batch::cached_limit_cycle;
-use crate::control::NeckControl;
+use crate::control::NeckDrive;
 use crate::error::Result;
 use crate::events::{Fall, FallReason};
 use crate::mfpt::direct::{run_one, summarize, Episode};
@@ -77,7 +77,7 @@ fn target_arg(
         let wp = params_arg(py, params)?;
         let (walker, xi) = guarded(py, move || {
             let xi = cached_limit_cycle(Model::B, &wp)?.xi;
-            Ok((Walker::new(Model::B, wp, NeckControl::Law(law))?, xi))
+            Ok((Walker::new(Model::B, wp, NeckDrive::Law(law))?, xi))
         })?;
         return Ok((Target::Walker(walker), xi, "neck_law".into()));
     }
@@ -90,9 +90,9 @@ fn target_arg(
     })?;
     let wp = params_arg(py, params)?;
     let (model, neck) = match name.trim().to_ascii_lowercase().as_str() {
-        "a" | "rigid" => (Model::A, NeckControl::PaperPd),
-        "b" | "pd" => (Model::B, NeckControl::PaperPd),
-        "zero" => (Model::B, NeckControl::External([0.0, 0.0])),
+        "a" | "rigid" => (Model::A, NeckDrive::PaperPd),
+        "b" | "pd" => (Model::B, NeckDrive::PaperPd),
+        "zero" => (Model::B, NeckDrive::External([0.0, 0.0])),
         _ => {
             return Err(arg_err(
                 py,
@@ -531,7 +531,7 @@ fn mfpt_kernel_method(
             Target::Walker(w) => (w.model(), w.params().clone()),
             Target::Policy(p) => (Model::B, p.walker().params().clone()),
         };
-        let pd = Walker::new(model, wp.clone(), NeckControl::PaperPd)?;
+        let pd = Walker::new(model, wp.clone(), NeckDrive::PaperPd)?;
         let cycle = cached_limit_cycle(model, &wp)?;
         let kernel = walker_kernel(&pd, &cycle, sigma, opts.q, opts.rank_tol)?;
         let r = with_process!(&target, sigma, |p| match which.as_str() {

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use super::mfpt::PyMfptResult;
 use super::{arg_err, guarded, guarded_interruptible, model_arg, params_arg, trajectory_dict};
 use crate::batch::cached_limit_cycle;
-use crate::control::NeckControl;
+use crate::control::NeckDrive;
 use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 use crate::mfpt::direct::{summarize, Episode};
@@ -374,7 +374,7 @@ fn limit_cycle_record<'py>(
     }
     let out = guarded_interruptible(py, move || {
         let xi = cached_limit_cycle(m, &p)?.xi;
-        let walker = Walker::new(m, p, NeckControl::PaperPd)?;
+        let walker = Walker::new(m, p, NeckDrive::PaperPd)?;
         let mut st = walker.state_from_section(&xi)?;
         let energy_pre = walker.mechanical_energy(&st);
         let info = walker.heel_strike(&mut st, 0.0);
@@ -470,7 +470,7 @@ fn liftoff_fall_mfpt(
     guarded_interruptible(py, move || {
         let t0 = std::time::Instant::now();
         let cycle = cached_limit_cycle(m, &p)?;
-        let walker = Walker::new(m, p, NeckControl::PaperPd)?;
+        let walker = Walker::new(m, p, NeckDrive::PaperPd)?;
         let proto = LiftoffFallProcess::new(&walker, sigma)?;
         let xi = cycle.xi;
         let mut r = if method == "direct" {
@@ -510,7 +510,7 @@ fn liftoff_fall_mfpt(
             r.fall_reasons.insert(LIFTOFF_FALL.to_string(), lifts);
             r
         } else {
-            let pd = Walker::new(m, walker.params().clone(), NeckControl::PaperPd)?;
+            let pd = Walker::new(m, walker.params().clone(), NeckDrive::PaperPd)?;
             let kernel = walker_kernel(
                 &pd,
                 &cycle,

@@ -12,7 +12,7 @@ use pyo3::types::PyDict;
 
 use super::*;
 use crate::batch::cached_limit_cycle;
-use crate::control::NeckControl;
+use crate::control::NeckDrive;
 use crate::dynamics::accelerations_with_neck;
 use crate::events::FallReason;
 use crate::limit_cycle::LimitCycle;
@@ -249,7 +249,7 @@ impl PyWalker {
         }
         let mut x = [0.0; NXI];
         x.copy_from_slice(v);
-        let walker = Walker::new(self.model, self.params.clone(), NeckControl::PaperPd)
+        let walker = Walker::new(self.model, self.params.clone(), NeckDrive::PaperPd)
             .map_err(|e| to_py(py, e))?;
         let (res, next) = guarded(py, || walker.step_map(&x, slope))?;
         let info = PyDict::new(py);
@@ -330,7 +330,7 @@ impl PyWalker {
                 Some(x) => x,
                 None => cached_limit_cycle(model, &params)?.xi,
             };
-            let walker = Walker::new(model, params, NeckControl::PaperPd)?;
+            let walker = Walker::new(model, params, NeckDrive::PaperPd)?;
             let mut terrain = RoughTerrain::new(sigma, seed, episode);
             let first = terrain.next_slope();
             let mut st = walker.start_after_heel_strike(&xi, first)?;

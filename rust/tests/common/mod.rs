@@ -4,7 +4,7 @@
 use headstab::limit_cycle::{find_limit_cycle, paper_table, LimitCycle, NewtonOptions};
 use headstab::mfpt::direct::{run_one, Episode};
 use headstab::mfpt::{Stream, WalkerProcess};
-use headstab::{Model, NeckControl, Walker, WalkerParams};
+use headstab::{Model, NeckDrive, Walker, WalkerParams};
 use rayon::prelude::*;
 
 /// The paper's walker with `dt` (s).
@@ -15,7 +15,7 @@ pub fn walker_dt(model: Model, dt: f64) -> Walker {
             dt,
             ..WalkerParams::default()
         },
-        NeckControl::PaperPd,
+        NeckDrive::PaperPd,
     )
     .unwrap()
 }
