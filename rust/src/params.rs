@@ -32,8 +32,10 @@ pub enum Integrator {
 impl Integrator {
     /// The adaptive scheme at tolerances that meet MODEL.md section 8's acceptance against the
     /// converged fixed point (measured: 2e-8 for Model B, 5e-9 for A, where RK4 at 1 ms is off by
-    /// 3.3e-4 and 4.4e-8) and run faster than RK4 at 1 ms (see `benches/walking.rs` and
-    /// `rust/tests/integrators.rs`).
+    /// 3.3e-4 and 4.4e-8; `rust/tests/integrators.rs`). Speed against RK4 at 1 ms (flat ground,
+    /// one thread, 6000 steps): Model A 2.4x faster (14.7k against 6.0k steps/s); Model B 0.68x
+    /// (3.1k against 4.6k), its step bounded by the stiff neck-head mode (`benches/walking.rs`
+    /// measures both).
     pub fn dormand_prince_default() -> Self {
         Integrator::DormandPrince {
             rtol: 1e-6,
