@@ -114,6 +114,24 @@ def _read_parts(path: Path) -> list[Any]:
     return [pq.read_table(p) for p in sorted(path.glob("part-*.parquet"))]
 
 
+def _finish_chunk(
+    path: Path,
+    first: int,
+    count: int,
+    cols: dict[str, Any],
+    started: float,
+    stats: SweepStats,
+    bar: Any,
+) -> None:
+    """Write a finished chunk's part file and account for it (time, counts, progress bar)."""
+    _write_part(path, first, count, cols)
+    stats.chunk_times.append(time.perf_counter() - started)
+    stats.computed += count
+    stats.chunks += 1
+    if bar is not None:
+        bar.update(count)
+
+
 def _write_part(path: Path, first: int, count: int, cols: dict[str, np.ndarray]) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -286,12 +304,7 @@ def _run_local(
             for first, count in todo:
                 t = time.perf_counter()
                 cols = evaluate_chunk(spec, first, count)
-                _write_part(path, first, count, cols)
-                stats.chunk_times.append(time.perf_counter() - t)
-                stats.computed += count
-                stats.chunks += 1
-                if bar is not None:
-                    bar.update(count)
+                _finish_chunk(path, first, count, cols, t, stats, bar)
                 if stop.is_set():
                     raise KeyboardInterrupt
     finally:
@@ -375,12 +388,7 @@ def _run_ray(
                     ready, _ = ray.wait(list(in_flight), num_returns=1, timeout=1.0)
                     for ref in ready:
                         first, count, t = in_flight.pop(ref)
-                        _write_part(path, first, count, ray.get(ref))
-                        stats.chunk_times.append(time.perf_counter() - t)
-                        stats.computed += count
-                        stats.chunks += 1
-                        if bar is not None:
-                            bar.update(count)
+                        _finish_chunk(path, first, count, ray.get(ref), t, stats, bar)
                 if stop.is_set():
                     raise KeyboardInterrupt
         finally:
