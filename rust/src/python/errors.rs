@@ -186,7 +186,13 @@ pub(crate) fn guarded<T: Send, F: FnOnce() -> Result<T> + Send>(
     py: Python<'_>,
     f: F,
 ) -> PyResult<T> {
-    match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
+    unwound(py, py.detach(|| catch_unwind(AssertUnwindSafe(f))))
+}
+
+/// The outcome of guarded work as a Python result: its value, its error as a Python exception,
+/// or a panic as `HeadstabError` naming it.
+fn unwound<T>(py: Python<'_>, out: std::thread::Result<Result<T>>) -> PyResult<T> {
+    match out {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(e)) => Err(to_py(py, e)),
         Err(p) => Err(instance(
@@ -245,16 +251,7 @@ where
     if let Some(e) = pending {
         return Err(e);
     }
-    match out {
-        Ok(Ok(v)) => Ok(v),
-        Ok(Err(e)) => Err(to_py(py, e)),
-        Err(p) => Err(instance(
-            py,
-            &errors(py).base,
-            format!("internal error (Rust panic): {}", panic_message(p)),
-            &[],
-        )),
-    }
+    unwound(py, out)
 }
 
 /// Like [`guarded`] but keeping the GIL (for short calls that touch Python objects).
