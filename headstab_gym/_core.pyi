@@ -34,10 +34,12 @@ class NoFixedPointError(HeadstabError): ...
 
 @type_check_only
 class IntegratorDict(TypedDict, total=False):
-    kind: Required[Literal["rk4", "dormand_prince"]]
+    kind: Required[Literal["rk4", "dormand_prince", "rosenbrock_w", "auto"]]
     rtol: float
     atol: float
     h_max: float
+    h: float
+    h_first: float
 
 #: The value of one field of ``WalkerParams``: a number, a flag or the integrator.
 _FieldValue = float | bool | IntegratorDict

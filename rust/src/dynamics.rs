@@ -356,6 +356,26 @@ impl Dynamics {
         out
     }
 
+    /// [`Dynamics::rhs`] and the mass matrix `M(q)` it factorised (Model B layout), for the
+    /// linearly implicit integrator's W matrix ([`crate::wmatrix`]). The same arithmetic as
+    /// `rhs`, so the first stage is bit for bit `rhs(x)`.
+    #[inline]
+    pub fn rhs_and_mass(&self, x: &[f64; 2 * NQ]) -> ([f64; 2 * NQ], [[f64; NQ]; NQ]) {
+        let mut q = [0.0; NQ];
+        let mut qd = [0.0; NQ];
+        q.copy_from_slice(&x[..NQ]);
+        qd.copy_from_slice(&x[NQ..]);
+        let t = self.torques(&q, &qd);
+        let mb = mass_and_bias(&q, &qd, &self.params);
+        let qdd = solve_accelerations(self.model, &mb, &generalized_forces(&t))
+            .filter(|a| a.iter().all(|v| v.is_finite()))
+            .unwrap_or([f64::NAN; NQ]);
+        let mut out = [0.0; 2 * NQ];
+        out[..NQ].copy_from_slice(&qd);
+        out[NQ..].copy_from_slice(&qdd);
+        (out, mb.m)
+    }
+
     /// Mechanical power (W): d/dt(kinetic + gravitational) = q' . Q, the power of every spring,
     /// damper and actuator (the paper's mechanical power, impulses excluded).
     pub fn mechanical_power(&self, q: &[f64; NQ], qd: &[f64; NQ]) -> f64 {

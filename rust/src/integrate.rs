@@ -1,8 +1,13 @@
-//! One-step integrators of the single-support phase: classic RK4 and adaptive Dormand-Prince 5(4).
+//! One-step integrators of the single-support phase: classic RK4, adaptive Dormand-Prince 5(4),
+//! and the linearly implicit Rosenbrock-W scheme ROS34PW2 (order 3 for any approximate Jacobian,
+//! with an embedded order-2 estimate; the walker runs it on a graded grid, [`crate::scheme`]).
 //!
-//! Both are written over the first-order state `x = (q, q')` (12 entries) and take a closure for
-//! `x' = f(x)`, so that event location can re-integrate a fraction of a step with exactly the same
-//! scheme (the located event is exact with respect to the discrete flow, not an interpolant).
+//! All are written over the first-order state `x = (q, q')` (12 entries) and take a closure for
+//! `x' = f(x)` (the Rosenbrock-W step also a closure solving with its W matrix), so that event
+//! location can re-integrate a fraction of a step with exactly the same scheme (the located event
+//! is exact with respect to the discrete flow, not an interpolant).
+
+#![allow(clippy::excessive_precision)] // published tableaux, quoted digit for digit
 
 /// Length of the first-order state.
 pub const NX: usize = 12;
@@ -141,6 +146,134 @@ pub fn pi_factor(err: f64, err_prev: f64) -> f64 {
     fac.clamp(0.2, 5.0)
 }
 
+/// ROS34PW2 (Rang and Angermann, BIT 45, 2005): 4 stages, order 3 for any approximation of the
+/// Jacobian (a W-method), embedded order 2, L-stable and stiffly accurate. `ROSW_GAMMA` is the
+/// diagonal of its stage table, so every stage solves with the same matrix `I / (h gamma) - J`.
+pub const ROSW_GAMMA: f64 = 4.358_665_215_084_590_0e-1;
+/// The published tableau (alpha_ij, gamma_ij, b_i, embedded b_i), kept to check the
+/// transformed coefficients below (see the tests).
+pub const ROSW_ALPHA: [[f64; 4]; 4] = [
+    [0.0; 4],
+    [8.717_330_430_169_180_1e-1, 0.0, 0.0, 0.0],
+    [
+        8.445_706_001_536_942_3e-1,
+        -1.129_906_423_648_418_5e-1,
+        0.0,
+        0.0,
+    ],
+    [0.0, 0.0, 1.0, 0.0],
+];
+/// Off-diagonal stage table gamma_ij of ROS34PW2 (the diagonal is [`ROSW_GAMMA`]).
+pub const ROSW_GAMMA_TABLE: [[f64; 4]; 4] = [
+    [0.0; 4],
+    [-8.717_330_430_169_180_1e-1, 0.0, 0.0, 0.0],
+    [
+        -9.033_805_701_304_408_2e-1,
+        5.418_067_238_809_532_6e-2,
+        0.0,
+        0.0,
+    ],
+    [
+        2.421_238_070_609_534_6e-1,
+        -1.223_250_583_904_514_7,
+        5.452_602_553_351_021_4e-1,
+        0.0,
+    ],
+];
+/// Weights b_i of ROS34PW2 (order 3).
+pub const ROSW_B: [f64; 4] = [
+    2.421_238_070_609_534_6e-1,
+    -1.223_250_583_904_514_7,
+    1.545_260_255_335_102_0,
+    4.358_665_215_084_590_0e-1,
+];
+/// Embedded weights of ROS34PW2 (order 2).
+pub const ROSW_B_HAT: [f64; 4] = [
+    3.781_090_314_581_936_9e-1,
+    -9.604_229_221_242_317_8e-2,
+    5.0e-1,
+    2.179_332_607_542_295_0e-1,
+];
+
+// Transformed coefficients (Hairer-Wanner IV.7, (7.25)): with U = Gamma K,
+// a = alpha Gamma^-1, c = diag(1/gamma) - Gamma^-1, m = b Gamma^-1, e = (b - b_hat) Gamma^-1;
+// computed in 40-digit arithmetic and checked against the tableau in the tests.
+const RA21: f64 = 2.0;
+const RA31: f64 = 1.419_217_317_455_764_65;
+const RA32: f64 = -2.592_322_116_729_697_137_8e-1;
+const RA41: f64 = 4.184_760_482_319_160_731_2;
+const RA42: f64 = -2.851_920_173_554_959_137e-1;
+const RA43: f64 = 2.294_280_360_279_041_716_7;
+const RC21: f64 = -4.588_560_720_558_083_486_1;
+const RC31: f64 = -4.184_760_482_319_160_731_2;
+const RC32: f64 = 2.851_920_173_554_959_137e-1;
+const RC41: f64 = -6.368_179_200_128_357_763_5;
+const RC42: f64 = -6.795_620_944_466_836_184_4;
+const RC43: f64 = 2.870_098_604_331_056_089_2;
+// m = (RA41, RA42, RA43, 1): the method is stiffly accurate (x1 = Y4 + U4).
+const RE1: f64 = 2.777_499_476_479_681_103_8e-1;
+const RE2: f64 = -1.403_239_895_175_999_024_2;
+const RE3: f64 = 1.772_630_127_667_550_745_2;
+const RE4: f64 = 0.5;
+
+/// Result of one Rosenbrock-W step.
+#[derive(Debug, Clone, Copy)]
+pub struct RoswStep {
+    /// 3rd-order solution at `t + h`.
+    pub x: State,
+    /// Local error estimate (3rd minus embedded 2nd order).
+    pub err: State,
+}
+
+/// One ROS34PW2 step of size `h` from `x` with `k1 = f(x)`. `solve(r)` must return `u` with
+/// `(I / (h ROSW_GAMMA) - J) u = r` for a fixed approximation `J` of the Jacobian of `f` (any
+/// `J` keeps order 3; a `J` that captures the stiff modes makes the step stable for them).
+/// Four evaluations of `f` (the first given) and four solves.
+#[inline]
+pub fn rosw_step<F: Fn(&State) -> State, S: Fn(&State) -> State>(
+    f: &F,
+    solve: &S,
+    x: &State,
+    k1: &State,
+    h: f64,
+) -> RoswStep {
+    let ih = 1.0 / h;
+    let u1 = solve(k1);
+    let mut y = [0.0; NX];
+    let mut r = [0.0; NX];
+    for i in 0..NX {
+        y[i] = x[i] + RA21 * u1[i];
+    }
+    let f2 = f(&y);
+    for i in 0..NX {
+        r[i] = f2[i] + ih * (RC21 * u1[i]);
+    }
+    let u2 = solve(&r);
+    for i in 0..NX {
+        y[i] = x[i] + RA31 * u1[i] + RA32 * u2[i];
+    }
+    let f3 = f(&y);
+    for i in 0..NX {
+        r[i] = f3[i] + ih * (RC31 * u1[i] + RC32 * u2[i]);
+    }
+    let u3 = solve(&r);
+    for i in 0..NX {
+        y[i] = x[i] + RA41 * u1[i] + RA42 * u2[i] + RA43 * u3[i];
+    }
+    let f4 = f(&y);
+    for i in 0..NX {
+        r[i] = f4[i] + ih * (RC41 * u1[i] + RC42 * u2[i] + RC43 * u3[i]);
+    }
+    let u4 = solve(&r);
+    let mut xn = [0.0; NX];
+    let mut err = [0.0; NX];
+    for i in 0..NX {
+        xn[i] = y[i] + u4[i];
+        err[i] = RE1 * u1[i] + RE2 * u2[i] + RE3 * u3[i] + RE4 * u4[i];
+    }
+    RoswStep { x: xn, err }
+}
+
 /// Illinois (modified regula falsi) on `tau in (0, h]` for `g(tau) = 0` with `g(0) = g0 > 0`,
 /// `g(h) = g1 <= 0`; stops when `|g| <= tol` (or the bracket cannot shrink). Returns the root and
 /// the state there.
@@ -234,6 +367,137 @@ mod tests {
         let e2 = err_after(0.01, 2.0, false);
         let ratio = e1 / e2;
         assert!((ratio - 16.0).abs() < 1.5, "ratio {ratio}");
+    }
+
+    /// The transformed coefficients used by [`rosw_step`] are those of the published tableau:
+    /// `a = alpha Gamma^-1`, `c = diag(1/gamma) - Gamma^-1`, `m = b Gamma^-1`, computed here in
+    /// f64 by forward substitution.
+    #[test]
+    fn rosw_transformed_coefficients_match_the_tableau() {
+        let mut g = ROSW_GAMMA_TABLE;
+        for (i, row) in g.iter_mut().enumerate() {
+            row[i] = ROSW_GAMMA;
+        }
+        // Gamma^-1 (lower triangular)
+        let mut gi = [[0.0; 4]; 4];
+        for j in 0..4 {
+            for i in j..4 {
+                let mut s = if i == j { 1.0 } else { 0.0 };
+                for k in j..i {
+                    s -= g[i][k] * gi[k][j];
+                }
+                gi[i][j] = s / g[i][i];
+            }
+        }
+        let a = |i: usize, j: usize| (0..4).map(|k| ROSW_ALPHA[i][k] * gi[k][j]).sum::<f64>();
+        let c = |i: usize, j: usize| -gi[i][j];
+        let m = |v: &[f64; 4], j: usize| (0..4).map(|k| v[k] * gi[k][j]).sum::<f64>();
+        let close = |x: f64, y: f64| (x - y).abs() < 1e-13 * (1.0 + y.abs());
+        assert!(close(a(1, 0), RA21));
+        assert!(close(a(2, 0), RA31) && close(a(2, 1), RA32));
+        assert!(close(a(3, 0), RA41) && close(a(3, 1), RA42) && close(a(3, 2), RA43));
+        assert!(close(c(1, 0), RC21));
+        assert!(close(c(2, 0), RC31) && close(c(2, 1), RC32));
+        assert!(close(c(3, 0), RC41) && close(c(3, 1), RC42) && close(c(3, 2), RC43));
+        // stiffly accurate: m = (a_4j, 1)
+        let mb: Vec<f64> = (0..4).map(|j| m(&ROSW_B, j)).collect();
+        assert!(close(mb[0], RA41) && close(mb[1], RA42) && close(mb[2], RA43));
+        assert!(close(mb[3], 1.0));
+        let e = [RE1, RE2, RE3, RE4];
+        for (j, ej) in e.iter().enumerate() {
+            assert!(close(mb[j] - m(&ROSW_B_HAT, j), *ej), "e{j}");
+        }
+    }
+
+    /// (c I - J)^-1 by Gauss-Jordan for the test systems.
+    fn w_solve(j: &[[f64; NX]; NX], c: f64, r: &State) -> State {
+        let mut a = [[0.0; NX + 1]; NX];
+        for i in 0..NX {
+            for k in 0..NX {
+                a[i][k] = if i == k { c } else { 0.0 } - j[i][k];
+            }
+            a[i][NX] = r[i];
+        }
+        for k in 0..NX {
+            let p = (k..NX)
+                .max_by(|&x, &y| a[x][k].abs().total_cmp(&a[y][k].abs()))
+                .unwrap();
+            a.swap(k, p);
+            for i in 0..NX {
+                if i != k {
+                    let f = a[i][k] / a[k][k];
+                    for col in k..=NX {
+                        a[i][col] -= f * a[k][col];
+                    }
+                }
+            }
+        }
+        let mut u = [0.0; NX];
+        for i in 0..NX {
+            u[i] = a[i][NX] / a[i][i];
+        }
+        u
+    }
+
+    fn rosw_err_after(h: f64, t: f64, jac: &[[f64; NX]; NX]) -> f64 {
+        let mut x = exact(0.0);
+        let n = (t / h).round() as usize;
+        let c = 1.0 / (h * ROSW_GAMMA);
+        for _ in 0..n {
+            x = rosw_step(&osc, &|r: &State| w_solve(jac, c, r), &x, &osc(&x), h).x;
+        }
+        let e = exact(n as f64 * h);
+        (0..NX).map(|i| (x[i] - e[i]).abs()).fold(0.0, f64::max)
+    }
+
+    /// Third order whatever the Jacobian approximation (the W-method property): the exact
+    /// Jacobian of the oscillators, none (J = 0), and a wrong one.
+    #[test]
+    fn rosenbrock_w_is_third_order_for_any_jacobian() {
+        let mut exact_j = [[0.0; NX]; NX];
+        for i in 0..6 {
+            exact_j[i][6 + i] = 1.0;
+            exact_j[6 + i][i] = -(1.0 + i as f64);
+        }
+        let mut wrong = exact_j;
+        for i in 0..6 {
+            wrong[6 + i][6 + i] = -3.0;
+            wrong[6 + i][i] *= 0.5;
+        }
+        for jac in [exact_j, [[0.0; NX]; NX], wrong] {
+            let ratio = rosw_err_after(0.02, 2.0, &jac) / rosw_err_after(0.01, 2.0, &jac);
+            assert!(ratio > 6.5 && ratio < 10.0, "ratio {ratio}");
+        }
+    }
+
+    /// L-stable: a stiff linear decay is damped in one large step (the stability function
+    /// vanishes like 1/z as z = h lambda -> -inf), where RK4 explodes.
+    #[test]
+    fn rosenbrock_w_damps_a_stiff_mode_in_one_step() {
+        let lam = -1e6;
+        let f = |x: &State| {
+            let mut d = [0.0; NX];
+            for i in 0..NX {
+                d[i] = lam * x[i];
+            }
+            d
+        };
+        let mut jac = [[0.0; NX]; NX];
+        for (i, row) in jac.iter_mut().enumerate() {
+            row[i] = lam;
+        }
+        let h = 0.01;
+        let x0 = [1.0; NX];
+        let s = rosw_step(
+            &f,
+            &|r: &State| w_solve(&jac, 1.0 / (h * ROSW_GAMMA), r),
+            &x0,
+            &f(&x0),
+            h,
+        );
+        let z = (h * lam).abs();
+        assert!(s.x.iter().all(|v| v.abs() < 10.0 / z), "{:?}", s.x);
+        assert!(rk4_step(&f, &x0, h)[0].abs() > 1e6);
     }
 
     #[test]

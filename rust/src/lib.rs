@@ -7,7 +7,8 @@
 //! The contract is `MODEL.md`: reduced-coordinate Lagrangian dynamics of point masses on massless
 //! links ([`dynamics`]), a unilateral toe spring-damper, PD joint torques ([`control`]), heel
 //! strikes located by re-integration and the closed-form heel-strike map ([`events`]), seeded
-//! per-episode slopes ([`terrain`]), RK4 or adaptive Dormand-Prince ([`integrate`]), the
+//! per-episode slopes ([`terrain`]), RK4 (the default), adaptive Dormand-Prince or the linearly
+//! implicit Rosenbrock-W scheme ([`integrate`], [`scheme`], its W matrix in [`wmatrix`]), the
 //! step-to-step map ([`walker`]) and its fixed point with Floquet multipliers ([`limit_cycle`]).
 //!
 //! ```
@@ -19,6 +20,7 @@
 // Small dense linear algebra reads best with explicit indices (M[i][j], J[i][k][c]).
 #![allow(clippy::needless_range_loop)]
 
+pub mod arrowhead;
 pub mod batch;
 pub mod cancel;
 pub mod control;
@@ -34,6 +36,7 @@ pub mod mfpt;
 pub mod model;
 pub mod params;
 pub mod policy;
+pub mod scheme;
 pub mod section;
 pub mod sweep;
 pub mod terrain;
@@ -41,6 +44,7 @@ pub mod trajectory;
 pub mod upper_body;
 pub mod variants;
 pub mod walker;
+pub mod wmatrix;
 
 #[cfg(feature = "python")]
 mod python;

@@ -8,6 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{HeadstabError, Result};
+use crate::model::Model;
 
 /// Numerical integrator of the single-support phase.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -27,9 +28,67 @@ pub enum Integrator {
         /// Largest step (s).
         h_max: f64,
     },
+    /// Linearly implicit Rosenbrock-W scheme ROS34PW2 (Rang and Angermann 2005: order 3 for any
+    /// approximate Jacobian, L-stable, stiffly accurate) on a graded grid: each stance starts
+    /// with the step `h_first` (s), which doubles at every step up to `h` (s). Its W matrix
+    /// treats the linear part of the generalized forces implicitly (the PD gains of the toe, hip,
+    /// trunk, neck and head, a saturated joint excepted; [`crate::wmatrix`]), so the stiff
+    /// neck-head mode does not bound the step; the short first steps resolve the impact
+    /// transient of that mode (time constant ~0.6 ms). Selectable, not the default:
+    /// [`Integrator::rosenbrock_w_default`].
+    RosenbrockW {
+        /// Largest step (s), reached after the grading.
+        h: f64,
+        /// First step after each heel strike (s).
+        h_first: f64,
+    },
+    /// Each model's fastest scheme that meets MODEL.md section 8's acceptance, resolved at each
+    /// integration call ([`Integrator::resolve`]): Model B the graded Rosenbrock-W grid
+    /// ([`Integrator::rosenbrock_w_default`]) while a linear law drives the neck (RK4 at `dt`
+    /// under external torques or a feedback closure), Model A Dormand-Prince
+    /// ([`Integrator::dormand_prince_model_a`]). Selectable, not the default.
+    Auto,
 }
 
 impl Integrator {
+    /// The scheme this integrator means for `model`, `pd_neck` telling whether the neck and
+    /// head torques include a linear law (the paper's PD, a law, a set-point or residual action
+    /// on one; [`crate::scheme::has_pd_law`]): [`Integrator::Auto`] is Model B's graded
+    /// Rosenbrock-W grid with such a law and RK4 at `dt` without one (held external torques
+    /// or a feedback closure give the W matrix no neck gains), and Model A's Dormand-Prince.
+    /// Any other integrator is unchanged.
+    pub fn resolve(self, model: Model, pd_neck: bool) -> Integrator {
+        match (self, model) {
+            (Integrator::Auto, Model::B) if pd_neck => Integrator::rosenbrock_w_default(),
+            (Integrator::Auto, Model::B) => Integrator::Rk4,
+            (Integrator::Auto, Model::A) => Integrator::dormand_prince_model_a(),
+            (other, _) => other,
+        }
+    }
+
+    /// The graded Rosenbrock-W grid with steps from 0.3125 ms doubling to 5 ms (~115 steps per
+    /// walking step of Model B where RK4 at 1 ms takes ~550). Accuracy and speed against RK4:
+    /// `rust/tests/integrators.rs`, `benches/walking.rs`, README "Numerical notes". 5 ms divides
+    /// the env's 10 ms control period, so after the first period of a stance every period ends
+    /// on the grid.
+    pub fn rosenbrock_w_default() -> Self {
+        Integrator::RosenbrockW {
+            h: 5e-3,
+            h_first: 3.125e-4,
+        }
+    }
+
+    /// Model A's scheme under [`Integrator::Auto`]: Dormand-Prince 5(4) at rtol 3e-6, atol 3e-7,
+    /// steps up to 20 ms (Model A has no stiff mode, so the explicit fifth-order scheme takes
+    /// long steps).
+    pub fn dormand_prince_model_a() -> Self {
+        Integrator::DormandPrince {
+            rtol: 3e-6,
+            atol: 3e-7,
+            h_max: 2e-2,
+        }
+    }
+
     /// The adaptive scheme at tolerances that meet MODEL.md section 8's acceptance against the
     /// converged fixed point (measured: 2e-8 for Model B, 5e-9 for A, where RK4 at 1 ms is off by
     /// 3.3e-4 and 4.4e-8) and run faster than RK4 at 1 ms (see `benches/walking.rs` and
@@ -258,7 +317,7 @@ macro_rules! walker_params_table {
             dt / set_dt: f64 = 1e-3, "s", Bound::Closed(MIN_DT, 0.1),
                 "Integration step of RK4, and the first trial step of the adaptive scheme.";
             integrator / set_integrator: Integrator = Integrator::Rk4, "-", Bound::NotNumeric,
-                "Integrator of the single-support phase: {'kind': 'rk4'} or {'kind': 'dormand_prince', 'rtol', 'atol', 'h_max'} (Python also takes 'rk4' / 'dormand_prince').";
+                "Integrator of the single-support phase: {'kind': 'rk4'} (the default), {'kind': 'dormand_prince', 'rtol', 'atol', 'h_max'}, {'kind': 'rosenbrock_w', 'h', 'h_first'} or {'kind': 'auto'} (Python also takes 'rk4' / 'dormand_prince' / 'rosenbrock_w' / 'auto').";
             heel_strike_tol / set_heel_strike_tol: f64 = 1e-12, "m", Bound::Positive,
                 "Heel-strike location tolerance on the swing-toe height (MODEL.md: 1e-12).";
             toe_unilateral / set_toe_unilateral: bool = true, "-", Bound::NotNumeric,
@@ -403,6 +462,16 @@ impl WalkerParams {
                             format!("must be < {other} = {limit}, got {v}"),
                         ));
                     }
+                }
+            }
+        }
+        if let Integrator::RosenbrockW { h, h_first } = self.integrator {
+            for (name, v) in [("integrator.h", h), ("integrator.h_first", h_first)] {
+                if !(v.is_finite() && v > 0.0 && v <= 0.1) {
+                    return Err(HeadstabError::param(
+                        name,
+                        format!("must be finite, > 0 and <= 0.1 s, got {v}"),
+                    ));
                 }
             }
         }

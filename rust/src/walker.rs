@@ -12,14 +12,13 @@ use crate::events::{
     apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, past_clearance,
     within_envelope, Fall, FallReason, HeelStrikeInfo,
 };
-use crate::integrate::{
-    dp_step, error_norm, locate_crossing, pi_factor, rk4_step_with_k1, State, NX,
-};
+use crate::integrate::{locate_crossing, State, NX};
 use crate::model::{
     gravitational_energy, height_above_ground, kinetic_energy, skeleton, swing_toe_height, Model,
     LP, NQ, PHI, V2,
 };
 use crate::params::{Integrator, WalkerParams};
+use crate::scheme::{has_pd_law, DpScheme, Rk4Scheme, RoswScheme, Scheme};
 pub use crate::section::{free_components, StepMapResult, NXI, SECTION_NAMES, XI_ETA};
 use crate::terrain::SlopeSource;
 pub use crate::trajectory::Trajectory;
@@ -225,10 +224,36 @@ impl Walker {
         &self,
         st: &mut WalkerState,
         duration: f64,
+        rec: Option<&mut Trajectory>,
+    ) -> Result<Advance> {
+        let p = self.params();
+        let pd_neck = has_pd_law(self.model(), &self.dynamics.neck);
+        match p.integrator.resolve(self.model(), pd_neck) {
+            Integrator::DormandPrince { rtol, atol, h_max } => {
+                self.integrate_with(&DpScheme { rtol, atol, h_max }, st, duration, rec)
+            }
+            Integrator::RosenbrockW { h, h_first } => {
+                let scheme = RoswScheme::new(&self.dynamics, h, h_first);
+                self.integrate_with(&scheme, st, duration, rec)
+            }
+            // `resolve` leaves no `Auto`
+            Integrator::Rk4 | Integrator::Auto => {
+                self.integrate_with(&Rk4Scheme(p.dt), st, duration, rec)
+            }
+        }
+    }
+
+    /// [`Walker::integrate`] with one scheme (monomorphised: each scheme's loop carries only its
+    /// own per-step data).
+    fn integrate_with<S: Scheme>(
+        &self,
+        scheme: &S,
+        st: &mut WalkerState,
+        duration: f64,
         mut rec: Option<&mut Trajectory>,
     ) -> Result<Advance> {
         let p = self.params();
-        let f = |x: &State| self.dynamics.rhs(x);
+        let d = &self.dynamics;
         let t_end = st.time + duration;
         let mut k1_cache: Option<State> = None;
         let mut polls = 0u32;
@@ -244,42 +269,8 @@ impl Walker {
                 return Ok(Advance::TimeUp);
             }
             let x0 = pack(&st.q, &st.qd);
-            let k1 = match k1_cache {
-                Some(k) => k,
-                None => f(&x0),
-            };
-            let (h, x1, k_next) = match p.integrator {
-                Integrator::Rk4 => {
-                    let h = p.dt;
-                    (h, rk4_step_with_k1(&f, &x0, &k1, h), None)
-                }
-                Integrator::DormandPrince { rtol, atol, h_max } => {
-                    let mut h = st.h_adaptive.min(h_max);
-                    let err_prev = st.err_prev;
-                    let mut tries = 0;
-                    loop {
-                        let s = dp_step(&f, &x0, &k1, h);
-                        let err = error_norm(&s.err, &x0, &s.x, rtol, atol);
-                        tries += 1;
-                        if err <= 1.0 || h < 1e-9 || tries > 60 {
-                            // a non-finite err (NaN) lands here through `h` shrinking: keep going
-                            let fac = if err.is_finite() {
-                                pi_factor(err, err_prev)
-                            } else {
-                                0.2
-                            };
-                            st.err_prev = err.max(1e-4);
-                            st.h_adaptive = (h * fac).min(h_max);
-                            break (h, s.x, Some(s.k7));
-                        }
-                        if !err.is_finite() {
-                            h *= 0.2;
-                        } else {
-                            h *= pi_factor(err, err_prev).min(1.0);
-                        }
-                    }
-                }
-            };
+            let data = scheme.begin(d, &x0, k1_cache.take());
+            let (h, x1) = scheme.step(d, st, &x0, &data);
             if !within_envelope(&x1) {
                 // keep the last state inside the envelope: observations stay finite
                 return Ok(Advance::Fall(Fall {
@@ -293,15 +284,9 @@ impl Walker {
             let h1 = height_above_ground(sk1.swing_toe, st.slope);
             if st.toe_above && h1 <= 0.0 && past_clearance(&q1, p) {
                 let h0 = swing_toe_height(&st.q, st.slope, p);
-                let advance_to = |tau: f64| -> State {
-                    match p.integrator {
-                        Integrator::Rk4 => rk4_step_with_k1(&f, &x0, &k1, tau),
-                        Integrator::DormandPrince { .. } => dp_step(&f, &x0, &k1, tau).x,
-                    }
-                };
                 let (tau, xs) = locate_crossing(
                     |tau| {
-                        let x = advance_to(tau);
+                        let x = scheme.partial(d, &x0, &data, tau);
                         let (q, _) = unpack(&x);
                         (swing_toe_height(&q, st.slope, p), x)
                     },
@@ -332,7 +317,7 @@ impl Walker {
             st.time += h;
             st.step_time += h;
             st.toe_above = h1 > 0.0;
-            k1_cache = k_next;
+            k1_cache = scheme.fsal(&data);
             self.update_liftoff(st);
             if let Some(r) = rec.as_deref_mut() {
                 r.push(self, st, false);

@@ -29,11 +29,16 @@ pub(crate) fn parse_integrator(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult
         match s.as_str() {
             "rk4" => return Ok(Integrator::Rk4),
             "dormand_prince" => return Ok(Integrator::dormand_prince_default()),
+            "rosenbrock_w" => return Ok(Integrator::rosenbrock_w_default()),
+            "auto" => return Ok(Integrator::Auto),
             _ => {
                 return Err(param_err(
                     py,
                     "integrator",
-                    format!("expected 'rk4', 'dormand_prince' or a dict, got {s:?}"),
+                    format!(
+                        "expected 'rk4', 'dormand_prince', 'rosenbrock_w', 'auto' or a dict, \
+                         got {s:?}"
+                    ),
                 ))
             }
         }
@@ -59,6 +64,12 @@ pub(crate) fn integrator_dict<'py>(
             d.set_item("atol", atol)?;
             d.set_item("h_max", h_max)?;
         }
+        Integrator::RosenbrockW { h, h_first } => {
+            d.set_item("kind", "rosenbrock_w")?;
+            d.set_item("h", h)?;
+            d.set_item("h_first", h_first)?;
+        }
+        Integrator::Auto => d.set_item("kind", "auto")?,
     }
     Ok(d)
 }
