@@ -13,7 +13,7 @@ use crate::integrate::{
 };
 use crate::model::{Model, NQ};
 use crate::walker::WalkerState;
-use crate::wmatrix::{LinearForces, WFactor};
+use crate::wmatrix::{neck_saturated, LinearForces, WFactor};
 
 /// One integration scheme.
 pub(crate) trait Scheme {
@@ -121,11 +121,24 @@ impl Scheme for DpScheme {
 /// ROS34PW2 on the graded grid: the step after `step_time` seconds of stance is
 /// `min(h, step_time + h_first)`, i.e. `h_first, 2 h_first, 4 h_first, ...` up to `h` (the
 /// doubling sequence from each heel strike, a function of the time since it alone).
+///
+/// A saturable set-point law (the env's `setpoint` and `residual` modes) adds one rule: while a
+/// joint is at its torque limit at the step's start or end, the step is `dt` instead (redone
+/// if the full step ended saturated). The clamp is a kink in the forces: a joint that leaves
+/// saturation inside a long step would bring back the stiff PD mode that the step's W matrix,
+/// built without that joint's gains, does not damp (measured: without the rule 3 and 6 of 24
+/// saturating env episodes fall where fine RK4 does, with it 24 and 23;
+/// `tests/rosenbrock_env.rs`).
 pub(crate) struct RoswScheme {
     h: f64,
     h_first: f64,
     /// The linear forces when they do not depend on the state (toe pushing), else `None`.
     lin: Option<LinearForces>,
+    /// The largest step while a neck joint is saturated ([`neck_saturated`]) at a step's start
+    /// or end: `WalkerParams::dt` (RK4's step).
+    h_free: f64,
+    /// The drive can saturate (a set-point law with a finite limit, Model B).
+    guard: bool,
 }
 
 impl RoswScheme {
@@ -135,6 +148,9 @@ impl RoswScheme {
             h,
             h_first: h_first.min(h),
             lin: LinearForces::constant(d.model, &d.neck, &d.params),
+            h_free: d.params.dt.min(h),
+            guard: d.model == Model::B
+                && matches!(&d.neck, NeckDrive::SetPoint(_, s) if s.limit.iter().any(|v| v.is_finite())),
         }
     }
 
@@ -162,6 +178,8 @@ pub(crate) struct RoswData {
     k1: State,
     m: [[f64; NQ]; NQ],
     lin: LinearForces,
+    /// A neck joint is saturated at `x0` ([`neck_saturated`]).
+    free: bool,
 }
 
 impl Scheme for RoswScheme {
@@ -178,7 +196,8 @@ impl Scheme for RoswScheme {
             Some(l) => l.toe_pushing(LinearForces::toe_pushes(&q, &qd, p), p),
             None => LinearForces::new(d.model, &d.neck, &q, &qd, p),
         };
-        RoswData { k1, m, lin }
+        let free = self.guard && neck_saturated(d.model, &d.neck, &q, &qd);
+        RoswData { k1, m, lin, free }
     }
     #[inline]
     fn step(
@@ -189,7 +208,19 @@ impl Scheme for RoswScheme {
         data: &RoswData,
     ) -> (f64, State) {
         let h = (st.step_time + self.h_first).min(self.h);
-        (h, self.solve_step(d, x0, data, h))
+        let x1 = self.solve_step(d, x0, data, h);
+        if self.guard && h > self.h_free {
+            let free_at_end = || {
+                let (mut q, mut qd) = ([0.0; NQ], [0.0; NQ]);
+                q.copy_from_slice(&x1[..NQ]);
+                qd.copy_from_slice(&x1[NQ..]);
+                neck_saturated(d.model, &d.neck, &q, &qd)
+            };
+            if data.free || free_at_end() {
+                return (self.h_free, self.solve_step(d, x0, data, self.h_free));
+            }
+        }
+        (h, x1)
     }
     #[inline]
     fn partial(&self, d: &Dynamics, x0: &State, data: &RoswData, tau: f64) -> State {

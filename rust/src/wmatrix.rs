@@ -157,6 +157,23 @@ impl LinearForces {
     }
 }
 
+/// Whether a set-point law of Model B has a joint at its torque limit at `(q, q')` (the clamp
+/// makes that joint's torque locally constant, its gains vanish from the Jacobian, and the light
+/// neck moves as a free link on that side). `false` for every other drive and for Model A.
+#[inline]
+pub fn neck_saturated(model: Model, neck: &NeckDrive, q: &[f64; NQ], qd: &[f64; NQ]) -> bool {
+    if model == Model::A {
+        return false;
+    }
+    match neck {
+        NeckDrive::SetPoint(l, s) if s.limit.iter().any(|v| v.is_finite()) => {
+            let t = l.torques(q, qd, s.reference);
+            (0..2).any(|i| (s.gain_scale[i] * t[i] + s.offset[i]).abs() >= s.limit[i])
+        }
+        _ => false,
+    }
+}
+
 /// `d(tau_n, tau_h) / d(alpha, gamma, beta, alpha', gamma', beta')` of a neck drive at `(q, q')`
 /// (zero for Model A, whose neck torques are internal).
 fn neck_gains(
