@@ -58,3 +58,84 @@ fn dormand_prince_gives_the_same_fall_steps_on_rough_terrain() {
         assert_eq!(same, 16);
     }
 }
+
+fn walker_with(model: Model, integrator: Integrator) -> Walker {
+    Walker::new(
+        model,
+        WalkerParams {
+            integrator,
+            ..WalkerParams::default()
+        },
+        NeckDrive::PaperPd,
+    )
+    .unwrap()
+}
+
+/// The graded Rosenbrock-W grid (0.3125 ms doubling to 5 ms) and `Auto` (Rosenbrock-W for B,
+/// Dormand-Prince at rtol 3e-6 for A): fixed points at least as close to the converged one as
+/// RK4 at 1 ms is for Model B (MODEL.md's 3.3e-4). Measured: Rosenbrock-W 6.0e-5 for B (RK4 at
+/// 1 ms: 3.3e-4) but 1.6e-4 for A (RK4 at 1 ms: 4.4e-8; Model A has no stiff mode, so the
+/// third-order 5 ms steps only lose there); `Auto` 6.0e-5 for B and 5.0e-7 for A.
+#[test]
+fn rosenbrock_w_and_auto_meet_the_fixed_point_acceptance() {
+    for model in [Model::A, Model::B] {
+        let reference = cycle(&walker_dt(model, 6.25e-5)).xi;
+        let rk4 = dist(&cycle(&walker_dt(model, 1e-3)).xi, &reference);
+        for integ in [Integrator::rosenbrock_w_default(), Integrator::Auto] {
+            let got = dist(&cycle(&walker_with(model, integ)).xi, &reference);
+            eprintln!("{model:?} {integ:?}: |xi - ref| = {got:.2e}, RK4 1 ms {rk4:.2e}");
+            assert!(got <= rk4.max(3.3e-4), "{model:?} {integ:?}: {got:e}");
+        }
+    }
+}
+
+/// Episodes that fall at the same step as fine RK4 (125 us), for `integ` and for RK4 at 1 ms,
+/// from fine RK4's fixed point on the same terrain streams (seed 11).
+fn same_fall_steps(model: Model, integ: Integrator, sigma: f64, n: u64, cap: u64) -> [usize; 2] {
+    let fine = walker_dt(model, 1.25e-4);
+    let xi = cycle(&fine).xi;
+    let reference = episodes(&fine, &xi, sigma, 11, n, cap);
+    let count = |w: &Walker| {
+        let got = episodes(w, &xi, sigma, 11, n, cap);
+        reference
+            .iter()
+            .zip(&got)
+            .filter(|(a, b)| a.steps == b.steps)
+            .count()
+    };
+    [
+        count(&walker_with(model, integ)),
+        count(&walker_dt(model, 1e-3)),
+    ]
+}
+
+#[test]
+fn rosenbrock_w_falls_at_the_reference_step_as_often_as_rk4() {
+    let [same, same_rk4] =
+        same_fall_steps(Model::B, Integrator::rosenbrock_w_default(), 0.03, 16, 300);
+    eprintln!("B: Rosenbrock-W {same}/16, RK4 1 ms {same_rk4}/16 at sigma 0.03");
+    assert!(same >= same_rk4, "{same} < {same_rk4}");
+}
+
+/// MODEL.md section 8's fall-step acceptance for Model B in full: 64 seeded episodes at sigma
+/// 0.02 and 0.03 each (cap 2000 steps), against fine RK4. Measured: Rosenbrock-W 63/64 and
+/// 62/64 where RK4 at 1 ms gets 56 and 60; `Auto` for Model A (Dormand-Prince) 64/64 and 64/64
+/// as RK4. About 70 s on two shared cores.
+#[test]
+#[ignore = "slow: 2 x 64 fine-RK4 episodes (about a minute on two cores)"]
+fn rosenbrock_w_meets_the_fall_step_acceptance_in_full() {
+    for sigma in [0.02, 0.03] {
+        let [same, same_rk4] = same_fall_steps(
+            Model::B,
+            Integrator::rosenbrock_w_default(),
+            sigma,
+            64,
+            2000,
+        );
+        eprintln!("B sigma {sigma}: Rosenbrock-W {same}/64, RK4 1 ms {same_rk4}/64");
+        assert!(same >= same_rk4, "sigma {sigma}: {same} < {same_rk4}");
+        let [same, same_rk4] = same_fall_steps(Model::A, Integrator::Auto, sigma, 64, 2000);
+        eprintln!("A sigma {sigma}: Auto (Dormand-Prince) {same}/64, RK4 1 ms {same_rk4}/64");
+        assert!(same >= same_rk4, "A sigma {sigma}: {same} < {same_rk4}");
+    }
+}
