@@ -281,13 +281,14 @@ class WalkerParams:
     """Longest single support before the walk counts as stalled (MODEL.md: 3). Unit: s. Default:
     3.0. Bounds: (0, inf)."""
     dt: float
-    """Integration step of RK4, and the first trial step of the adaptive scheme. Unit: s. Default:
-    0.001. Bounds: [1e-7, 0.1]."""
+    """Integration step of RK4, the first trial step of the adaptive scheme, and the Rosenbrock-W
+    step while a set-point joint is saturated. Unit: s. Default: 0.001. Bounds: [1e-7, 0.1]."""
     @property
     def integrator(self) -> IntegratorDict:
-        """Integrator of the single-support phase: {'kind': 'rk4'} or {'kind': 'dormand_prince',
-        'rtol', 'atol', 'h_max'} (Python also takes 'rk4' / 'dormand_prince'). Default: {'kind':
-        'rk4'}."""
+        """Integrator of the single-support phase: {'kind': 'rk4'} (the default), {'kind':
+        'dormand_prince', 'rtol', 'atol', 'h_max'}, {'kind': 'rosenbrock_w', 'h', 'h_first'} or
+        {'kind': 'auto'} (Python also takes 'rk4' / 'dormand_prince' / 'rosenbrock_w' / 'auto').
+        Default: {'kind': 'rk4'}."""
     @integrator.setter
     def integrator(self, value: str | IntegratorDict) -> None: ...
     heel_strike_tol: float

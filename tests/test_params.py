@@ -26,6 +26,18 @@ def test_round_trips():
     assert p.integrator["kind"] == "dormand_prince"
 
 
+def test_rosenbrock_w_and_auto_are_selectable():
+    p = hg.WalkerParams(integrator="rosenbrock_w")
+    assert p.integrator == {"kind": "rosenbrock_w", "h": 5e-3, "h_first": 3.125e-4}
+    assert hg.WalkerParams.from_json(p.to_json()) == p
+    q = hg.WalkerParams(integrator={"kind": "rosenbrock_w", "h": 4e-3, "h_first": 5e-4})
+    assert q.integrator["h"] == 4e-3
+    assert hg.WalkerParams(integrator="auto").integrator == {"kind": "auto"}
+    assert hg.WalkerParams().integrator == {"kind": "rk4"}
+    with pytest.raises(hg.InvalidParameterError, match="integrator.h_first"):
+        hg.WalkerParams(integrator={"kind": "rosenbrock_w", "h": 5e-3, "h_first": 0.0})
+
+
 @pytest.mark.parametrize(
     "field,value",
     [

@@ -67,6 +67,18 @@ def test_simulate_returns_arrays_and_is_deterministic(walker_b):
     assert b["trajectory"] is None
 
 
+def test_rosenbrock_w_walker_is_near_the_rk4_cycle_and_deterministic():
+    """The selectable Rosenbrock-W grid: its fixed point within RK4's own 1 ms error of RK4's
+    (MODEL.md section 8: RK4 3.3e-4 from the converged one, Rosenbrock-W 6e-5)."""
+    w = hg.Walker("B", params={"integrator": "rosenbrock_w"})
+    lc = w.limit_cycle()
+    rk4 = hg.Walker("B").limit_cycle()
+    assert np.max(np.abs(lc.xi - rk4.xi)) < 5e-4
+    a = w.simulate(10, sigma=0.03, seed=3)
+    b = w.simulate(10, sigma=0.03, seed=3)
+    np.testing.assert_array_equal(a["xi"], b["xi"])
+
+
 def test_simulate_reports_falls():
     r = hg.Walker("A").simulate(500, sigma=0.06, seed=1)
     assert r["fall_reason"] in hg.FALL_REASONS

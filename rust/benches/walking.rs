@@ -1,5 +1,7 @@
 //! Simulated walking steps per second per core: Models A and B, flat and rough ground, RK4 1 ms
-//! and the adaptive Dormand-Prince scheme, plus one dynamics evaluation.
+//! (the default, the paper's scheme), the adaptive Dormand-Prince scheme, the graded
+//! Rosenbrock-W grid and `auto` (Rosenbrock-W for B, Dormand-Prince at rtol 3e-6 for A), plus one
+//! dynamics evaluation.
 //!
 //! `cargo bench --bench walking`; each iteration walks `STEPS` steps from the limit cycle, so
 //! steps/s = STEPS / (time per iteration). Criterion reports the element throughput directly.
@@ -32,6 +34,8 @@ fn walking(c: &mut Criterion) {
         for (iname, integ) in [
             ("rk4_1ms", Integrator::Rk4),
             ("dopri", Integrator::dormand_prince_default()),
+            ("rosw", Integrator::rosenbrock_w_default()),
+            ("auto", Integrator::Auto),
         ] {
             let w = walker(model, integ);
             let xi = paper_limit_cycle(&w).unwrap().xi;

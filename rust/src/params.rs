@@ -315,7 +315,7 @@ macro_rules! walker_params_table {
             t_max / set_t_max: f64 = 3.0, "s", Bound::Positive,
                 "Longest single support before the walk counts as stalled (MODEL.md: 3).";
             dt / set_dt: f64 = 1e-3, "s", Bound::Closed(MIN_DT, 0.1),
-                "Integration step of RK4, and the first trial step of the adaptive scheme.";
+                "Integration step of RK4, the first trial step of the adaptive scheme, and the Rosenbrock-W step while a set-point joint is saturated.";
             integrator / set_integrator: Integrator = Integrator::Rk4, "-", Bound::NotNumeric,
                 "Integrator of the single-support phase: {'kind': 'rk4'} (the default), {'kind': 'dormand_prince', 'rtol', 'atol', 'h_max'}, {'kind': 'rosenbrock_w', 'h', 'h_first'} or {'kind': 'auto'} (Python also takes 'rk4' / 'dormand_prince' / 'rosenbrock_w' / 'auto').";
             heel_strike_tol / set_heel_strike_tol: f64 = 1e-12, "m", Bound::Positive,

@@ -1,10 +1,11 @@
 //! The integration schemes as [`crate::Walker::integrate`] drives them: one accepted step from a
 //! state, and the same scheme's shortened step for event location.
 //!
-//! Each [`crate::Integrator`] is one implementation of [`Scheme`], so the integrate loop is
-//! monomorphised per scheme (each carries only its own per-step data). RK4 and Dormand-Prince do
-//! exactly the arithmetic they did inline before (bit for bit); the Rosenbrock-W scheme adds the W
-//! matrix of [`crate::wmatrix`] on the graded grid of [`crate::Integrator::RosenbrockW`].
+//! Each [`crate::Integrator`] is one implementation of the crate-private trait `Scheme`, so the
+//! integrate loop is monomorphised per scheme (each carries only its own per-step data). RK4 and
+//! Dormand-Prince do exactly the arithmetic they did inline before (bit for bit); the
+//! Rosenbrock-W scheme adds the W matrix of [`crate::wmatrix`] on the graded grid of
+//! [`crate::Integrator::RosenbrockW`].
 
 use crate::control::NeckDrive;
 use crate::dynamics::Dynamics;
