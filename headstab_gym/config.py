@@ -1,7 +1,8 @@
 """The configuration of ``HeadStabWalker-v0``, defined once.
 
-Every default lives in the Rust core (``rust/src/env_spec.rs`` and ``rust/src/batch/config.rs``), handed out by
-``headstab_gym._core.env_defaults()``; :class:`EnvConfig` is its typed Python face, and
+Every default lives in the Rust core (``rust/src/env_spec.rs`` and
+``rust/src/batch/config.rs``), handed out by ``headstab_gym._core.env_defaults()``;
+:class:`EnvConfig` is its typed Python face, and
 :func:`make_core` is the one place the envs (the single env, the native vector env and the
 Stable-Baselines3 adapter) build their Rust engine from keyword arguments.
 """
