@@ -3,7 +3,7 @@
 //! `cargo run --release --example limit_cycle -- --model B [--integrator rk4|dp] [--dt 0.001]`
 
 use headstab::limit_cycle::{paper_limit_cycle, paper_table};
-use headstab::walker::SECTION_NAMES;
+use headstab::section::SECTION_NAMES;
 use headstab::{Integrator, Model, NeckDrive, Walker, WalkerParams};
 use serde_json::{json, Map, Value};
 

@@ -26,7 +26,7 @@ pub struct HeldAction {
 
 impl HeldAction {
     /// Clip and store `action` (its first `dim` entries), without starting a hold.
-    pub fn set(&mut self, action: &[f64], dim: usize) {
+    fn set(&mut self, action: &[f64], dim: usize) {
         self.action = [0.0; MAX_ACTION_DIM];
         for (k, v) in action.iter().take(dim).enumerate() {
             self.action[k] = v.clamp(-1.0, 1.0);

@@ -56,4 +56,5 @@ pub use events::{Fall, FallReason};
 pub use model::Model;
 pub use params::{Integrator, WalkerParams};
 pub use terrain::{RoughTerrain, SlopeSource};
-pub use walker::{StepRecord, Trajectory, Walker, WalkerState};
+pub use trajectory::Trajectory;
+pub use walker::{StepRecord, Walker, WalkerState};

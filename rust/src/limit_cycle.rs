@@ -9,10 +9,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{HeadstabError, Result};
 use crate::model::Model;
+use crate::section::{free_components, NXI};
 use crate::terrain::RoughTerrain;
-use crate::walker::{free_components, Walker, NXI};
+use crate::walker::Walker;
 
-/// The paper's Table "value of the limit-cycle state" in [`crate::walker::SECTION_NAMES`] order.
+/// The paper's Table "value of the limit-cycle state" in [`crate::section::SECTION_NAMES`] order.
 /// Model A's gamma, beta entries are those of alpha (rigid neck). Used only as a starting guess
 /// and for comparison, never as a result.
 pub fn paper_table(model: Model) -> [f64; NXI] {

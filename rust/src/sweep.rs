@@ -30,8 +30,9 @@ use crate::events::FallReason;
 use crate::mfpt::Stream;
 use crate::model::Model;
 use crate::params::WalkerParams;
+use crate::section::NXI;
 use crate::terrain::SlopeSource;
-use crate::walker::{Walker, WalkerState, NXI};
+use crate::walker::{Walker, WalkerState};
 
 /// Names of the sampled gains, in draw order ([`WalkerParams`] field names).
 pub const GAIN_NAMES: [&str; 7] = [

@@ -16,8 +16,9 @@
 use crate::error::{HeadstabError, Result};
 use crate::events::{Fall, FallReason};
 use crate::mfpt::{StepOutcome, StepProcess, Stream, Tilt};
+use crate::section::NXI;
 use crate::terrain::TerrainNoise;
-use crate::walker::{Walker, WalkerState, NXI};
+use crate::walker::{Walker, WalkerState};
 
 /// The fall reason reported for a lift-off fall in result tables (the core's [`FallReason`] has
 /// no such entry: it is not a fall of MODEL.md).

@@ -19,9 +19,9 @@ use crate::model::{
 };
 use crate::params::{Integrator, WalkerParams};
 use crate::scheme::{has_pd_law, DpScheme, Rk4Scheme, RoswScheme, Scheme};
-pub use crate::section::{free_components, StepMapResult, NXI, SECTION_NAMES, XI_ETA};
+use crate::section::NXI;
 use crate::terrain::SlopeSource;
-pub use crate::trajectory::Trajectory;
+use crate::trajectory::Trajectory;
 
 /// The complete state of one walker between integration steps.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -98,7 +98,7 @@ pub enum Advance {
     Fall(Fall),
 }
 
-/// Result of [`Walker::run`].
+/// Result of [`Walker::walk`]: the completed steps and the fall that ended it.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RunOutcome {
     /// Steps completed during the run, in order.
@@ -376,33 +376,6 @@ impl Walker {
             liftoff,
             max_extension,
             impact,
-        }
-    }
-
-    /// Simulate for at least `duration` seconds (to the next point of the integration grid)
-    /// through any number of heel strikes (the env's control period), stopping early at a fall.
-    pub fn run(
-        &self,
-        st: &mut WalkerState,
-        terrain: &mut dyn SlopeSource,
-        duration: f64,
-        mut rec: Option<&mut Trajectory>,
-    ) -> Result<RunOutcome> {
-        let t_end = st.time + duration;
-        let mut out = RunOutcome::default();
-        loop {
-            let left = t_end - st.time;
-            if left <= GRID_TOL {
-                return Ok(out);
-            }
-            match self.integrate(st, left, rec.as_deref_mut())? {
-                Advance::TimeUp => return Ok(out),
-                Advance::Fall(f) => {
-                    out.fall = Some(f);
-                    return Ok(out);
-                }
-                Advance::PreImpact => out.steps.push(self.complete_step(st, terrain)),
-            }
         }
     }
 

@@ -29,8 +29,9 @@ use crate::limit_cycle::{paper_limit_cycle, LimitCycle};
 mod config;
 use crate::model::Model;
 use crate::params::WalkerParams;
+use crate::section::{free_components, NXI, XI_ETA};
 use crate::terrain::{LookaheadSlopes, SlopeSource};
-use crate::walker::{free_components, Advance, Walker, WalkerState, NXI, XI_ETA};
+use crate::walker::{Advance, Walker, WalkerState};
 pub use config::{
     AutoReset, EnvConfig, DEFAULT_CTRL_COST_WEIGHT, DEFAULT_FALL_PENALTY, DEFAULT_STEP_REWARD,
     DEFAULT_TERRAIN_SIGMA, MAX_RESET_NOISE, MAX_TERRAIN_SIGMA,

@@ -32,7 +32,7 @@ use super::{
     empty_reasons, renewal_mfpt, EstimatorRun, Kernel, MfptResult, StepProcess, Stream, Tally,
 };
 use crate::error::Result;
-use crate::walker::NXI;
+use crate::section::NXI;
 
 const TAG_INIT: u64 = 0x616D_7369;
 const TAG_BRANCH: u64 = 0x616D_7362;

@@ -7,8 +7,8 @@ use super::process::{StepOutcome, StepProcess, Stream};
 use super::stats::normal_quantile;
 use crate::error::{HeadstabError, Result};
 use crate::events::{Fall, FallReason};
+use crate::section::NXI;
 use crate::terrain::TerrainNoise;
-use crate::walker::NXI;
 
 /// Synthetic chain with a constant fall probability `p` per step: MFPT = (1 - p) / p exactly
 /// (heel strikes before the fall; a fall before the first one scores 0).

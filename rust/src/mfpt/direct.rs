@@ -7,7 +7,7 @@ use super::stats::{chi2_quantile, mean_var, Z975};
 use super::{empty_reasons, EstimatorRun, MfptResult, StepOutcome, StepProcess, Stream, Tally};
 use crate::error::Result;
 use crate::events::Fall;
-use crate::walker::NXI;
+use crate::section::NXI;
 
 /// Options of [`direct()`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -28,7 +28,7 @@ use super::{
     Tally, Tilt,
 };
 use crate::error::{HeadstabError, Result};
-use crate::walker::NXI;
+use crate::section::NXI;
 
 const TAG_CE: u64 = 0x6365_6365;
 const TAG_IS: u64 = 0x6973_6973;

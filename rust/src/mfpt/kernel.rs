@@ -21,7 +21,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{HeadstabError, Result};
 use crate::limit_cycle::LimitCycle;
-use crate::walker::{free_components, Walker, NXI, XI_ETA};
+use crate::section::{free_components, NXI, XI_ETA};
+use crate::walker::Walker;
 
 /// The default kernel size in stationary Mahalanobis units (see [`walker_kernel`]).
 pub const DEFAULT_Q: f64 = 4.0;

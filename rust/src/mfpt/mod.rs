@@ -59,7 +59,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
-use crate::walker::NXI;
+use crate::section::NXI;
 
 pub use ams::{mfpt_ams, AmsOptions};
 pub use chains::{Ar1Process, GeometricProcess};

@@ -13,8 +13,9 @@ use rand_chacha::ChaCha8Rng;
 use super::tilt::Tilt;
 use crate::error::{HeadstabError, Result};
 use crate::events::Fall;
+use crate::section::NXI;
 use crate::terrain::TerrainNoise;
-use crate::walker::{Walker, WalkerState, NXI};
+use crate::walker::{Walker, WalkerState};
 
 /// A random stream: ChaCha8 key `seed`, stream number `index` (as [`crate::RoughTerrain::new`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -23,7 +23,7 @@ use super::{
 };
 use crate::error::Result;
 use crate::events::Fall;
-use crate::walker::NXI;
+use crate::section::NXI;
 
 pub(crate) const TAG_RENEWAL: u64 = 0x7265_6E65;
 

@@ -22,8 +22,9 @@ use crate::error::{HeadstabError, Result};
 use crate::mfpt::{StepOutcome, StepProcess, Stream, Tilt};
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
+use crate::section::NXI;
 use crate::terrain::{LookaheadSlopes, SlopeSource, TerrainNoise};
-use crate::walker::{Advance, Walker, WalkerState, NXI};
+use crate::walker::{Advance, Walker, WalkerState};
 
 /// Format tag of the policy files written by this version.
 pub const POLICY_FORMAT: &str = "headstab-policy-v2";

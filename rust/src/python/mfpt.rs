@@ -27,8 +27,9 @@ use crate::model::Model;
 use crate::params::WalkerParams;
 use crate::policy::{MlpNet, NeckPolicy, PolicyFile, PolicyProcess};
 use crate::python::errors::to_py;
+use crate::section::NXI;
 use crate::terrain::{check_rough_sigma, check_sigma};
-use crate::walker::{Walker, NXI};
+use crate::walker::Walker;
 use pyo3::types::PyDict;
 
 /// What an MFPT call evaluates.

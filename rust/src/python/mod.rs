@@ -21,7 +21,7 @@ use crate::events::FallReason;
 use crate::limit_cycle::paper_table;
 use crate::model::{skeleton, COORD_NAMES, NQ};
 use crate::params::NUMERIC_FIELDS;
-use crate::walker::SECTION_NAMES;
+use crate::section::SECTION_NAMES;
 
 use errors::*;
 use params::*;

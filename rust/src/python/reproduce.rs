@@ -18,12 +18,13 @@ use crate::mfpt::{rare_is, walker_kernel, IsOptions, Stream};
 use crate::python::errors::to_py;
 use crate::sweep::{SampleResult, Sweep, SweepOptions, GAIN_NAMES, GAIN_RANGES, V_REF_SPLIT};
 use crate::terrain::{check_rough_sigma, check_sigma};
+use crate::trajectory::Trajectory;
 use crate::upper_body::{
     bode, head_pd_crossover, impulse_response_linear, impulse_response_nonlinear, Appendix,
     CartModel, ImpulseResponse, StateSpace, APPENDIX_TYPOS,
 };
 use crate::variants::{LiftoffFallProcess, LIFTOFF_FALL};
-use crate::walker::{Advance, Trajectory, Walker};
+use crate::walker::{Advance, Walker};
 
 // ---------------------------------------------------------------------------------------------
 // Sweep

@@ -19,9 +19,11 @@ use crate::limit_cycle::LimitCycle;
 use crate::model::{Model, NQ};
 use crate::params::WalkerParams;
 use crate::python::errors::to_py;
+use crate::section::NXI;
 use crate::terrain::check_sigma;
 use crate::terrain::{RoughTerrain, SlopeSource};
-use crate::walker::{Trajectory, Walker, NXI};
+use crate::trajectory::Trajectory;
+use crate::walker::Walker;
 
 // ---------------------------------------------------------------------------------------------
 // LimitCycle
