@@ -539,7 +539,7 @@ def mfpt_kernel_method(
     sigma: float,
     which: Literal["renewal", "ams", "is"],
     seed: int = 0,
-    options: dict[str, float | bool] | None = None,
+    options: dict[str, float | bool | str] | None = None,
     params: _ParamsArg = None,
     progress: Callable[[int], object] | None = None,
 ) -> MfptResult:

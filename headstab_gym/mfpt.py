@@ -74,9 +74,12 @@ def _count(name: str, v: Any, low: int = 1) -> int:
     return x
 
 
-#: Importance-sampling estimates with fewer effective falls than this are flagged unreliable
-#: (measured: at ESS 5-12 the run-to-run spread exceeds the reported intervals).
-MIN_ESS = 30.0
+#: Importance-sampling estimates with fewer effective falls than this are flagged unreliable.
+#: Measured on Model B: the calibrated runs (sigma 0.02 and 0.0175, 40 seeds, 38 of their
+#: intervals covering direct Monte Carlo) had 161 to 847 effective falls; at sigma 0.01 two
+#: unbiased proposals read 6.6e8 and 2.9e9 with 51 and 39 (earlier runs 1.1e8 to 3.0e8 with 6
+#: to 77): there the weights are heavy-tailed and the intervals narrower than the spread.
+MIN_ESS = 100.0
 
 
 @dataclass(frozen=True)
@@ -373,8 +376,14 @@ def mfpt(
     :param progress: show a progress bar.
     :param num_envs: vector-env width for Python callables.
     :param env_kwargs: extra env arguments for Python callables (``neck_control`` etc.).
-    :param options: method options passed to the Rust estimators (``excursions``,
-        ``particles``, ``runs``, ...).
+    :param options: method options passed to the Rust estimators: ``excursions``, ``pilot``,
+        ``particles``, ``runs``, ...; ``entrance_states`` and ``entrance_generations`` (where the
+        excursions start: the kernel's entrance distribution, sampled by that many chains of
+        that many excursions; importance sampling and splitting default to 2000 and 3,
+        ``"renewal"`` to 0 generations, the paper's restart at the limit cycle); for
+        importance sampling ``proposal="threshold"`` (the state-dependent fall-threshold
+        proposal instead of the cross-entropy mixture, built-in walkers only) with
+        ``kick_weight``, ``kick_margin`` and ``kick_horizon``.
     :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
     """
     if method not in METHODS:

@@ -35,11 +35,11 @@ def test_rare_event_mfpt_of_model_b_agrees_with_direct_at_sigma_002(direct_b_002
     assert math.isfinite(r.estimate) and r.estimate > 0
     assert r.reliable, r.diagnostics
     assert _overlap(r, direct_b_002), (r.estimate, r.ci95, direct_b_002.ci95)
-    # and the estimates within 15 %. Importance sampling regenerates at the limit cycle, not
-    # where an excursion returns: over 20 seeds it read 6.4 % above a 6000-episode direct value
-    # (468 against 440), its 95 % intervals covering that value in 11 of 20 runs. That is the
-    # calibration gap issue 10 is about; this test bounds the bias, it does not certify coverage.
-    assert abs(math.log(r.estimate / direct_b_002.estimate)) < 0.15
+    # and the estimates within 12 % (each side's relative half-width is near 5 % and 9 %). The
+    # excursions start from the kernel's entrance pool: from the limit cycle, importance
+    # sampling read 6.4 % high over 20 seeds; from the pool, 2.3 % (within 1.4 combined s.e.),
+    # its intervals covering a 6000-episode direct value in 19 of 20 runs (`-m calibration`).
+    assert abs(math.log(r.estimate / direct_b_002.estimate)) < 0.12
 
 
 def test_renewal_mfpt_of_model_b_agrees_with_direct_at_sigma_002(direct_b_002):

@@ -123,6 +123,7 @@ fn estimate(a: &Args, walker: &Walker, xi: &[f64; 12], sigma: f64) -> MfptResult
                     max_excursion_steps: a.max_steps,
                     seed: a.seed,
                     require_exit: a.require_exit,
+                    ..Default::default()
                 },
             )
         }

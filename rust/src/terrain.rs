@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{HeadstabError, Result};
-use crate::mfpt::{Stream, Tilt, TiltedNormal};
+use crate::mfpt::{Stream, TailKick, Tilt, TiltedNormal};
 
 /// Where the slopes of successive steps come from.
 pub trait SlopeSource {
@@ -149,6 +149,18 @@ impl TerrainNoise {
     pub fn set_tilt_at_reset(&mut self, tilt: Tilt) -> Result<()> {
         tilt.check()?;
         self.tilt = tilt;
+        self.source.record = true;
+        Ok(())
+    }
+
+    /// Draw the next slopes under the state-dependent `kick` (importance sampling with
+    /// [`crate::mfpt::threshold`]; it overrides the tilt until cleared with `None` or the next
+    /// restart); recording on.
+    pub fn set_tail_kick(&mut self, kick: Option<TailKick>) -> Result<()> {
+        if let Some(k) = &kick {
+            k.check()?;
+        }
+        self.source.kick = kick;
         self.source.record = true;
         Ok(())
     }

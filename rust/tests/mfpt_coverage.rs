@@ -444,3 +444,59 @@ fn coverage_2000_seeds() {
         assert_band(name, c, n, LONG_BAND);
     }
 }
+
+/// The AR(1) chain of [`ar1`] with a kernel as wide as the walkers' (`|x| < 2` sd, `d0 = 4`,
+/// like `q = 4`): returns land all over it, so restarting each excursion at 0 (the paper's
+/// renewal approximation) is biased, and the entrance pool must remove that bias.
+fn ar1_wide() -> (Ar1Process, Kernel, f64, f64) {
+    let p = Ar1Process::new(0.5, 1.0, 3.5).unwrap();
+    let var = p.stationary_variance();
+    let k = Kernel::new(vec![0], vec![0.0], &[vec![var]], 4.0, 0.0, "AR(1) wide").unwrap();
+    let radius = (4.0 * var).sqrt();
+    let (m0, ren) = ar1_exact(0.5, 1.0, 3.5, radius, 64);
+    let (m0h, renh) = ar1_exact(0.5, 1.0, 3.5, radius, 32);
+    assert!((m0 / m0h - 1.0).abs() < 1e-9 && (ren / renh - 1.0).abs() < 1e-9);
+    (p, k, m0, ren)
+}
+
+#[test]
+fn the_entrance_pool_removes_the_restart_bias_of_a_wide_kernel() {
+    use headstab::mfpt::EntranceOptions;
+    let (p, k, m0, ren) = ar1_wide();
+    eprintln!("AR(1), wide kernel: m(0) = {m0:.3}, restart-at-0 target = {ren:.3}");
+    // The restart approximation is material here (exact, by Nystrom) ...
+    assert!((ren / m0 - 1.0).abs() > 0.03, "{m0} vs {ren}");
+    let at_cycle = |s| {
+        let opts = RenewalOptions {
+            excursions: 5000,
+            seed: s,
+            ..Default::default()
+        };
+        renewal(&p, &XI0, &k, &opts).unwrap()
+    };
+    let pooled = |s| {
+        let opts = RenewalOptions {
+            excursions: 5000,
+            seed: s,
+            entrance: EntranceOptions::default(),
+            ..Default::default()
+        };
+        renewal(&p, &XI0, &k, &opts).unwrap()
+    };
+    // ... the estimator restarting at 0 converges to its own target, not to m(0) (the mean of
+    // 50 runs has a relative s.e. near 0.6 %, the two targets are 4.9 % apart) ...
+    let mean = |f: &dyn Fn(u64) -> MfptResult| (0..50).map(|s| f(s).estimate).sum::<f64>() / 50.0;
+    let m_cycle = mean(&at_cycle);
+    let m_pool = mean(&pooled);
+    eprintln!("mean of 50: restart at 0 {m_cycle:.2}, entrance pool {m_pool:.2}");
+    assert!((m_cycle / ren - 1.0).abs() < 0.02, "{m_cycle} vs {ren}");
+    assert!((m_pool / m0 - 1.0).abs() < 0.02, "{m_pool} vs {m0}");
+    // ... and the entrance-pool estimators cover m(0) itself (importance sampling by default
+    // starts from the pool).
+    let c = coverage("renewal from the entrance pool, wide kernel", m0, SEEDS, pooled);
+    assert_band("renewal from the entrance pool, wide kernel", c, SEEDS, BAND);
+    let c = coverage("IS from the entrance pool, wide kernel", m0, SEEDS, |s| {
+        is_ar1(&p, &k, s)
+    });
+    assert_band("IS from the entrance pool, wide kernel", c, SEEDS, BAND);
+}

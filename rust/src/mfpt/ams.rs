@@ -18,7 +18,8 @@
 //! of the fallen particles of the final populations. The 95 % interval is log-normal with the
 //! delta-method relative error (p_f from the spread of the runs, Student t with R - 1 d.o.f.).
 //! The cost per run grows like `N log(1 / p_f)` branch simulations, not like the MFPT. The
-//! renewal approximation (restart at xi_l at each return) is a bias shared with [`super::renewal`](mod@super::renewal).
+//! particles start from the kernel's entrance distribution ([`super::entrance`]), not from
+//! `xi_l`: restarting at the limit cycle is a bias (the paper's renewal approximation).
 
 use std::collections::BTreeMap;
 
@@ -26,6 +27,7 @@ use rand::Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
 use super::stats::{mean_var, t975, Z975};
 use super::{
@@ -53,6 +55,9 @@ pub struct AmsOptions {
     pub seed: u64,
     /// A return needs a previous exit from the kernel (see [`super::renewal`](mod@super::renewal)).
     pub require_exit: bool,
+    /// Start states of the particles: the kernel's entrance distribution
+    /// ([`super::entrance`]; particle `j` of run `r` from pool entry `r particles + j`).
+    pub entrance: EntranceOptions,
 }
 
 impl Default for AmsOptions {
@@ -64,6 +69,7 @@ impl Default for AmsOptions {
             max_excursion_steps: 100_000,
             seed: 0,
             require_exit: true,
+            entrance: EntranceOptions::default(),
         }
     }
 }
@@ -127,7 +133,7 @@ fn simulate<P: StepProcess>(
 /// One AMS run `run` (a pure function of `(seed, run)`).
 pub fn ams_run<P: StepProcess>(
     proto: &P,
-    xi_l: &[f64; NXI],
+    pool: &EntrancePool,
     kernel: &Kernel,
     opts: &AmsOptions,
     run: u64,
@@ -138,9 +144,10 @@ pub fn ams_run<P: StepProcess>(
     let init: Vec<(Particle<P>, u64)> = (0..opts.particles)
         .into_par_iter()
         .map(|j| {
+            let start = pool.start(run * opts.particles + j);
             let mut p = proto.clone();
-            p.reset(xi_l, Stream::derive(opts.seed, &[TAG_INIT, run, j]))?;
-            let d = kernel.distance(xi_l);
+            p.reset(start, Stream::derive(opts.seed, &[TAG_INIT, run, j]))?;
+            let d = kernel.distance(start);
             simulate(p.clone(), vec![(d, p)], kernel, opts)
         })
         .collect::<Result<_>>()?;
@@ -252,14 +259,29 @@ pub fn mfpt_ams<P: StepProcess>(
             ("max_excursion_steps", opts.max_excursion_steps, 1),
         ],
     )?;
+    let pool = EntrancePool::build(
+        proto,
+        xi_l,
+        kernel,
+        &opts.entrance.at_most(opts.particles * opts.runs),
+        opts.seed,
+        opts.require_exit,
+        opts.max_excursion_steps,
+    )?;
     let runs: Vec<AmsRun> = (0..opts.runs)
         .into_par_iter()
-        .map(|r| ams_run(proto, xi_l, kernel, opts, r))
+        .map(|r| ams_run(proto, &pool, kernel, opts, r))
         .collect::<Result<_>>()?;
-    Ok(combine(&runs, kernel, opts, run))
+    Ok(combine(&runs, kernel, &pool, opts, run))
 }
 
-fn combine(runs: &[AmsRun], kernel: &Kernel, opts: &AmsOptions, run: EstimatorRun) -> MfptResult {
+fn combine(
+    runs: &[AmsRun],
+    kernel: &Kernel,
+    pool: &EntrancePool,
+    opts: &AmsOptions,
+    run: EstimatorRun,
+) -> MfptResult {
     let ps: Vec<f64> = runs.iter().map(|r| r.p_f).collect();
     let (p, var_p) = mean_var(&ps);
     let nr = runs.len() as f64;
@@ -309,7 +331,10 @@ fn combine(runs: &[AmsRun], kernel: &Kernel, opts: &AmsOptions, run: EstimatorRu
     let extinct = runs.iter().filter(|r| r.extinct).count();
     diag.insert("runs_extinct".into(), extinct as f64);
     diag.insert("d0".into(), kernel.d0);
-    let total_steps: u64 = runs.iter().map(|r| r.steps).sum();
+    diag.insert("entrance_states".into(), pool.len() as f64);
+    diag.insert("entrance_generations".into(), pool.generations as f64);
+    diag.insert("entrance_mean_distance".into(), pool.mean_distance(kernel));
+    let total_steps: u64 = pool.steps + runs.iter().map(|r| r.steps).sum::<u64>();
     run.finish(
         "rare_ams",
         (estimate, ci),
@@ -323,6 +348,7 @@ fn combine(runs: &[AmsRun], kernel: &Kernel, opts: &AmsOptions, run: EstimatorRu
         diag,
         vec![
             format!("kernel: {}", kernel.source),
+            entrance_note(pool),
             "score: kernel distance; AMS last-particle with ties; p_f from R independent runs"
                 .into(),
             "MFPT = r n_l + n_f; 95% CI log-normal, delta method".into(),

@@ -10,19 +10,24 @@
 //! `ce_updates` cross-entropy updates set `(m, t)` to the likelihood-weighted mean and std of
 //! the draws of the falling pilot excursions (the projection of the zero-variance density).
 //! The final excursions (streams `(seed, TAG_IS, i)`) use that tilt: `p_hat = mean(W F)` is
-//! unbiased whatever the tilt, with the sample standard error. `n_l` comes from the untilted
+//! unbiased whatever the tilt, with its standard error clustered on the start states. Every
+//! excursion, pilot and final, starts from the kernel's entrance distribution
+//! ([`super::entrance`]; excursion `i` from pool entry `i mod states`), not from `xi_l`. `n_l` comes from the untilted
 //! first pilot iteration, `n_f = sum(W F L) / sum(W F)`. `MFPT = r n_l + n_f`; 95 % interval
 //! log-normal, delta method. Falls from the limit cycle are sudden (a few steps, driven by a few
 //! large slopes), which is the regime where a per-step tilt works; the relative error grows
 //! slowly with `1 / p_f` instead of like it.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
-use super::stats::mean_var;
+use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
+use super::stats::{clustered_se, mean_var};
+use super::threshold::ThresholdProposal;
 use super::{
     empty_reasons, renewal_mfpt, EstimatorRun, Kernel, Kick, MfptResult, StepProcess, Stream,
     Tally, Tilt,
@@ -57,6 +62,9 @@ pub struct IsOptions {
     pub seed: u64,
     /// A return needs a previous exit from the kernel (see [`super::renewal`](mod@super::renewal)).
     pub require_exit: bool,
+    /// Start states of the excursions (pilot and final): the kernel's entrance distribution
+    /// ([`super::entrance`]).
+    pub entrance: EntranceOptions,
 }
 
 impl Default for IsOptions {
@@ -70,6 +78,7 @@ impl Default for IsOptions {
             max_excursion_steps: 100_000,
             seed: 0,
             require_exit: true,
+            entrance: EntranceOptions::default(),
         }
     }
 }
@@ -83,14 +92,14 @@ struct WeightedExcursion {
 
 fn weighted_excursion<P: StepProcess>(
     proto: &P,
-    xi_l: &[f64; NXI],
+    start: &[f64; NXI],
     kernel: &Kernel,
     stream: Stream,
     opts: &IsOptions,
 ) -> Result<WeightedExcursion> {
     let mut p = proto.clone();
-    p.reset(xi_l, stream)?;
-    let d = kernel.distance(xi_l);
+    p.reset(start, stream)?;
+    let d = kernel.distance(start);
     let ex = continue_excursion(
         &mut p,
         kernel,
@@ -109,7 +118,7 @@ fn weighted_excursion<P: StepProcess>(
 
 fn batch<P: StepProcess>(
     proto: &P,
-    xi_l: &[f64; NXI],
+    pool: &EntrancePool,
     kernel: &Kernel,
     opts: &IsOptions,
     n: u64,
@@ -120,7 +129,7 @@ fn batch<P: StepProcess>(
         .map(|i| {
             weighted_excursion(
                 proto,
-                xi_l,
+                pool.start(i),
                 kernel,
                 Stream::derive(opts.seed, &path(i)),
                 opts,
@@ -223,6 +232,30 @@ pub fn rare_is<P: StepProcess>(
     kernel: &Kernel,
     opts: &IsOptions,
 ) -> Result<MfptResult> {
+    is_estimate(proto, xi_l, kernel, opts, None)
+}
+
+/// Rare-event MFPT estimate by importance sampling under the state-dependent threshold proposal
+/// ([`super::threshold`]) instead of the cross-entropy mixture: the first pilot iteration
+/// (untilted, for `n_l`) runs as in [`rare_is`], then the final excursions draw every slope
+/// under `proposal`. `proto` must support [`StepProcess::set_threshold_proposal`].
+pub fn rare_is_threshold<P: StepProcess>(
+    proto: &P,
+    xi_l: &[f64; NXI],
+    kernel: &Kernel,
+    opts: &IsOptions,
+    proposal: Arc<ThresholdProposal>,
+) -> Result<MfptResult> {
+    is_estimate(proto, xi_l, kernel, opts, Some(proposal))
+}
+
+fn is_estimate<P: StepProcess>(
+    proto: &P,
+    xi_l: &[f64; NXI],
+    kernel: &Kernel,
+    opts: &IsOptions,
+    proposal: Option<Arc<ThresholdProposal>>,
+) -> Result<MfptResult> {
     let run = EstimatorRun::start(
         proto,
         xi_l,
@@ -241,7 +274,16 @@ pub fn rare_is<P: StepProcess>(
             format!("must be in (0, 1), got {}", opts.elite),
         ));
     }
-    let mut total_steps = 0u64;
+    let pool = EntrancePool::build(
+        proto,
+        xi_l,
+        kernel,
+        &opts.entrance.at_most(opts.excursions),
+        opts.seed,
+        opts.require_exit,
+        opts.max_excursion_steps,
+    )?;
+    let mut total_steps = pool.steps;
     let mut censored = 0u64;
     let mut tilt = Tilt::IDENTITY;
     let mut proc_ = proto.clone();
@@ -253,7 +295,7 @@ pub fn rare_is<P: StepProcess>(
     let mut ce_phase = 0u64;
     let mut inflation = 1.0f64;
     for k in 0..opts.ce_iters {
-        let pilot = batch(&proc_, xi_l, kernel, opts, opts.pilot, |i| {
+        let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, |i| {
             vec![TAG_CE, k, i]
         })?;
         ce_done += 1;
@@ -273,6 +315,9 @@ pub fn rare_is<P: StepProcess>(
         }
         let falls = pilot.iter().filter(|w| is_fall(w)).count();
         last_fall_frac = falls as f64 / pilot.len() as f64;
+        if proposal.is_some() {
+            break;
+        }
         let min_falls = ((opts.elite * opts.pilot as f64) as usize).max(10);
         if falls < min_falls {
             // Inflation phase: widen the slope draws (sigma continuation) until falls are common.
@@ -290,7 +335,11 @@ pub fn rare_is<P: StepProcess>(
             break;
         }
     }
-    let fin = batch(&proc_, xi_l, kernel, opts, opts.excursions, |i| {
+    if let Some(p) = &proposal {
+        proc_ = proto.clone();
+        proc_.set_threshold_proposal(Some(p.clone()))?;
+    }
+    let fin = batch(&proc_, &pool, kernel, opts, opts.excursions, |i| {
         vec![TAG_IS, i]
     })?;
     let mut reasons = empty_reasons();
@@ -311,8 +360,8 @@ pub fn rare_is<P: StepProcess>(
         swfl += f * w.ex.steps as f64;
         wf.push(f);
     }
-    let (p, var) = mean_var(&wf);
-    let se_p = (var / wf.len() as f64).sqrt();
+    let (p, _) = mean_var(&wf);
+    let se_p = clustered_se(&wf, pool.clusters(wf.len()));
     let n_f = if swf > 0.0 { swfl / swf } else { 0.0 };
     let ess = if swf > 0.0 {
         swf * swf / wf.iter().map(|x| x * x).sum::<f64>()
@@ -327,11 +376,25 @@ pub fn rare_is<P: StepProcess>(
     diag.insert("r".into(), r);
     diag.insert("n_l".into(), n_l);
     diag.insert("n_f".into(), n_f);
-    diag.insert("tilt_base".into(), tilt.base);
-    for (c, k) in tilt.kicks.iter().enumerate() {
-        diag.insert(format!("tilt_kick{c}_weight"), k.weight);
-        diag.insert(format!("tilt_kick{c}_mean"), k.mean);
-        diag.insert(format!("tilt_kick{c}_scale"), k.scale);
+    if let Some(p) = &proposal {
+        diag.insert("threshold_kick_weight".into(), p.weight);
+        diag.insert("threshold_margin".into(), p.margin);
+        diag.insert(
+            "threshold_up_at_cycle".into(),
+            p.at_cycle.up.unwrap_or(f64::NAN),
+        );
+        diag.insert(
+            "threshold_down_at_cycle".into(),
+            p.at_cycle.down.unwrap_or(f64::NAN),
+        );
+        diag.insert("threshold_hazard_at_cycle".into(), p.hazard_at_cycle());
+    } else {
+        diag.insert("tilt_base".into(), tilt.base);
+        for (c, k) in tilt.kicks.iter().enumerate() {
+            diag.insert(format!("tilt_kick{c}_weight"), k.weight);
+            diag.insert(format!("tilt_kick{c}_mean"), k.mean);
+            diag.insert(format!("tilt_kick{c}_scale"), k.scale);
+        }
     }
     diag.insert("ce_iterations".into(), ce_done as f64);
     diag.insert("pilot_fall_fraction_last".into(), last_fall_frac);
@@ -341,8 +404,16 @@ pub fn rare_is<P: StepProcess>(
     );
     diag.insert("ess_falls".into(), ess);
     diag.insert("d0".into(), kernel.d0);
+    diag.insert("entrance_states".into(), pool.len() as f64);
+    diag.insert("entrance_generations".into(), pool.generations as f64);
+    diag.insert("entrance_mean_distance".into(), pool.mean_distance(kernel));
+    diag.insert("entrance_falls".into(), pool.falls as f64);
     Ok(run.finish(
-        "rare_is",
+        if proposal.is_some() {
+            "rare_is_threshold"
+        } else {
+            "rare_is"
+        },
         (estimate, ci),
         Tally {
             episodes: opts.pilot * ce_done + opts.excursions,
@@ -354,9 +425,16 @@ pub fn rare_is<P: StepProcess>(
         diag,
         vec![
             format!("kernel: {}", kernel.source),
-            "p_f by importance sampling of the standardised slopes, tilt by cross-entropy; \
-             falls counted under the tilted measure"
-                .into(),
+            entrance_note(&pool),
+            if proposal.is_some() {
+                "p_f by importance sampling of the standardised slopes under the state-dependent \
+                 fall-threshold proposal; falls counted under it"
+                    .into()
+            } else {
+                "p_f by importance sampling of the standardised slopes, tilt by cross-entropy; \
+                 falls counted under the tilted measure"
+                    .into()
+            },
             "MFPT = r n_l + n_f; 95% CI log-normal, delta method".into(),
         ],
     ))

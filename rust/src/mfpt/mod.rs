@@ -45,11 +45,13 @@
 pub mod ams;
 pub mod chains;
 pub mod direct;
+pub mod entrance;
 pub mod importance;
 pub mod kernel;
 pub mod process;
 pub mod renewal;
 pub mod stats;
+pub mod threshold;
 pub mod tilt;
 
 use std::collections::BTreeMap;
@@ -64,11 +66,13 @@ use crate::section::NXI;
 pub use ams::{mfpt_ams, AmsOptions};
 pub use chains::{Ar1Process, GeometricProcess};
 pub use direct::{direct, DirectOptions};
-pub use importance::{rare_is, IsOptions};
+pub use entrance::{EntranceOptions, EntrancePool};
+pub use importance::{rare_is, rare_is_threshold, IsOptions};
 pub use kernel::{walker_kernel, Kernel};
 pub use process::{StepOutcome, StepProcess, Stream, WalkerProcess};
+pub use threshold::{fall_thresholds, FallThresholds, ThresholdProposal};
 pub use renewal::{renewal, RenewalOptions};
-pub use tilt::{Kick, Tilt, TiltedNormal};
+pub use tilt::{Kick, TailKick, Tilt, TiltedNormal};
 
 /// One MFPT estimate (serializable; the same shape for every method).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -10,12 +10,15 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use std::sync::Arc;
+
+use super::threshold::ThresholdProposal;
 use super::tilt::Tilt;
 use crate::error::{HeadstabError, Result};
 use crate::events::Fall;
 use crate::section::NXI;
 use crate::terrain::TerrainNoise;
-use crate::walker::{Walker, WalkerState};
+use crate::walker::{Advance, Walker, WalkerState};
 
 /// A random stream: ChaCha8 key `seed`, stream number `index` (as [`crate::RoughTerrain::new`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -137,6 +140,16 @@ pub trait StepProcess: Clone + Send + Sync {
     fn noise_draws(&self) -> &[f64] {
         self.noise().map_or(&[], TerrainNoise::draws)
     }
+    /// Draw every slope under the state-dependent proposal (`None`: back to the tilt), from the
+    /// next `reset` on. Only a process that can show the proposal the state each slope is drawn
+    /// in supports it ([`WalkerProcess`]).
+    fn set_threshold_proposal(&mut self, proposal: Option<Arc<ThresholdProposal>>) -> Result<()> {
+        let _ = proposal;
+        Err(HeadstabError::arg(
+            "proposal",
+            "this process does not support the state-dependent (threshold) proposal",
+        ))
+    }
 }
 
 /// The exact walker (any model, parameters and built-in [`crate::NeckDrive`]) on
@@ -146,6 +159,7 @@ pub trait StepProcess: Clone + Send + Sync {
 pub struct WalkerProcess<'w> {
     walker: &'w Walker,
     noise: TerrainNoise,
+    proposal: Option<Arc<ThresholdProposal>>,
     state: Option<WalkerState>,
     xi: [f64; NXI],
 }
@@ -156,6 +170,7 @@ impl<'w> WalkerProcess<'w> {
         Ok(WalkerProcess {
             walker,
             noise: TerrainNoise::new(sigma)?,
+            proposal: None,
             state: None,
             xi: [0.0; NXI],
         })
@@ -175,6 +190,9 @@ impl<'w> WalkerProcess<'w> {
 impl StepProcess for WalkerProcess<'_> {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
         self.noise.restart(stream);
+        if let Some(p) = &self.proposal {
+            self.noise.set_tail_kick(Some(p.kick(xi)))?;
+        }
         let first = self.noise.slope();
         self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
         self.xi = *xi;
@@ -186,12 +204,26 @@ impl StepProcess for WalkerProcess<'_> {
             .state
             .as_mut()
             .ok_or_else(|| HeadstabError::arg("process", "step() before reset()"))?;
-        match self.walker.walk_step(st, &mut self.noise, None)? {
-            Ok(rec) => {
+        let Some(proposal) = &self.proposal else {
+            return match self.walker.walk_step(st, &mut self.noise, None)? {
+                Ok(rec) => {
+                    self.xi = rec.xi;
+                    Ok(StepOutcome::Step(rec.xi))
+                }
+                Err(f) => Ok(StepOutcome::Fall(f)),
+            };
+        };
+        // The same step, with the next slope drawn under the proposal at the pre-impact state.
+        match self.walker.integrate(st, f64::INFINITY, None)? {
+            Advance::PreImpact => {
+                let xi = self.walker.section(st);
+                self.noise.set_tail_kick(Some(proposal.kick(&xi)))?;
+                let rec = self.walker.complete_step(st, &mut self.noise);
                 self.xi = rec.xi;
                 Ok(StepOutcome::Step(rec.xi))
             }
-            Err(f) => Ok(StepOutcome::Fall(f)),
+            Advance::Fall(f) => Ok(StepOutcome::Fall(f)),
+            Advance::TimeUp => unreachable!("infinite duration"),
         }
     }
 
@@ -209,5 +241,10 @@ impl StepProcess for WalkerProcess<'_> {
 
     fn noise_mut(&mut self) -> Option<&mut TerrainNoise> {
         Some(&mut self.noise)
+    }
+
+    fn set_threshold_proposal(&mut self, proposal: Option<Arc<ThresholdProposal>>) -> Result<()> {
+        self.proposal = proposal;
+        Ok(())
     }
 }

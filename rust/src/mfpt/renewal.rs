@@ -17,7 +17,8 @@ use std::collections::BTreeMap;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::stats::{chi2_quantile, lognormal_ci95};
+use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
+use super::stats::{chi2_quantile, clustered_se, lognormal_ci95};
 use super::{
     empty_reasons, EstimatorRun, Kernel, MfptResult, StepOutcome, StepProcess, Stream, Tally,
 };
@@ -38,6 +39,10 @@ pub struct RenewalOptions {
     pub seed: u64,
     /// A return needs a previous exit from the kernel (module docs).
     pub require_exit: bool,
+    /// Start states of the excursions: [`EntranceOptions::AT_CYCLE`] (the default, the paper's
+    /// estimator: every excursion from `xi_l`) or the kernel's entrance distribution
+    /// ([`super::entrance`]).
+    pub entrance: EntranceOptions,
 }
 
 impl Default for RenewalOptions {
@@ -47,6 +52,7 @@ impl Default for RenewalOptions {
             max_excursion_steps: 100_000,
             seed: 0,
             require_exit: true,
+            entrance: EntranceOptions::AT_CYCLE,
         }
     }
 }
@@ -236,12 +242,21 @@ pub fn renewal<P: StepProcess>(
             ("max_excursion_steps", opts.max_excursion_steps, 1),
         ],
     )?;
+    let pool = EntrancePool::build(
+        proto,
+        xi_l,
+        kernel,
+        &opts.entrance.at_most(opts.excursions),
+        opts.seed,
+        opts.require_exit,
+        opts.max_excursion_steps,
+    )?;
     let ex: Vec<Excursion> = (0..opts.excursions)
         .into_par_iter()
         .map(|i| {
             run_excursion(
                 proto,
-                xi_l,
+                pool.start(i),
                 kernel,
                 Stream::derive(opts.seed, &[TAG_RENEWAL, i]),
                 opts.require_exit,
@@ -261,14 +276,17 @@ pub fn renewal<P: StepProcess>(
         )
     } else {
         let r = lbar / fbar;
-        let mut acc = 0.0;
-        for e in &ex {
-            let f = matches!(e.end, ExcursionEnd::Fall(_)) as u8 as f64;
-            let u = e.steps as f64 - r * f;
-            acc += u * u;
-        }
-        let var_r = acc / (n - 1.0).max(1.0) / n / (fbar * fbar);
-        let rel = var_r.sqrt() / r;
+        // delta method on the ratio: the s.e. of mean(L - r F), clustered on the start states
+        let u: Vec<f64> = ex
+            .iter()
+            .map(|e| e.steps as f64 - r * matches!(e.end, ExcursionEnd::Fall(_)) as u8 as f64)
+            .collect();
+        let se_u = if u.len() < 2 {
+            0.0
+        } else {
+            clustered_se(&u, pool.clusters(u.len()))
+        };
+        let rel = se_u / fbar / r;
         (r, lognormal_ci95(r, rel, true))
     };
     let p_f = fbar;
@@ -280,6 +298,8 @@ pub fn renewal<P: StepProcess>(
     diag.insert("returns".into(), s.returns as f64);
     diag.insert("mean_excursion_steps".into(), lbar);
     diag.insert("d0".into(), kernel.d0);
+    diag.insert("entrance_states".into(), pool.len() as f64);
+    diag.insert("entrance_generations".into(), pool.generations as f64);
     Ok(run.finish(
         "renewal",
         (estimate, ci),
@@ -287,12 +307,13 @@ pub fn renewal<P: StepProcess>(
             episodes: s.n,
             falls: s.falls,
             censored: s.censored,
-            total_steps: s.steps,
+            total_steps: s.steps + pool.steps,
             fall_reasons: s.reasons,
         },
         diag,
         vec![
             format!("kernel: {}", kernel.source),
+            entrance_note(&pool),
             format!(
                 "return rule: {}",
                 if opts.require_exit {

@@ -80,6 +80,59 @@ pub fn t975(df: usize) -> f64 {
 }
 
 /// Mean and unbiased sample variance.
+/// `ln erfc(x)` for `x >= 0` (Numerical Recipes' Chebyshev fit, relative error of `erfc` below
+/// 1.2e-7 everywhere, in log space so that it never underflows).
+fn ln_erfc_pos(x: f64) -> f64 {
+    let t = 1.0 / (1.0 + 0.5 * x);
+    let poly = -1.265_512_23
+        + t * (1.000_023_68
+            + t * (0.374_091_96
+                + t * (0.096_784_18
+                    + t * (-0.186_288_06
+                        + t * (0.278_868_07
+                            + t * (-1.135_203_98
+                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
+    t.ln() - x * x + poly
+}
+
+/// Upper tail `Q(x) = P(N(0,1) > x)` (relative error below 1.2e-7, also far in the tail).
+pub fn normal_sf(x: f64) -> f64 {
+    if x >= 0.0 {
+        0.5 * ln_erfc_pos(x / std::f64::consts::SQRT_2).exp()
+    } else {
+        1.0 - normal_sf(-x)
+    }
+}
+
+/// `ln Q(x)` (finite far into the tail, where `Q` itself underflows).
+pub fn ln_normal_sf(x: f64) -> f64 {
+    if x >= 0.0 {
+        ln_erfc_pos(x / std::f64::consts::SQRT_2) - std::f64::consts::LN_2
+    } else {
+        (-normal_sf(-x)).ln_1p()
+    }
+}
+
+/// Standard error of the mean of `xs` when item `i` belongs to cluster `i mod clusters` (the
+/// excursions sharing a start state of an [`super::entrance::EntrancePool`]): the
+/// cluster-robust (sandwich) variance `C / (C - 1) sum_c (S_c - n_c m)^2 / n^2` with `S_c` the
+/// cluster sums, `n_c` their sizes and `m` the overall mean. With one item per cluster it is the
+/// usual `sd / sqrt(n)`. NaN for fewer than two items or clusters.
+pub fn clustered_se(xs: &[f64], clusters: usize) -> f64 {
+    let n = xs.len();
+    let c = clusters.min(n);
+    if n < 2 || c < 2 {
+        return f64::NAN;
+    }
+    let m = xs.iter().sum::<f64>() / n as f64;
+    let mut dev = vec![0.0f64; c];
+    for (i, x) in xs.iter().enumerate() {
+        dev[i % c] += x - m;
+    }
+    let ss: f64 = dev.iter().map(|d| d * d).sum();
+    (c as f64 / (c as f64 - 1.0) * ss).sqrt() / n as f64
+}
+
 pub fn mean_var(xs: &[f64]) -> (f64, f64) {
     let n = xs.len() as f64;
     if xs.is_empty() {
@@ -109,6 +162,37 @@ pub fn lognormal_ci95(estimate: f64, rel: f64, defined: bool) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The normal tail against tabulated values (Abramowitz & Stegun 26.2.3 and the asymptotic
+    /// series `Q(x) ~ phi(x) / x (1 - 1/x^2 + 3/x^4)` far out).
+    #[test]
+    fn normal_tail_matches_tables_and_the_asymptotic_series() {
+        for (x, q) in [(0.0, 0.5), (1.0, 0.158_655_25), (3.0, 1.349_898e-3), (6.0, 9.865_876e-10)] {
+            assert!((normal_sf(x) / q - 1.0).abs() < 1e-6, "Q({x}) = {}", normal_sf(x));
+            assert!((normal_sf(-x) - (1.0 - q)).abs() < 1e-7);
+        }
+        for x in [12.0f64, 20.0, 35.0] {
+            let ln_phi = -0.5 * x * x - 0.5 * (2.0 * std::f64::consts::PI).ln();
+            let series = ln_phi - x.ln() + (1.0 - 1.0 / (x * x) + 3.0 / x.powi(4)).ln();
+            assert!((ln_normal_sf(x) - series).abs() < 1e-5, "ln Q({x})");
+        }
+    }
+
+    /// One item per cluster: the usual s.e.; clusters of identical items: the s.e. of the
+    /// cluster means over the number of clusters (the repeats add no information).
+    #[test]
+    fn clustered_se_reduces_to_the_two_textbook_cases() {
+        let xs = [1.0, 4.0, 2.0, 8.0, 5.0, 7.0];
+        let (_, v) = mean_var(&xs);
+        let plain = (v / 6.0).sqrt();
+        assert!((clustered_se(&xs, 6) - plain).abs() < 1e-14);
+        assert!((clustered_se(&xs, 100) - plain).abs() < 1e-14);
+        let y = [3.0, -1.0, 4.0];
+        let rep: Vec<f64> = (0..30).map(|i| y[i % 3]).collect();
+        let (_, vy) = mean_var(&y);
+        assert!((clustered_se(&rep, 3) - (vy / 3.0).sqrt()).abs() < 1e-12);
+        assert!(clustered_se(&xs, 1).is_nan());
+    }
 
     /// The normal quantile against tabulated values (Abramowitz & Stegun 26.2 / standard
     /// tables, 6-7 digits).

@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::process::Stream;
+use super::stats::{ln_normal_sf, normal_quantile};
 use crate::error::{HeadstabError, Result};
 
 /// One Gaussian component of a [`Tilt`] (standardised units).
@@ -96,6 +97,98 @@ impl Tilt {
     }
 }
 
+/// A change of measure of one draw that depends on the state it is drawn in (set by the process
+/// before each draw, see [`super::threshold`]): with probability `up.0` the nominal `N(0, 1)`
+/// truncated to `e > up.1`, with probability `down.0` truncated to `e < down.1`, else the
+/// nominal itself. The likelihood ratio of a draw is `1 / (base + up.0 [e > up.1] / Q(up.1) +
+/// down.0 [e < down.1] / Q(-down.1))`, `base = 1 - up.0 - down.0`, so it never exceeds
+/// `1 / base`: a defensive proposal with bounded weights, whatever the thresholds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TailKick {
+    /// (weight, threshold in standardised units) of the upper tail, or none.
+    pub up: Option<(f64, f64)>,
+    /// (weight, threshold in standardised units) of the lower tail, or none.
+    pub down: Option<(f64, f64)>,
+}
+
+/// `ln(exp(a) + exp(b))`.
+fn log_add(a: f64, b: f64) -> f64 {
+    let m = a.max(b);
+    if m == f64::NEG_INFINITY {
+        return m;
+    }
+    m + ((a - m).exp() + (b - m).exp()).ln()
+}
+
+/// A draw from `N(0, 1)` truncated to `e > t`, from the uniform `u` in (0, 1): the inverse of the
+/// upper tail at `u Q(t)`, refined by Newton steps on `ln Q` (accurate far into the tail).
+fn upper_tail_draw(t: f64, u: f64) -> f64 {
+    let ln_p = u.ln() + ln_normal_sf(t);
+    let mut x = if ln_p > -700.0 {
+        -normal_quantile(ln_p.exp().min(1.0 - 1e-16))
+    } else {
+        t
+    };
+    for _ in 0..3 {
+        let lq = ln_normal_sf(x);
+        let ln_phi = -0.5 * x * x - 0.918_938_533_204_672_8;
+        let hazard = (ln_phi - lq).exp();
+        if !(hazard.is_finite() && hazard > 0.0) {
+            break;
+        }
+        x += (lq - ln_p) / hazard;
+    }
+    x.max(t)
+}
+
+impl TailKick {
+    fn base(&self) -> f64 {
+        1.0 - self.up.map_or(0.0, |k| k.0) - self.down.map_or(0.0, |k| k.0)
+    }
+
+    /// Weights in [0, 1) with a positive base, finite thresholds.
+    pub fn check(&self) -> Result<()> {
+        let ok = [self.up, self.down]
+            .iter()
+            .flatten()
+            .all(|&(w, t)| (0.0..1.0).contains(&w) && t.is_finite())
+            && self.base() > 0.0;
+        if !ok {
+            return Err(HeadstabError::arg(
+                "tail kick",
+                "weights in [0, 1) leaving a positive nominal share, finite thresholds",
+            ));
+        }
+        Ok(())
+    }
+
+    /// `log N(e; 0, 1) - log q(e)` (the log likelihood ratio of one draw).
+    pub fn log_ratio(&self, e: f64) -> f64 {
+        let mut lq = self.base().ln();
+        if let Some((w, t)) = self.up {
+            if e > t && w > 0.0 {
+                lq = log_add(lq, w.ln() - ln_normal_sf(t));
+            }
+        }
+        if let Some((w, t)) = self.down {
+            if e < t && w > 0.0 {
+                lq = log_add(lq, w.ln() - ln_normal_sf(-t));
+            }
+        }
+        -lq
+    }
+
+    fn draw(&self, z: f64, u: f64, v: f64) -> f64 {
+        let wu = self.up.map_or(0.0, |k| k.0);
+        let wd = self.down.map_or(0.0, |k| k.0);
+        match (self.up, self.down) {
+            (Some((_, t)), _) if u < wu => upper_tail_draw(t, v),
+            (_, Some((_, t))) if u < wu + wd => -upper_tail_draw(-t, v),
+            _ => z,
+        }
+    }
+}
+
 /// A tilted standard-normal source: draws `e` under `tilt`, accumulating the log likelihood
 /// ratio `log N(e; 0, 1) - log q(e)`. Untilted it draws exactly what [`crate::RoughTerrain`]
 /// draws on the same stream.
@@ -110,6 +203,8 @@ pub struct TiltedNormal {
     pub record: bool,
     /// The draws since the start (when recorded).
     pub draws: Vec<f64>,
+    /// A state-dependent measure of the next draws, overriding `tilt` (set by the process).
+    pub(crate) kick: Option<TailKick>,
 }
 
 impl TiltedNormal {
@@ -121,6 +216,7 @@ impl TiltedNormal {
             log_w: 0.0,
             record: tilt != Tilt::IDENTITY,
             draws: Vec::new(),
+            kick: None,
         }
     }
 
@@ -128,7 +224,13 @@ impl TiltedNormal {
     pub fn draw(&mut self) -> f64 {
         let z: f64 = StandardNormal.sample(&mut self.rng);
         let t = self.tilt;
-        let e = if t == Tilt::IDENTITY {
+        let e = if let Some(k) = self.kick {
+            let (u, v): (f64, f64) = (self.rng.random(), self.rng.random());
+            // v in (0, 1]: the truncated draw needs ln v finite
+            let e = k.draw(z, u, 1.0 - v);
+            self.log_w += k.log_ratio(e);
+            e
+        } else if t == Tilt::IDENTITY {
             z
         } else {
             let u: f64 = self.rng.random();
@@ -151,5 +253,48 @@ impl TiltedNormal {
     /// Replace the stream, keeping the tilt, weight and recorded draws.
     pub fn reseed(&mut self, stream: Stream) {
         self.rng = stream.rng();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Importance sampling under a tail kick reproduces normal tail probabilities (tabulated:
+    /// Q(5) = 2.866516e-7, Q(-4) = Q(4) = 3.167124e-5) and the nominal mean of a smooth function
+    /// (E e^2 = 1), and its truncated draws lie beyond their thresholds.
+    #[test]
+    fn tail_kick_weights_reproduce_nominal_expectations() {
+        let kick = TailKick {
+            up: Some((0.1, 4.6)),
+            down: Some((0.05, -3.5)),
+        };
+        kick.check().unwrap();
+        let mut src = TiltedNormal::new(Stream::derive(3, &[1]), Tilt::IDENTITY);
+        src.kick = Some(kick);
+        let n = 400_000;
+        let (mut up, mut down, mut sq, mut w_max) = (0.0, 0.0, 0.0, 0.0f64);
+        for _ in 0..n {
+            let before = src.log_w;
+            let e = src.draw();
+            let w = (src.log_w - before).exp();
+            w_max = w_max.max(w);
+            up += w * (e > 5.0) as u8 as f64;
+            down += w * (e < -4.0) as u8 as f64;
+            sq += w * e * e;
+        }
+        let (up, down, sq) = (up / n as f64, down / n as f64, sq / n as f64);
+        assert!((up / 2.866_516e-7 - 1.0).abs() < 0.03, "Q(5) ~ {up}");
+        assert!((down / 3.167_124e-5 - 1.0).abs() < 0.05, "Q(4) ~ {down}");
+        assert!((sq - 1.0).abs() < 0.01, "E e^2 ~ {sq}");
+        // defensive: no weight above 1 / base
+        assert!(w_max <= 1.0 / 0.85 * (1.0 + 1e-9), "{w_max}");
+        for (t, u) in [(4.6, 0.3), (12.0, 1e-12), (25.0, 0.999)] {
+            let e = upper_tail_draw(t, u);
+            assert!(e >= t && e < t + 50.0 / t, "{t} {u} {e}");
+            // the inverse is right: Q(e) = u Q(t)
+            let rel = ln_normal_sf(e) - (u.ln() + ln_normal_sf(t));
+            assert!(rel.abs() < 1e-6, "{t} {u}: {rel}");
+        }
     }
 }

@@ -15,13 +15,13 @@ use super::{
 };
 use crate::batch::cached_limit_cycle;
 use crate::control::NeckDrive;
-use crate::error::Result;
+use crate::error::{HeadstabError, Result};
 use crate::events::{Fall, FallReason};
 use crate::mfpt::direct::{run_one, summarize, Episode};
-use crate::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
+use crate::mfpt::kernel::{linearized_covariance, DEFAULT_Q, DEFAULT_RANK_TOL};
 use crate::mfpt::{
-    mfpt_ams, rare_is, renewal, walker_kernel, AmsOptions, IsOptions, MfptResult, RenewalOptions,
-    Stream, WalkerProcess,
+    mfpt_ams, rare_is, rare_is_threshold, renewal, threshold, walker_kernel, AmsOptions,
+    IsOptions, MfptResult, RenewalOptions, Stream, ThresholdProposal, WalkerProcess,
 };
 use crate::model::Model;
 use crate::params::WalkerParams;
@@ -401,6 +401,11 @@ impl PyNativePolicy {
 struct KernelOptions {
     q: f64,
     rank_tol: f64,
+    /// Importance sampling under the state-dependent threshold proposal (not cross-entropy).
+    threshold: bool,
+    kick_weight: f64,
+    kick_margin: f64,
+    kick_horizon: u64,
     renewal: RenewalOptions,
     ams: AmsOptions,
     is: IsOptions,
@@ -414,6 +419,10 @@ fn kernel_options(
     let mut k = KernelOptions {
         q: DEFAULT_Q,
         rank_tol: DEFAULT_RANK_TOL,
+        threshold: false,
+        kick_weight: threshold::DEFAULT_WEIGHT,
+        kick_margin: threshold::DEFAULT_MARGIN,
+        kick_horizon: threshold::DEFAULT_HORIZON,
         renewal: RenewalOptions {
             seed,
             ..RenewalOptions::default()
@@ -460,6 +469,37 @@ fn kernel_options(
                 k.ams.require_exit = b;
                 k.is.require_exit = b;
             }
+            "entrance_states" => {
+                let n = int(&value)?;
+                k.renewal.entrance.states = n;
+                k.ams.entrance.states = n;
+                k.is.entrance.states = n;
+            }
+            "entrance_generations" => {
+                let n = int(&value)?;
+                k.renewal.entrance.generations = n;
+                k.ams.entrance.generations = n;
+                k.is.entrance.generations = n;
+            }
+            "proposal" => {
+                let v: String = value
+                    .extract()
+                    .map_err(|_| arg_err(py, &key, "must be 'mixture' or 'threshold'"))?;
+                k.threshold = match v.as_str() {
+                    "mixture" => false,
+                    "threshold" => true,
+                    _ => {
+                        return Err(arg_err(
+                            py,
+                            &key,
+                            format!("must be 'mixture' or 'threshold', got {v:?}"),
+                        ))
+                    }
+                };
+            }
+            "kick_weight" => k.kick_weight = float(&value)?,
+            "kick_margin" => k.kick_margin = float(&value)?,
+            "kick_horizon" => k.kick_horizon = int(&value)?,
             "particles" => k.ams.particles = int(&value)?,
             "runs" => k.ams.runs = int(&value)?,
             "max_iter" => k.ams.max_iter = int(&value)?,
@@ -472,7 +512,9 @@ fn kernel_options(
                     py,
                     &key,
                     "unknown option (q, rank_tol, excursions, max_excursion_steps, require_exit, \
-                     particles, runs, max_iter, pilot, ce_iters, ce_updates, elite)",
+                     entrance_states, entrance_generations, particles, runs, max_iter, pilot, \
+                     ce_iters, ce_updates, elite, proposal, kick_weight, kick_margin, \
+                     kick_horizon)",
                 ))
             }
         }
@@ -535,9 +577,30 @@ fn mfpt_kernel_method(
         let pd = Walker::new(model, wp.clone(), NeckDrive::PaperPd)?;
         let cycle = cached_limit_cycle(model, &wp)?;
         let kernel = walker_kernel(&pd, &cycle, sigma, opts.q, opts.rank_tol)?;
-        let r = with_process!(&target, sigma, |p| match which.as_str() {
-            "renewal" => renewal(&p, &xi, &kernel, &opts.renewal)?,
-            "ams" => mfpt_ams(&p, &xi, &kernel, &opts.ams)?,
+        let proposal = if which == "is" && opts.threshold {
+            let Target::Walker(w) = &target else {
+                return Err(HeadstabError::arg(
+                    "proposal",
+                    "the threshold proposal needs a built-in walker (A, B or zero), not a policy",
+                ));
+            };
+            let cov = linearized_covariance(&pd, &cycle)?;
+            Some(ThresholdProposal::new(
+                w,
+                &cycle,
+                &cov,
+                sigma,
+                opts.kick_weight,
+                opts.kick_margin,
+                opts.kick_horizon,
+            )?)
+        } else {
+            None
+        };
+        let r = with_process!(&target, sigma, |p| match (which.as_str(), &proposal) {
+            ("renewal", _) => renewal(&p, &xi, &kernel, &opts.renewal)?,
+            ("ams", _) => mfpt_ams(&p, &xi, &kernel, &opts.ams)?,
+            (_, Some(tp)) => rare_is_threshold(&p, &xi, &kernel, &opts.is, tp.clone())?,
             _ => rare_is(&p, &xi, &kernel, &opts.is)?,
         });
         Ok(PyMfptResult::from(r))
