@@ -493,8 +493,18 @@ fn the_entrance_pool_removes_the_restart_bias_of_a_wide_kernel() {
     assert!((m_pool / m0 - 1.0).abs() < 0.02, "{m_pool} vs {m0}");
     // ... and the entrance-pool estimators cover m(0) itself (importance sampling by default
     // starts from the pool).
-    let c = coverage("renewal from the entrance pool, wide kernel", m0, SEEDS, pooled);
-    assert_band("renewal from the entrance pool, wide kernel", c, SEEDS, BAND);
+    let c = coverage(
+        "renewal from the entrance pool, wide kernel",
+        m0,
+        SEEDS,
+        pooled,
+    );
+    assert_band(
+        "renewal from the entrance pool, wide kernel",
+        c,
+        SEEDS,
+        BAND,
+    );
     let c = coverage("IS from the entrance pool, wide kernel", m0, SEEDS, |s| {
         is_ar1(&p, &k, s)
     });

@@ -24,8 +24,8 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
+use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
 use super::stats::{clustered_se, mean_var};
 use super::threshold::ThresholdProposal;
 use super::{

@@ -70,8 +70,8 @@ pub use entrance::{EntranceOptions, EntrancePool};
 pub use importance::{rare_is, rare_is_threshold, IsOptions};
 pub use kernel::{walker_kernel, Kernel};
 pub use process::{StepOutcome, StepProcess, Stream, WalkerProcess};
-pub use threshold::{fall_thresholds, FallThresholds, ThresholdProposal};
 pub use renewal::{renewal, RenewalOptions};
+pub use threshold::{fall_thresholds, FallThresholds, ThresholdProposal};
 pub use tilt::{Kick, TailKick, Tilt, TiltedNormal};
 
 /// One MFPT estimate (serializable; the same shape for every method).

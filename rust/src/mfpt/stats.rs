@@ -167,8 +167,17 @@ mod tests {
     /// series `Q(x) ~ phi(x) / x (1 - 1/x^2 + 3/x^4)` far out).
     #[test]
     fn normal_tail_matches_tables_and_the_asymptotic_series() {
-        for (x, q) in [(0.0, 0.5), (1.0, 0.158_655_25), (3.0, 1.349_898e-3), (6.0, 9.865_876e-10)] {
-            assert!((normal_sf(x) / q - 1.0).abs() < 1e-6, "Q({x}) = {}", normal_sf(x));
+        for (x, q) in [
+            (0.0, 0.5),
+            (1.0, 0.158_655_25),
+            (3.0, 1.349_898e-3),
+            (6.0, 9.865_876e-10),
+        ] {
+            assert!(
+                (normal_sf(x) / q - 1.0).abs() < 1e-6,
+                "Q({x}) = {}",
+                normal_sf(x)
+            );
             assert!((normal_sf(-x) - (1.0 - q)).abs() < 1e-7);
         }
         for x in [12.0f64, 20.0, 35.0] {

@@ -20,8 +20,8 @@ use crate::events::{Fall, FallReason};
 use crate::mfpt::direct::{run_one, summarize, Episode};
 use crate::mfpt::kernel::{linearized_covariance, DEFAULT_Q, DEFAULT_RANK_TOL};
 use crate::mfpt::{
-    mfpt_ams, rare_is, rare_is_threshold, renewal, threshold, walker_kernel, AmsOptions,
-    IsOptions, MfptResult, RenewalOptions, Stream, ThresholdProposal, WalkerProcess,
+    mfpt_ams, rare_is, rare_is_threshold, renewal, threshold, walker_kernel, AmsOptions, IsOptions,
+    MfptResult, RenewalOptions, Stream, ThresholdProposal, WalkerProcess,
 };
 use crate::model::Model;
 use crate::params::WalkerParams;
