@@ -39,7 +39,9 @@ def test_rare_event_mfpt_of_model_b_agrees_with_direct_at_sigma_002(direct_b_002
     # excursions start from the kernel's entrance pool: from the limit cycle, importance
     # sampling read 6.4 % high over 20 seeds; from the pool, 2.3 % (within 1.4 combined s.e.),
     # its intervals covering a 6000-episode direct value in 19 of 20 runs (`-m calibration`).
-    assert abs(math.log(r.estimate / direct_b_002.estimate)) < 0.12
+    # (splitting: 15 %; its p_f is the mean of 8 right-skewed runs, see rust/tests/mfpt_coverage.rs)
+    tol = 0.12 if rare_method == "is" else 0.15
+    assert abs(math.log(r.estimate / direct_b_002.estimate)) < tol
 
 
 def test_renewal_mfpt_of_model_b_agrees_with_direct_at_sigma_002(direct_b_002):
