@@ -544,6 +544,98 @@ fn mfpt_kernel_method(
     })
 }
 
+/// Options of the mesh method from a Python dict (unknown keys are errors).
+fn mesh_options(
+    py: Python<'_>,
+    opts: Option<&Bound<'_, PyDict>>,
+) -> PyResult<crate::mfpt::MeshOptions> {
+    let mut o = crate::mfpt::MeshOptions::default();
+    let Some(opts) = opts else { return Ok(o) };
+    for (key, value) in opts.iter() {
+        let key: String = key.extract()?;
+        let int = |v: &Bound<'_, PyAny>| -> PyResult<usize> {
+            if v.is_instance_of::<pyo3::types::PyBool>() {
+                return Err(arg_err(py, &key, "must be a non-negative integer"));
+            }
+            v.extract::<usize>()
+                .map_err(|_| arg_err(py, &key, "must be a non-negative integer"))
+        };
+        let float = |v: &Bound<'_, PyAny>| -> PyResult<f64> {
+            if v.is_instance_of::<pyo3::types::PyBool>() {
+                return Err(arg_err(py, &key, "must be a number"));
+            }
+            v.extract::<f64>()
+                .map_err(|_| arg_err(py, &key, "must be a number"))
+        };
+        match key.as_str() {
+            "k" => o.k = int(&value)?,
+            "n" => o.n = int(&value)?,
+            "r" => o.r = float(&value)?,
+            "stretch" => o.stretch = float(&value)?,
+            "quad" => o.quad = int(&value)?,
+            "span" => o.span = float(&value)?,
+            "scan" => o.scan = int(&value)?,
+            "max_iter" => o.max_iter = int(&value)?,
+            "tol" => o.tol = float(&value)?,
+            _ => {
+                return Err(arg_err(
+                    py,
+                    &key,
+                    "unknown mesh option (k, n, r, stretch, quad, span, scan, max_iter, tol)",
+                ))
+            }
+        }
+    }
+    o.check().map_err(|e| to_py(py, e))?;
+    Ok(o)
+}
+
+/// The mesh-method MFPT (Byl and Tedrake; deterministic, no sampling) of the built-in walker
+/// ``target`` (``"A"`` or ``"B"``, paper PD) at texture ``sigma`` (rad): the step-to-step chain
+/// discretised on a grid of the leading principal directions of the linearised stationary
+/// covariance (``rust/src/mfpt/mesh.rs``). ``ci95`` is a mesh-refinement error indicator (the
+/// coarse mesh of every other node), not a statistical interval.
+#[pyfunction]
+#[pyo3(signature = (target, sigma, options=None, params=None))]
+fn mfpt_mesh(
+    py: Python<'_>,
+    target: &Bound<'_, PyAny>,
+    sigma: f64,
+    options: Option<&Bound<'_, PyDict>>,
+    params: Option<&Bound<'_, PyAny>>,
+) -> PyResult<PyMfptResult> {
+    check_rough_sigma(sigma, "the mesh method").map_err(|e| to_py(py, e))?;
+    let model =
+        match target.extract::<String>() {
+            Ok(name) => match name.trim().to_ascii_lowercase().as_str() {
+                "a" | "rigid" => Model::A,
+                "b" | "pd" => Model::B,
+                _ => return Err(arg_err(
+                    py,
+                    "target",
+                    format!(
+                        "the mesh method evaluates the built-in walkers 'A' and 'B', got {name:?}"
+                    ),
+                )),
+            },
+            Err(_) => return Err(arg_err(
+                py,
+                "target",
+                "the mesh method evaluates the built-in walkers 'A' and 'B' only (not a policy \
+                 or a neck law)",
+            )),
+        };
+    let opts = mesh_options(py, options)?;
+    let wp = params_arg(py, params)?;
+    guarded_interruptible(py, move || {
+        let walker = Walker::new(model, wp.clone(), NeckDrive::PaperPd)?;
+        let cycle = cached_limit_cycle(model, &wp)?;
+        Ok(PyMfptResult::from(crate::mfpt::mfpt_mesh(
+            &walker, &cycle, sigma, &opts,
+        )?))
+    })
+}
+
 /// Register this file's classes and functions on the module.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyNativePolicy>()?;
@@ -551,5 +643,6 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(direct_episodes, m)?)?;
     m.add_function(wrap_pyfunction!(summarize_direct, m)?)?;
     m.add_function(wrap_pyfunction!(mfpt_kernel_method, m)?)?;
+    m.add_function(wrap_pyfunction!(mfpt_mesh, m)?)?;
     Ok(())
 }
