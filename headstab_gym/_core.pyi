@@ -545,6 +545,14 @@ def mfpt_kernel_method(
 ) -> MfptResult:
     """Renewal (``"renewal"``), AMS (``"ams"``) or importance-sampling (``"is"``) MFPT."""
 
+def mfpt_mesh(
+    target: str,
+    sigma: float,
+    options: dict[str, float | int] | None = None,
+    params: _ParamsArg = None,
+) -> MfptResult:
+    """Mesh-method (Byl & Tedrake) MFPT of the built-in walker ``"A"`` or ``"B"``."""
+
 # paper reproduction (rust/src/python/reproduce.rs)
 def sweep_evaluate(
     first: int,

@@ -11,6 +11,10 @@ The estimators run in Rust, in parallel, deterministic by seed whatever the thre
 - ``"rare"``: renewal with the per-excursion fall probability estimated by a rare-event method
   whose cost does not grow with the MFPT (importance sampling of the slopes, or adaptive
   multilevel splitting with ``rare_method="ams"``);
+- ``"mesh"``: Byl and Tedrake's mesh method for the built-in walkers ``"A"`` and ``"B"``: the
+  step-to-step chain discretised on a grid of the leading principal directions of the linearised
+  stationary covariance, solved for its quasi-stationary leak; deterministic, no sampling, its
+  cost independent of the MFPT (its interval is a mesh-refinement error indicator);
 - ``"auto"``: a short direct pilot, then direct if the requested relative precision is affordable,
   else rare-event.
 
@@ -35,7 +39,7 @@ from headstab_gym import _core
 from headstab_gym._core import FALL_REASONS
 from headstab_gym.export import NativePolicy
 
-METHODS = ("auto", "direct", "renewal", "rare")
+METHODS = ("auto", "direct", "renewal", "rare", "mesh")
 #: Largest terrain texture (rad) accepted (the core's bound).
 MAX_SIGMA = 0.5
 
@@ -355,7 +359,9 @@ def mfpt(
     :param target: ``"A"``, ``"B"``, ``"zero"``, a policy file path, a ``NativePolicy``, or a
         Python callable ``policy(obs_batch) -> actions`` (evaluated through the vector env).
     :param sigma: slope standard deviation (rad), >= 0.
-    :param method: ``"auto"``, ``"direct"``, ``"renewal"`` or ``"rare"``.
+    :param method: ``"auto"``, ``"direct"``, ``"renewal"``, ``"rare"`` or ``"mesh"`` (built-in
+        walkers ``"A"`` and ``"B"`` only; options ``k``, ``n``, ``r``, ``stretch``, ``quad``,
+        ``span``, ``scan``, ``max_iter``, ``tol``: see :func:`mfpt_mesh`).
     :param rel_ci: requested relative half-width of the 95 % interval (``"auto"`` and the default
         episode count of ``"direct"``).
     :param seed: run seed (same seed, same result, whatever the thread count).
@@ -379,6 +385,8 @@ def mfpt(
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if method == "mesh":
+        return mfpt_mesh(target, sigma, params=params, **options)
     sigma = _real("sigma", sigma, 0.0, MAX_SIGMA)
     if method in ("renewal", "rare", "auto") and sigma <= 0:
         raise ValueError(
@@ -511,6 +519,32 @@ def mfpt(
     return replace(res, notes=notes, wall_time_s=time.perf_counter() - t_auto)
 
 
+def mfpt_mesh(target: Any, sigma: float, *, params: Any = None, **options: Any) -> MfptResult:
+    """The mesh-method MFPT (Byl and Tedrake) of the built-in walker ``target`` (``"A"`` or
+    ``"B"``, paper PD) at terrain texture ``sigma`` (rad, > 0); deterministic, no sampling.
+
+    The estimate is the MFPT from the limit cycle (walking steps, counted as the direct estimator
+    counts them); ``diagnostics`` add the quasi-stationary leak rate (falls per step) and MFPT,
+    the coarse-mesh estimate, the boundary mass share and the fall probability at the limit cycle.
+    ``ci95`` is a mesh-refinement error indicator (the estimate times ``exp(+-|ln(fine /
+    coarse)|)``, coarse = every other node), not a statistical interval.
+
+    :param options: ``k`` (mesh dimension, 1..4), ``n`` (nodes per dimension, odd), ``r`` (box
+        half-width, std), ``stretch`` (grid stretch, 0 = uniform), ``quad`` (quadrature points
+        per 1-std slope interval), ``span`` (quadrature span, std), ``scan`` (slopes of the
+        fall-set scan), ``max_iter``, ``tol`` (propagation of the chain).
+    :raises ValueError: a policy or neck-law target, ``sigma <= 0``, an unknown or bad option.
+    """
+    if not isinstance(target, str) or target.strip().lower() not in ("a", "b", "rigid", "pd"):
+        raise ValueError(
+            f"the mesh method evaluates the built-in walkers 'A' and 'B' only, got {target!r}"
+        )
+    sigma = _real("sigma", sigma, 0.0, MAX_SIGMA, open_low=True)
+    t0 = time.perf_counter()
+    core_result = _core.mfpt_mesh(target.strip(), sigma, options, params)
+    return MfptResult._from_core(core_result, target.strip(), time.perf_counter() - t0)
+
+
 def _rare_or_renewal(
     core_target: Any,
     name: str,
@@ -556,4 +590,4 @@ def _rare_or_renewal(
     return MfptResult._from_core(core_result, name, time.perf_counter() - t0)
 
 
-__all__ = ["METHODS", "MfptResult", "mfpt"]
+__all__ = ["METHODS", "MfptResult", "mfpt", "mfpt_mesh"]

@@ -5,26 +5,40 @@
 //! `s ~ N(0, sigma^2)` i.i.d. per step (rad). The mesh method replaces the chain by a finite
 //! one on the nodes of a grid and reads the MFPT off it.
 //!
-//! **Mesh coordinates.** `z = (xi_free - xi_l_free, eta)` (the state of
-//! [`crate::mfpt::kernel::linearized_covariance`]: free section components, then the slope of
-//! the step just walked, rad and rad/s) has the linearised stationary covariance
-//! `sigma^2 Sigma_1`. With `D = diag(Sigma_1)^(1/2)` and the correlation matrix
-//! `D^-1 Sigma_1 D^-1 = U L U^T` (eigenvalues decreasing), the mesh coordinates are the `k`
-//! leading principal coordinates in std units, `y = W z`, `W = L_k^(-1/2) U_k^T D^-1 / sigma`
-//! (dimensionless, `y ~ N(0, I_k)` under the linearised stationary law at texture `sigma`). A
-//! point `y` maps back to the section state `xi = xi_l + V y`, `V = sigma D U_k L_k^(1/2)`: the
-//! conditional mean of `z` given `y` under that Gaussian (the other principal coordinates at
-//! their mean 0); components that are not free (Model A's tied angles) stay at `xi_l`.
-//! `W V = I_k`, and `W` is also the Mahalanobis-orthogonal projection onto the span of `V`.
+//! **Mesh coordinates** (`coords`), two choices:
+//! - `"history"` (the default, measured the more accurate): the last `k` slopes in std units,
+//!   newest first, `y = (s_-1, .., s_-k) / sigma`; the point stands for the state
+//!   `S(..S(S(xi_l, s_-k), s_-k+1).., s_-1)` these slopes lead to from the limit cycle `xi_l`
+//!   (the memory of older slopes truncated: the map contracts, their influence fades with the
+//!   Floquet moduli, B 0.80, A 0.76, 0.75, 0.75). Every node is a state the walker can reach,
+//!   and a step of slope `u` std lands exactly on the shifted history `(u, y_0, .., y_(k-2))`:
+//!   no projection and no interpolation of states; a node whose history already falls is
+//!   treated as falling (`infeasible_nodes`).
+//! - `"principal"`: the `k` leading principal coordinates of the linearised stationary law.
+//!   `z = (xi_free - xi_l_free, eta)` (the state of
+//!   [`crate::mfpt::kernel::linearized_covariance`]: free section components, then the slope
+//!   of the step just walked; rad and rad/s) has the stationary covariance `sigma^2 Sigma_1`.
+//!   With `D = diag(Sigma_1)^(1/2)` and the correlation matrix `D^-1 Sigma_1 D^-1 = U L U^T`
+//!   (eigenvalues decreasing), `y = W z`, `W = L_k^(-1/2) U_k^T D^-1 / sigma` (dimensionless,
+//!   `y ~ N(0, I_k)` under the linearised stationary law at texture `sigma`). A point `y` maps
+//!   back to `xi = xi_l + V y`, `V = sigma D U_k L_k^(1/2)`: the conditional mean of `z` given
+//!   `y` under that Gaussian (the other principal coordinates at their mean 0); components that
+//!   are not free (Model A's tied angles) stay at `xi_l`. `W V = I_k`, and `W` is also the
+//!   Mahalanobis-orthogonal projection onto the span of `V`. Measured: at `k = 3` these states
+//!   fall about twice as often as the walker's own states they stand for, and a third of the
+//!   box's nodes fall for every slope, so that this choice gives MFPTs low by a factor 3 (B at
+//!   sigma 0.03) while the history mesh is within 11 % (`notes/mesh_report.md`).
 //!
 //! **Grid.** `n` nodes per dimension (odd, so that a node sits on `xi_l`), at
 //! `g_i = R sinh(c u_i) / sinh(c)`, `u_i` uniform in `[-1, 1]` (`c` = `stretch`; `c = 0` is the
 //! uniform grid): spacing `~ 2 R c / (sinh(c) (n - 1))` std at the centre, wider outside. The
-//! nodes are the tensor product, `n^k` of them.
+//! nodes are the tensor product, `n^k` of them. Defaults ([`MeshOptions::resolved`]):
+//! `R = max(6, 0.12 rad / sigma)` std (the box reaches the slopes of 0.1 rad that decide both
+//! walkers' falls at every texture), `c` keeping the central spacing of `R = 6, c = 1`.
 //!
 //! **Transitions.** At each node, the fall set in the next slope `s` is located by a scan of
 //! `scan` slopes uniform in `[-L, L]`, `L = min(40 sigma, 0.5 rad)`, and a bisection of every
-//! fall/no-fall change between neighbouring scan slopes down to `1e-5 sigma`; slopes beyond
+//! fall/no-fall change between neighbouring scan slopes down to `1e-4 sigma`; slopes beyond
 //! `+-L` count as falls (their mass is below `1e-300` or beyond a 0.5 rad slope). Measured on
 //! both walkers: from the states near the limit cycle the fall set is `{s > s_hi}` (an uphill
 //! threshold; Model B from states after a large uphill slope also `{s < s_lo}`), and the
@@ -39,7 +53,9 @@
 //! at once moves the right (small) mass to the states it leads to. Each quadrature slope's next
 //! state is projected onto the mesh coordinates, `y' = W z'`, clamped to the box `[-R, R]^k`
 //! (the clamped mass is the `boundary_share` diagnostic), and spread over the `2^k` surrounding
-//! nodes by multilinear interpolation.
+//! nodes by multilinear interpolation. In history coordinates no quadrature is needed: the
+//! no-fall mass of each slope cell (between the midpoints of the grid's nodes, the outer cells
+//! unbounded, their mass beyond the box being `boundary_share`) lands on the shifted history.
 //!
 //! **MFPT.** `Q` (the no-fall part of the node-to-node transition matrix) is substochastic with
 //! row sums `1 - f_i`. When falls are rare `I - Q` is near singular (a leak of 1e-20 is lost in
@@ -60,12 +76,15 @@
 //!
 //! **Error estimate.** The interval `ci95` is *not* statistical (nothing is random): it is
 //! `estimate * exp(+-|ln(estimate / coarse)|)`, the difference to the same computation on the
-//! coarse mesh of every other node (`(n + 1) / 2` per dimension, the same node states and
-//! landings) as a mesh-refinement error indicator. Its limits: the multilinear spreading is a
-//! discretisation diffusion that inflates the tails of `pi` (it moves mass up to a node spacing
-//! outward, where the fall probability is exponentially larger), and the `k` truncation drops
-//! the spread in the other principal directions; both bias the MFPT low, more so the rarer the
-//! falls (see `notes/mesh_report.md` of the project notes for the measured table).
+//! coarse mesh of every other node (`(n + 1) / 2` per dimension, the same node states and fall
+//! sets; history coordinates: the coarse mesh's own slope cells; principal coordinates: the
+//! same landings spread onto the coarse nodes) as a mesh-refinement error indicator. It does
+//! not measure the truncation of the memory or of the principal directions at `k`, which is
+//! the dominant error: Model A, with three slow modes, needs a longer slope memory than the
+//! `k = 3` default (MFPT high by 5x at sigma 0.02; 2x at `k = 4`). In principal coordinates
+//! the multilinear spreading is moreover a discretisation diffusion that inflates the tails of
+//! `pi` (it moves mass up to a node spacing outward, where the fall probability is
+//! exponentially larger), biasing the MFPT low.
 //!
 //! Deterministic (no random numbers), parallel over nodes with rayon (results collected in node
 //! order), cancellable through [`crate::cancel`] (the integrator checks the flag; one
@@ -93,19 +112,52 @@ pub const MAX_SLOPE: f64 = 0.5;
 /// Half-width of the slope scan in std units (capped at [`MAX_SLOPE`]).
 pub const SCAN_STD: f64 = 40.0;
 /// Bisection tolerance of the fall thresholds, in std units of the slope.
-pub const THRESHOLD_TOL_STD: f64 = 1e-5;
+pub const THRESHOLD_TOL_STD: f64 = 1e-4;
+
+/// The mesh coordinates (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Coords {
+    /// The `k` leading principal coordinates of the linearised stationary covariance.
+    Principal,
+    /// The last `k` slopes (std units, newest first), the state rebuilt from `xi_l` by them.
+    History,
+}
+
+impl Coords {
+    /// `"principal"` or `"history"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Coords::Principal => "principal",
+            Coords::History => "history",
+        }
+    }
+
+    /// From [`Coords::name`].
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "principal" => Ok(Coords::Principal),
+            "history" => Ok(Coords::History),
+            _ => Err(HeadstabError::arg(
+                "coords",
+                format!("expected 'principal' or 'history', got {name:?}"),
+            )),
+        }
+    }
+}
 
 /// Options of the mesh method (see the module docs for what each one does).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeshOptions {
+    /// The mesh coordinates.
+    pub coords: Coords,
     /// Mesh dimension `k` (principal directions kept), 1..=4.
     pub k: usize,
     /// Nodes per dimension `n`, odd, >= 5.
     pub n: usize,
-    /// Half-width `R` of the box, in std units (> 0).
-    pub r: f64,
-    /// Grid stretch `c` (>= 0; 0 = uniform).
-    pub stretch: f64,
+    /// Half-width `R` of the box, in std units (> 0); `None`: [`MeshOptions::resolved`].
+    pub r: Option<f64>,
+    /// Grid stretch `c` (>= 0; 0 = uniform); `None`: [`MeshOptions::resolved`].
+    pub stretch: Option<f64>,
     /// Gauss-Legendre points per 1-std slope sub-interval (1..=16).
     pub quad: usize,
     /// Slopes beyond this many std are integrated with the outermost sub-interval (>= 1).
@@ -121,13 +173,14 @@ pub struct MeshOptions {
 impl Default for MeshOptions {
     fn default() -> Self {
         MeshOptions {
-            k: 2,
-            n: 41,
-            r: 12.0,
-            stretch: 2.0,
+            coords: Coords::History,
+            k: 3,
+            n: 15,
+            r: None,
+            stretch: None,
             quad: 2,
             span: 12.0,
-            scan: 41,
+            scan: 25,
             max_iter: 100_000,
             tol: 1e-13,
         }
@@ -135,6 +188,31 @@ impl Default for MeshOptions {
 }
 
 impl MeshOptions {
+    /// The box half-width `R` (std) and grid stretch `c` at texture `sigma` (rad): the given
+    /// ones, else `R = max(6, 0.12 rad / sigma)` (the box reaches slopes of 0.12 rad, where
+    /// both walkers' falls are decided, at every texture) and the stretch that keeps the
+    /// central node spacing of `R = 6, c = 1` (`R c / sinh(c) = 6 / sinh(1)`; `c = 1` at
+    /// `R = 6`).
+    pub fn resolved(&self, sigma: f64) -> (f64, f64) {
+        let r = self.r.unwrap_or_else(|| (0.12 / sigma).max(6.0));
+        let c = self.stretch.unwrap_or_else(|| {
+            // c / sinh(c) decreases from 1: bisect c / sinh(c) = (6 / sinh 1) / r
+            let target = (6.0 / 1f64.sinh() / r).min(1.0);
+            let (mut lo, mut hi) = (0.0f64, 10.0f64);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                let v = if mid == 0.0 { 1.0 } else { mid / mid.sinh() };
+                if v > target {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        });
+        (r, c)
+    }
+
     /// Check every option; the error names the offending one.
     pub fn check(&self) -> Result<()> {
         if !(1..=MAX_K).contains(&self.k) {
@@ -160,20 +238,21 @@ impl MeshOptions {
                 format!("n^k = {nodes:.0} nodes is more than 2e6"),
             ));
         }
-        if !(self.r.is_finite() && self.r > 0.0) {
-            return Err(HeadstabError::arg(
-                "r",
-                format!(
-                    "box half-width (std) must be finite and > 0, got {}",
-                    self.r
-                ),
-            ));
+        if let Some(r) = self.r {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(HeadstabError::arg(
+                    "r",
+                    format!("box half-width (std) must be finite and > 0, got {r}"),
+                ));
+            }
         }
-        if !(self.stretch.is_finite() && (0.0..=10.0).contains(&self.stretch)) {
-            return Err(HeadstabError::arg(
-                "stretch",
-                format!("grid stretch must be in [0, 10], got {}", self.stretch),
-            ));
+        if let Some(c) = self.stretch {
+            if !(c.is_finite() && (0.0..=10.0).contains(&c)) {
+                return Err(HeadstabError::arg(
+                    "stretch",
+                    format!("grid stretch must be in [0, 10], got {c}"),
+                ));
+            }
         }
         if !(1..=16).contains(&self.quad) {
             return Err(HeadstabError::arg(
@@ -214,14 +293,23 @@ impl MeshOptions {
 
 /// A step-to-step map in mesh coordinates: what the mesh discretises.
 pub trait MeshStep: Sync {
+    /// The state a mesh point stands for.
+    type State: Send;
     /// Mesh dimension `k` (1..=[`MAX_K`]).
     fn dim(&self) -> usize;
-    /// Whether the state of mesh point `y` exists (a walker state needs its swing toe on the
-    /// ground); a node whose state does not exist is treated as falling with probability 1.
-    fn feasible(&self, y: &Point) -> bool;
-    /// One step from the state of `y` onto ground of slope `s` (rad): `None` for a fall, else the
-    /// next state's mesh coordinates (not clamped).
-    fn step(&self, y: &Point, s: f64) -> Result<Option<Point>>;
+    /// The state of mesh point `y`; `None` when it does not exist (a walker state needs its
+    /// swing toe on the ground): such a node is treated as falling with probability 1.
+    fn state(&self, y: &Point) -> Result<Option<Self::State>>;
+    /// One step from `x` onto ground of slope `s` (rad): `None` for a fall, else the next
+    /// state's mesh coordinates (not clamped; unused when [`MeshStep::shifts`]).
+    fn step(&self, x: &Self::State, s: f64) -> Result<Option<Point>>;
+    /// Whether the coordinates are slope histories (std units, newest first): a step of slope
+    /// `u` std from `y` then lands on `(u, y_0, .., y_(k-2))` exactly, and the no-fall mass is
+    /// assigned to the grid's slope cells (between the midpoints of the nodes) without further
+    /// evaluations of the map.
+    fn shifts(&self) -> bool {
+        false
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -437,7 +525,67 @@ struct NodeLaw {
     landings: Vec<(f64, Point)>,
     /// No-fall slope intervals (rad).
     intervals: Vec<(f64, f64)>,
+    /// The same in std units, the scan ends at +-infinity.
+    intervals_std: Vec<(f64, f64)>,
+    /// No-fall mass of the slopes beyond the box (history coordinates: clamped to the box).
+    clamped: f64,
     feasible: bool,
+}
+
+/// The sub-interval masses and the fall mass come from the same tail probabilities, whose
+/// 1.2e-7 relative error leaves their sum off 1 by as much: scale the landings to the row sum
+/// `1 - fall` (the fall mass keeps its relative precision).
+fn scale_to(landings: &mut [(f64, Point)], fall: f64) {
+    let landed: f64 = landings.iter().map(|l| l.0).sum();
+    if landed > 0.0 {
+        let scale = (1.0 - fall) / landed;
+        for l in landings {
+            l.0 *= scale;
+        }
+    }
+}
+
+/// Slope-history landings from the node `y`: the no-fall mass (no-fall slope intervals
+/// `intervals_std`, std units) of every slope cell of `grid` (between the midpoints of its
+/// nodes, the outer cells unbounded) lands on the shifted history `(g_j, y_0, .., y_(k-2))`.
+/// Also returns the no-fall mass beyond the box (clamped to its outer nodes).
+fn shift_landings(
+    intervals_std: &[(f64, f64)],
+    y: &Point,
+    grid: &Grid,
+) -> (Vec<(f64, Point)>, f64) {
+    let n = grid.n();
+    let mut landings = Vec::with_capacity(n);
+    let mut clamped = 0.0;
+    for j in 0..n {
+        let c0 = if j == 0 {
+            f64::NEG_INFINITY
+        } else {
+            0.5 * (grid.g[j - 1] + grid.g[j])
+        };
+        let c1 = if j + 1 == n {
+            f64::INFINITY
+        } else {
+            0.5 * (grid.g[j] + grid.g[j + 1])
+        };
+        let mut mass = 0.0;
+        for &(lo, hi) in intervals_std {
+            mass += normal_mass(lo.max(c0), hi.min(c1));
+            if j == 0 {
+                clamped += normal_mass(lo, hi.min(grid.g[0]));
+            }
+            if j + 1 == n {
+                clamped += normal_mass(lo.max(grid.g[n - 1]), hi);
+            }
+        }
+        if mass > 0.0 {
+            let mut next = [0.0; MAX_K];
+            next[0] = grid.g[j];
+            next[1..grid.k].copy_from_slice(&y[..grid.k - 1]);
+            landings.push((mass, next));
+        }
+    }
+    (landings, clamped)
 }
 
 fn analyse_node<S: MeshStep>(
@@ -446,17 +594,20 @@ fn analyse_node<S: MeshStep>(
     sigma: f64,
     opts: &MeshOptions,
     gl: &[(f64, f64)],
+    grid: &Grid,
 ) -> Result<NodeLaw> {
     crate::cancel::check()?;
-    if !map.feasible(y) {
+    let Some(x) = map.state(y)? else {
         return Ok(NodeLaw {
             fall: 1.0,
             landings: Vec::new(),
             intervals: Vec::new(),
+            intervals_std: Vec::new(),
+            clamped: 0.0,
             feasible: false,
         });
-    }
-    let falls = |s: f64| -> Result<bool> { Ok(map.step(y, s)?.is_none()) };
+    };
+    let falls = |s: f64| -> Result<bool> { Ok(map.step(&x, s)?.is_none()) };
     let l = (SCAN_STD * sigma).min(MAX_SLOPE);
     let m = opts.scan;
     let slopes: Vec<f64> = (0..m)
@@ -498,7 +649,23 @@ fn analyse_node<S: MeshStep>(
     let std_of = |s: f64| s / sigma;
     let mut island = 0.0;
     let mut landings = Vec::new();
-    for &(a, b) in &intervals {
+    let intervals_std: Vec<(f64, f64)> = intervals
+        .iter()
+        .map(|&(a, b)| {
+            let lo = if a <= -l {
+                f64::NEG_INFINITY
+            } else {
+                std_of(a)
+            };
+            let hi = if b >= l { f64::INFINITY } else { std_of(b) };
+            (lo, hi)
+        })
+        .collect();
+    let mut clamped = 0.0;
+    if map.shifts() {
+        (landings, clamped) = shift_landings(&intervals_std, y, grid);
+    }
+    for &(a, b) in intervals.iter().filter(|_| !map.shifts()) {
         let (ta, tb) = (std_of(a), std_of(b));
         // cut points: every integer std within +-span, the ends of the interval
         let mut cuts = vec![ta];
@@ -561,8 +728,8 @@ fn analyse_node<S: MeshStep>(
                     .map(|&(t, w)| (quantile_or(p0 + (p1 - p0) * t, false, q0, q1), w))
                     .collect()
             };
-            for (x, w) in points {
-                match map.step(y, x * sigma)? {
+            for (xs, w) in points {
+                match map.step(&x, xs * sigma)? {
                     Some(next) => landings.push((mass * w, next)),
                     // a quadrature slope inside a no-fall interval fell (a fall island narrower
                     // than the scan spacing): its share falls
@@ -572,21 +739,14 @@ fn analyse_node<S: MeshStep>(
         }
     }
     let fall = (fall_mass(&intervals, sigma, l) + island).min(1.0);
-    // The sub-interval masses and the fall mass come from the same tail probabilities, whose
-    // 1.2e-7 relative error leaves their sum off 1 by as much: scale the landings to the row sum
-    // 1 - fall (the fall mass keeps its relative precision).
-    let landed: f64 = landings.iter().map(|l| l.0).sum();
-    if landed > 0.0 {
-        let scale = (1.0 - fall) / landed;
-        for l in &mut landings {
-            l.0 *= scale;
-        }
-    }
+    scale_to(&mut landings, fall);
     crate::cancel::tick();
     Ok(NodeLaw {
         fall,
         landings,
         intervals,
+        intervals_std,
+        clamped,
         feasible: true,
     })
 }
@@ -651,7 +811,7 @@ fn solve_chain(
         .par_iter()
         .map(|law| {
             let mut row = Vec::new();
-            let mut outside = 0.0;
+            let mut outside = law.clamped;
             for (mass, y) in &law.landings {
                 if grid.spread(y, *mass, &mut row) {
                     outside += mass;
@@ -805,11 +965,12 @@ pub fn solve_mesh<S: MeshStep>(map: &S, sigma: f64, opts: &MeshOptions) -> Resul
             ),
         ));
     }
-    let grid = Grid::new(opts.k, opts.n, opts.r, opts.stretch);
+    let (r, stretch) = opts.resolved(sigma);
+    let grid = Grid::new(opts.k, opts.n, r, stretch);
     let gl = gauss_legendre01(opts.quad);
     let laws: Vec<NodeLaw> = (0..grid.nodes())
         .into_par_iter()
-        .map(|i| analyse_node(map, &grid.point(i), sigma, opts, &gl))
+        .map(|i| analyse_node(map, &grid.point(i), sigma, opts, &gl, &grid))
         .collect::<Result<_>>()?;
     let y0 = [0.0; MAX_K];
     let fine_refs: Vec<&NodeLaw> = laws.iter().collect();
@@ -820,7 +981,7 @@ pub fn solve_mesh<S: MeshStep>(map: &S, sigma: f64, opts: &MeshOptions) -> Resul
         k: opts.k,
         g: grid.g.iter().step_by(2).copied().collect(),
     };
-    let coarse_refs: Vec<&NodeLaw> = (0..coarse_grid.nodes())
+    let coarse_idx: Vec<usize> = (0..coarse_grid.nodes())
         .map(|ic| {
             let (mut rem, mut idx, mut stride) = (ic, 0, 1);
             for _ in 0..opts.k {
@@ -828,10 +989,33 @@ pub fn solve_mesh<S: MeshStep>(map: &S, sigma: f64, opts: &MeshOptions) -> Resul
                 rem /= nc;
                 stride *= opts.n;
             }
-            &laws[idx]
+            idx
         })
         .collect();
-    let coarse = solve_chain(&coarse_grid, &coarse_refs, &y0, opts)?;
+    let coarse = if map.shifts() {
+        // slope histories: the coarse mesh's own slope cells, from the same fall sets
+        let coarse_laws: Vec<NodeLaw> = coarse_idx
+            .par_iter()
+            .enumerate()
+            .map(|(ic, &i)| {
+                let law = &laws[i];
+                let mut c = law.clone();
+                if law.feasible {
+                    let (mut landings, clamped) =
+                        shift_landings(&law.intervals_std, &coarse_grid.point(ic), &coarse_grid);
+                    scale_to(&mut landings, law.fall);
+                    c.landings = landings;
+                    c.clamped = clamped;
+                }
+                c
+            })
+            .collect();
+        let refs: Vec<&NodeLaw> = coarse_laws.iter().collect();
+        solve_chain(&coarse_grid, &refs, &y0, opts)?
+    } else {
+        let refs: Vec<&NodeLaw> = coarse_idx.iter().map(|&i| &laws[i]).collect();
+        solve_chain(&coarse_grid, &refs, &y0, opts)?
+    };
     let centre = {
         let mid = opts.n / 2;
         let mut idx = 0;
@@ -963,20 +1147,85 @@ impl<'a> WalkerMesh<'a> {
 }
 
 impl MeshStep for WalkerMesh<'_> {
+    type State = [f64; NXI];
+
     fn dim(&self) -> usize {
         self.k
     }
 
-    fn feasible(&self, y: &Point) -> bool {
-        self.walker.state_from_section(&self.state(y)).is_ok()
+    fn state(&self, y: &Point) -> Result<Option<[f64; NXI]>> {
+        let xi = WalkerMesh::state(self, y);
+        Ok(self.walker.state_from_section(&xi).is_ok().then_some(xi))
     }
 
-    fn step(&self, y: &Point, s: f64) -> Result<Option<Point>> {
-        let (res, next) = self.walker.step_map(&self.state(y), s)?;
+    fn step(&self, xi: &[f64; NXI], s: f64) -> Result<Option<Point>> {
+        let (res, next) = self.walker.step_map(xi, s)?;
         Ok(match res.fall {
             Some(_) => None,
             None => Some(self.coords(&next)),
         })
+    }
+}
+
+/// A walker's step-to-step map in slope-history coordinates: the mesh point
+/// `y = (s_-1, .., s_-k) / sigma` (std units, newest first) stands for the state
+/// `S(..S(S(xi_l, s_-k), s_-k+1).., s_-1)` that these slopes lead to from the limit cycle (the
+/// memory of older slopes truncated; the map contracts, so it fades as the largest Floquet
+/// modulus to the power `k`). No state is reconstructed off the walker's reachable set, and a
+/// step lands exactly on the shifted history (no projection, no interpolation).
+#[derive(Debug, Clone)]
+pub struct HistoryMesh<'a> {
+    walker: &'a Walker,
+    base: [f64; NXI],
+    sigma: f64,
+    k: usize,
+}
+
+impl<'a> HistoryMesh<'a> {
+    /// History coordinates of memory `k` at texture `sigma` (rad) around `cycle`.
+    pub fn new(walker: &'a Walker, cycle: &LimitCycle, sigma: f64, k: usize) -> Result<Self> {
+        crate::terrain::check_rough_sigma(sigma, "the mesh method")?;
+        if !(1..=MAX_K).contains(&k) {
+            return Err(HeadstabError::arg(
+                "k",
+                format!("mesh dimension must be in 1..={MAX_K}, got {k}"),
+            ));
+        }
+        Ok(HistoryMesh {
+            walker,
+            base: cycle.xi,
+            sigma,
+            k,
+        })
+    }
+}
+
+impl MeshStep for HistoryMesh<'_> {
+    type State = [f64; NXI];
+
+    fn dim(&self) -> usize {
+        self.k
+    }
+
+    fn state(&self, y: &Point) -> Result<Option<[f64; NXI]>> {
+        let mut xi = self.base;
+        for &u in y[..self.k].iter().rev() {
+            let (res, next) = self.walker.step_map(&xi, u * self.sigma)?;
+            if res.fall.is_some() {
+                return Ok(None);
+            }
+            xi = next;
+        }
+        Ok(Some(xi))
+    }
+
+    fn step(&self, xi: &[f64; NXI], s: f64) -> Result<Option<Point>> {
+        let (res, _) = self.walker.step_map(xi, s)?;
+        Ok(res.fall.is_none().then_some([0.0; MAX_K]))
+    }
+
+    fn shifts(&self) -> bool {
+        true
     }
 }
 
@@ -992,8 +1241,16 @@ pub fn mfpt_mesh(
     opts.check()?;
     crate::terrain::check_rough_sigma(sigma, "the mesh method")?;
     let t0 = Instant::now();
-    let map = WalkerMesh::new(walker, cycle, sigma, opts.k)?;
-    let sol = solve_mesh(&map, sigma, opts)?;
+    let (sol, captured) = match opts.coords {
+        Coords::Principal => {
+            let map = WalkerMesh::new(walker, cycle, sigma, opts.k)?;
+            (solve_mesh(&map, sigma, opts)?, map.captured)
+        }
+        Coords::History => {
+            let map = HistoryMesh::new(walker, cycle, sigma, opts.k)?;
+            (solve_mesh(&map, sigma, opts)?, f64::NAN)
+        }
+    };
     let est = sol.fine.mfpt_start;
     let coarse = sol.coarse.mfpt_start;
     let spread = if est.is_finite() && coarse.is_finite() && est > 0.0 && coarse > 0.0 {
@@ -1012,12 +1269,19 @@ pub fn mfpt_mesh(
     };
     put("k", opts.k as f64);
     put("n", opts.n as f64);
-    put("r_std", opts.r);
-    put("stretch", opts.stretch);
+    let (r, stretch) = opts.resolved(sigma);
+    put("r_std", r);
+    put("stretch", stretch);
     put("quad", opts.quad as f64);
     put("span_std", opts.span);
     put("nodes", sol.fine.nodes as f64);
-    put("captured_variance", map.captured);
+    if captured.is_finite() {
+        put("captured_variance", captured);
+    }
+    put(
+        "history_coords",
+        f64::from(u8::from(opts.coords == Coords::History)),
+    );
     put("leak_rate", sol.fine.kappa);
     put("mfpt_quasi_stationary", sol.fine.mfpt_qs);
     put("mfpt_from_xi_l", sol.fine.mfpt_start);
@@ -1039,17 +1303,20 @@ pub fn mfpt_mesh(
     }
     let wall = t0.elapsed().as_secs_f64();
     put("wall_time_s", wall);
+    let coords = match opts.coords {
+        Coords::Principal => format!(
+            "{} principal directions of the linearised stationary covariance ({:.1} % of its \
+             correlation trace)",
+            opts.k,
+            100.0 * captured
+        ),
+        Coords::History => format!("the last {} slopes", opts.k),
+    };
     let notes = vec![
         format!(
-            "mesh (Byl & Tedrake): {} nodes ({} per dimension on {} principal directions of the \
-             linearised stationary covariance, {:.1} % of its correlation trace), box +-{} std, \
+            "mesh (Byl & Tedrake): {} nodes ({} per dimension on {coords}), box +-{} std, \
              stretch {}; deterministic, no sampling",
-            sol.fine.nodes,
-            opts.n,
-            opts.k,
-            100.0 * map.captured,
-            opts.r,
-            opts.stretch
+            sol.fine.nodes, opts.n, r, stretch
         ),
         "estimate: MFPT from xi_l (the chain propagated from the node on xi_l, completed by the \
          quasi-stationary geometric tail); diagnostics mfpt_quasi_stationary = (1 - kappa) / kappa"
@@ -1084,11 +1351,12 @@ mod tests {
     }
 
     impl MeshStep for Ar1 {
+        type State = Point;
         fn dim(&self) -> usize {
             1
         }
-        fn feasible(&self, _y: &Point) -> bool {
-            true
+        fn state(&self, y: &Point) -> Result<Option<Point>> {
+            Ok(Some(*y))
         }
         fn step(&self, y: &Point, s: f64) -> Result<Option<Point>> {
             let x = self.a * y[0] + (1.0 - self.a * self.a).sqrt() * s / self.sigma;
@@ -1128,10 +1396,11 @@ mod tests {
 
     fn opts(n: usize) -> MeshOptions {
         MeshOptions {
+            coords: Coords::Principal,
             k: 1,
             n,
-            r: 8.0,
-            stretch: 0.0,
+            r: Some(8.0),
+            stretch: Some(0.0),
             quad: 4,
             span: 12.0,
             ..MeshOptions::default()
@@ -1210,10 +1479,11 @@ mod tests {
         let (a, b) = (0.6, 1.5);
         let map = Ar1 { a, b, sigma: 0.02 };
         let o = opts(21);
-        let grid = Grid::new(1, o.n, o.r, o.stretch);
+        let (r, c) = o.resolved(0.02);
+        let grid = Grid::new(1, o.n, r, c);
         let gl = gauss_legendre01(o.quad);
         let laws: Vec<NodeLaw> = (0..grid.nodes())
-            .map(|i| analyse_node(&map, &grid.point(i), 0.02, &o, &gl).unwrap())
+            .map(|i| analyse_node(&map, &grid.point(i), 0.02, &o, &gl, &grid).unwrap())
             .collect();
         let refs: Vec<&NodeLaw> = laws.iter().collect();
         let sol = solve_chain(&grid, &refs, &[0.0; MAX_K], &o).unwrap();
@@ -1241,6 +1511,76 @@ mod tests {
         );
     }
 
+    /// The AR(1) chain of [`Ar1`] in slope-history coordinates of memory `k`: the state of
+    /// `y` is `sum_j a^j sqrt(1 - a^2) y_j` (older slopes forgotten).
+    struct Ar1History {
+        a: f64,
+        b: f64,
+        sigma: f64,
+        k: usize,
+    }
+
+    impl MeshStep for Ar1History {
+        type State = f64;
+        fn dim(&self) -> usize {
+            self.k
+        }
+        fn state(&self, y: &Point) -> Result<Option<f64>> {
+            let c = (1.0 - self.a * self.a).sqrt();
+            Ok(Some(
+                (0..self.k).map(|j| self.a.powi(j as i32) * c * y[j]).sum(),
+            ))
+        }
+        fn step(&self, x: &f64, s: f64) -> Result<Option<Point>> {
+            let next = self.a * x + (1.0 - self.a * self.a).sqrt() * s / self.sigma;
+            Ok((next <= self.b).then_some([0.0; MAX_K]))
+        }
+        fn shifts(&self) -> bool {
+            true
+        }
+    }
+
+    #[test]
+    fn history_mesh_matches_the_nystrom_leak() {
+        // a = 0.3: the memory of 3 slopes leaves a^3 = 2.7 % of the state's scale out; the leak
+        // over a fall at 2.5 std must come within 10 % of the independent Nystrom value, and
+        // memory 1 must be further off.
+        let (a, b) = (0.3, 2.5);
+        let reference = nystrom_leak(a, b, 400);
+        let o = MeshOptions {
+            coords: Coords::History,
+            k: 3,
+            n: 21,
+            r: Some(5.0),
+            stretch: Some(0.0),
+            ..MeshOptions::default()
+        };
+        let map = Ar1History {
+            a,
+            b,
+            sigma: 0.01,
+            k: 3,
+        };
+        let sol = solve_mesh(&map, 0.01, &o).unwrap();
+        let err3 = (sol.fine.kappa / reference - 1.0).abs();
+        let one = Ar1History { k: 1, ..map };
+        let sol1 = solve_mesh(&one, 0.01, &MeshOptions { k: 1, ..o }).unwrap();
+        let err1 = (sol1.fine.kappa / reference - 1.0).abs();
+        assert!(
+            err3 < 0.1 && err3 < err1,
+            "{err3} {err1} (reference {reference})"
+        );
+        // memory 1 is the MA(1) chain x = c (u_0 + a u_1): its leak is near
+        // Q(b / (c sqrt(1 + a^2))) (exactly that with a stationary, unconditioned last slope)
+        let c = (1.0 - a * a).sqrt();
+        let q = normal_sf(b / (c * (1.0 + a * a).sqrt()));
+        assert!(
+            ((sol1.fine.kappa - q) / q).abs() < 0.05,
+            "{} vs {q}",
+            sol1.fine.kappa
+        );
+    }
+
     #[test]
     fn bad_options_name_the_option() {
         let map = Ar1 {
@@ -1254,7 +1594,7 @@ mod tests {
             (MeshOptions { k: 2, ..opts(21) }, "k"),
             (
                 MeshOptions {
-                    r: -1.0,
+                    r: Some(-1.0),
                     ..opts(21)
                 },
                 "r",

@@ -31,6 +31,12 @@
 //!   map contracts fast and the fall is driven by the next slopes), the population degenerates
 //!   onto tied levels and the runs go extinct (estimate 0 => MFPT infinite): do not use it there.
 //!
+//! - [`mesh`] ([`mfpt_mesh()`], `method = "mesh"`): Byl and Tedrake's mesh method, no sampling:
+//!   the step-to-step chain discretised on a grid of the leading principal directions of the
+//!   linearised stationary covariance, with far-tail fall masses, solved for its quasi-stationary
+//!   leak; an independent, deterministic cross-check whose cost does not grow with the MFPT (its
+//!   interval is a mesh-refinement error indicator, not a statistical one).
+//!
 //! Naming: in Rust "AMS" is [`ams`] and "importance sampling" is [`importance`] (`rare_is`); the
 //! Python layer's `method="rare"` means importance sampling (`rare_is`), and its `"ams"` is
 //! [`mfpt_ams()`].
@@ -75,7 +81,7 @@ pub use tilt::{Kick, Tilt, TiltedNormal};
 /// One MFPT estimate (serializable; the same shape for every method).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MfptResult {
-    /// "direct", "renewal", "rare_ams" (AMS) or "rare_is" (importance sampling).
+    /// "direct", "renewal", "rare_ams" (AMS), "rare_is" (importance sampling) or "mesh".
     pub method: String,
     /// Estimated MFPT (walking steps); infinite when nothing fell.
     pub estimate: f64,

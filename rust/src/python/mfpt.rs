@@ -143,7 +143,7 @@ impl From<MfptResult> for PyMfptResult {
 
 #[pymethods]
 impl PyMfptResult {
-    /// The estimator: ``"direct"``, ``"renewal"``, ``"rare_is"`` or ``"rare_ams"``.
+    /// The estimator: ``"direct"``, ``"renewal"``, ``"rare_is"``, ``"rare_ams"`` or ``"mesh"``.
     #[getter]
     fn method(&self) -> &str {
         &self.inner.method
@@ -568,22 +568,26 @@ fn mesh_options(
                 .map_err(|_| arg_err(py, &key, "must be a number"))
         };
         match key.as_str() {
+            "coords" => {
+                let name: String = value
+                    .extract()
+                    .map_err(|_| arg_err(py, &key, "must be 'principal' or 'history'"))?;
+                o.coords = crate::mfpt::mesh::Coords::parse(&name).map_err(|e| to_py(py, e))?;
+            }
             "k" => o.k = int(&value)?,
             "n" => o.n = int(&value)?,
-            "r" => o.r = float(&value)?,
-            "stretch" => o.stretch = float(&value)?,
+            "r" => o.r = Some(float(&value)?),
+            "stretch" => o.stretch = Some(float(&value)?),
             "quad" => o.quad = int(&value)?,
             "span" => o.span = float(&value)?,
             "scan" => o.scan = int(&value)?,
             "max_iter" => o.max_iter = int(&value)?,
             "tol" => o.tol = float(&value)?,
-            _ => {
-                return Err(arg_err(
-                    py,
-                    &key,
-                    "unknown mesh option (k, n, r, stretch, quad, span, scan, max_iter, tol)",
-                ))
-            }
+            _ => return Err(arg_err(
+                py,
+                &key,
+                "unknown mesh option (coords, k, n, r, stretch, quad, span, scan, max_iter, tol)",
+            )),
         }
     }
     o.check().map_err(|e| to_py(py, e))?;
@@ -610,13 +614,15 @@ fn mfpt_mesh(
             Ok(name) => match name.trim().to_ascii_lowercase().as_str() {
                 "a" | "rigid" => Model::A,
                 "b" | "pd" => Model::B,
-                _ => return Err(arg_err(
-                    py,
-                    "target",
-                    format!(
+                _ => {
+                    return Err(arg_err(
+                        py,
+                        "target",
+                        format!(
                         "the mesh method evaluates the built-in walkers 'A' and 'B', got {name:?}"
                     ),
-                )),
+                    ))
+                }
             },
             Err(_) => return Err(arg_err(
                 py,
