@@ -529,7 +529,7 @@ def mfpt_mesh(target: Any, sigma: float, *, params: Any = None, **options: Any) 
     ``ci95`` is a mesh-refinement error indicator (the estimate times ``exp(+-|ln(fine /
     coarse)|)``, coarse = every other node), not a statistical interval.
 
-    :param options: ``k`` (mesh dimension, 1..4), ``n`` (nodes per dimension, odd), ``r`` (box
+    :param options: ``k`` (mesh dimension, 1..6), ``n`` (nodes per dimension, odd), ``r`` (box
         half-width, std), ``stretch`` (grid stretch, 0 = uniform), ``quad`` (quadrature points
         per 1-std slope interval), ``span`` (quadrature span, std), ``scan`` (slopes of the
         fall-set scan), ``max_iter``, ``tol`` (propagation of the chain).

@@ -67,7 +67,7 @@ def test_mesh_is_deterministic_and_small_meshes_run() -> None:
     ("kwargs", "match"),
     [
         (dict(k=0), "k"),
-        (dict(k=5), "k"),
+        (dict(k=7), "k"),
         (dict(n=10), "odd"),
         (dict(n=3), "n"),
         (dict(r=-1.0), "r"),

@@ -24,10 +24,10 @@
 //!   back to `xi = xi_l + V y`, `V = sigma D U_k L_k^(1/2)`: the conditional mean of `z` given
 //!   `y` under that Gaussian (the other principal coordinates at their mean 0); components that
 //!   are not free (Model A's tied angles) stay at `xi_l`. `W V = I_k`, and `W` is also the
-//!   Mahalanobis-orthogonal projection onto the span of `V`. Measured: at `k = 3` these states
-//!   fall about twice as often as the walker's own states they stand for, and a third of the
-//!   box's nodes fall for every slope, so that this choice gives MFPTs low by a factor 3 (B at
-//!   sigma 0.03) while the history mesh is within 11 % (`notes/mesh_report.md`).
+//!   Mahalanobis-orthogonal projection onto the span of `V`. Measured: at `k = 3` the one-step fall
+//!   rates of these states are off those of the walker's own states they stand for by up to 2x
+//!   (B: 0.042 against 0.020), and a third of the box's nodes fall for every slope, so that this choice gives MFPTs low by a factor 3 (B at
+//!   sigma 0.03: 10.8 against direct 34.5) while the history mesh gives 38.3.
 //!
 //! **Grid.** `n` nodes per dimension (odd, so that a node sits on `xi_l`), at
 //! `g_i = R sinh(c u_i) / sinh(c)`, `u_i` uniform in `[-1, 1]` (`c` = `stretch`; `c = 0` is the
@@ -40,10 +40,13 @@
 //! `scan` slopes uniform in `[-L, L]`, `L = min(40 sigma, 0.5 rad)`, and a bisection of every
 //! fall/no-fall change between neighbouring scan slopes down to `1e-4 sigma`; slopes beyond
 //! `+-L` count as falls (their mass is below `1e-300` or beyond a 0.5 rad slope). Measured on
-//! both walkers: from the states near the limit cycle the fall set is `{s > s_hi}` (an uphill
-//! threshold; Model B from states after a large uphill slope also `{s < s_lo}`), and the
-//! scan sees more than one no-fall interval only at slopes beyond 0.4 rad (counted in the
-//! diagnostic `nodes_multi_interval`). The fall probability is the Gaussian mass of the fall set,
+//! both walkers: from the limit cycle the fall set is `{s > s_hi}` (an uphill threshold, A
+//! 0.122 rad, B 0.2125 rad; nothing falls downhill down to -0.5 rad); a downhill slope lowers
+//! A's threshold (to about 0 after -0.1 rad), and a large uphill slope opens a downhill fall set
+//! `{s < s_lo}` for B (`s_lo` -0.36 to -0.02 rad after 0.04 to 0.1 rad), after 0.08 rad the
+//! band `[-0.43, -0.18]` rad. So the fall set is not always one or two tails: the scan sees more
+//! than one no-fall interval at 1-4 % of the nodes (diagnostic `nodes_multi_interval`), and
+//! every change is bisected, whatever the number of intervals. The fall probability is the Gaussian mass of the fall set,
 //! from tail probabilities `Q(x) = erfc(x / sqrt 2) / 2` with a relative accuracy of `1.2e-7`
 //! down to `1e-300` (no cancellation: far-tail masses keep their relative precision). The
 //! no-fall mass is cut at `{0, +-1, ..., +-span}` std into sub-intervals (the tail beyond
@@ -103,7 +106,7 @@ use crate::section::{free_components, NXI, XI_ETA};
 use crate::walker::Walker;
 
 /// Largest mesh dimension.
-pub const MAX_K: usize = 4;
+pub const MAX_K: usize = 6;
 /// A point in mesh coordinates (entries beyond `k` are 0).
 pub type Point = [f64; MAX_K];
 
@@ -150,7 +153,7 @@ impl Coords {
 pub struct MeshOptions {
     /// The mesh coordinates.
     pub coords: Coords,
-    /// Mesh dimension `k` (principal directions kept), 1..=4.
+    /// Mesh dimension `k` (slopes of memory or principal directions kept), 1..=[`MAX_K`].
     pub k: usize,
     /// Nodes per dimension `n`, odd, >= 5.
     pub n: usize,
@@ -1363,7 +1366,9 @@ mod tests {
             Ok(if x > self.b {
                 None
             } else {
-                Some([x, 0.0, 0.0, 0.0])
+                let mut next = [0.0; MAX_K];
+                next[0] = x;
+                Some(next)
             })
         }
     }
