@@ -12,8 +12,8 @@ The estimators run in Rust, in parallel, deterministic by seed whatever the thre
   whose cost does not grow with the MFPT (importance sampling of the slopes, or adaptive
   multilevel splitting with ``rare_method="ams"``);
 - ``"mesh"``: Byl and Tedrake's mesh method for the built-in walkers ``"A"`` and ``"B"``: the
-  step-to-step chain discretised on a grid of the leading principal directions of the linearised
-  stationary covariance, solved for its quasi-stationary leak; deterministic, no sampling, its
+  step-to-step chain discretised on a grid of the last few slopes (the state they lead to from
+  the limit cycle), solved for its quasi-stationary leak; deterministic, no sampling, its
   cost independent of the MFPT (its interval is a mesh-refinement error indicator);
 - ``"auto"``: a short direct pilot, then direct if the requested relative precision is affordable,
   else rare-event.
@@ -360,8 +360,8 @@ def mfpt(
         Python callable ``policy(obs_batch) -> actions`` (evaluated through the vector env).
     :param sigma: slope standard deviation (rad), >= 0.
     :param method: ``"auto"``, ``"direct"``, ``"renewal"``, ``"rare"`` or ``"mesh"`` (built-in
-        walkers ``"A"`` and ``"B"`` only; options ``k``, ``n``, ``r``, ``stretch``, ``quad``,
-        ``span``, ``scan``, ``max_iter``, ``tol``: see :func:`mfpt_mesh`).
+        walkers ``"A"`` and ``"B"`` only; options ``coords``, ``k``, ``n``, ``r``, ``stretch``,
+        ``quad``, ``span``, ``scan``, ``max_iter``, ``tol``: see :func:`mfpt_mesh`).
     :param rel_ci: requested relative half-width of the 95 % interval (``"auto"`` and the default
         episode count of ``"direct"``).
     :param seed: run seed (same seed, same result, whatever the thread count).
@@ -529,7 +529,12 @@ def mfpt_mesh(target: Any, sigma: float, *, params: Any = None, **options: Any) 
     ``ci95`` is a mesh-refinement error indicator (the estimate times ``exp(+-|ln(fine /
     coarse)|)``, coarse = every other node), not a statistical interval.
 
-    :param options: ``k`` (mesh dimension, 1..6), ``n`` (nodes per dimension, odd), ``r`` (box
+    Defaults (measured): the last 3 slopes on 15 nodes each for B, the last 5 on 7 for A (its
+    three slow modes need the longer memory).
+
+    :param options: ``coords`` (``"history"``, the default: the last ``k`` slopes; or
+        ``"principal"``: principal directions of the linearised stationary covariance), ``k``
+        (mesh dimension, 1..6), ``n`` (nodes per dimension, odd), ``r`` (box
         half-width, std), ``stretch`` (grid stretch, 0 = uniform), ``quad`` (quadrature points
         per 1-std slope interval), ``span`` (quadrature span, std), ``scan`` (slopes of the
         fall-set scan), ``max_iter``, ``tol`` (propagation of the chain).

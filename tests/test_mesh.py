@@ -41,10 +41,13 @@ def test_mesh_b_at_003_agrees_with_direct() -> None:
 
 @pytest.mark.slow
 def test_mesh_a_at_003_agrees_with_direct() -> None:
-    # Model A has three slow modes (Floquet moduli 0.76, 0.75, 0.75): a memory of 4 slopes is
-    # needed; measured 7.26 against direct 6.96
-    r = mfpt("A", 0.03, "mesh", k=4, n=9)
+    # Model A has three slow modes (Floquet moduli 0.76, 0.75, 0.75): its default memory is 5
+    # slopes (7 nodes each, 16807 nodes, ~30 s); a 3-slope memory misses by 1.8x
+    r = mfpt("A", 0.03, "mesh")
+    assert r.diagnostics["k"] == 5 and r.diagnostics["n"] == 7
     assert abs(r.estimate / DIRECT_A_003 - 1.0) < 0.15, r.estimate
+    short = mfpt("A", 0.03, "mesh", k=3, n=15)
+    assert short.estimate > 1.4 * DIRECT_A_003
 
 
 @pytest.mark.slow

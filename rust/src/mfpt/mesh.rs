@@ -191,6 +191,22 @@ impl Default for MeshOptions {
 }
 
 impl MeshOptions {
+    /// The measured defaults of a walker model: the memory must cover its slow modes. Model B
+    /// (one slow Floquet mode, 0.80): the last 3 slopes on 15 nodes (3375 nodes; B at sigma
+    /// 0.03: 38.3 against direct 34.5). Model A (three, 0.76, 0.75, 0.75): the last 5 slopes on
+    /// 7 nodes (16807 nodes; A at sigma 0.03 and 0.02: 6.98 and 9.70 against direct 6.96 and
+    /// 11.07; with 3 slopes 12.3 and 60).
+    pub fn for_model(model: crate::model::Model) -> Self {
+        match model {
+            crate::model::Model::B => MeshOptions::default(),
+            crate::model::Model::A => MeshOptions {
+                k: 5,
+                n: 7,
+                ..MeshOptions::default()
+            },
+        }
+    }
+
     /// The box half-width `R` (std) and grid stretch `c` at texture `sigma` (rad): the given
     /// ones, else `R = max(6, 0.12 rad / sigma)` (the box reaches slopes of 0.12 rad, where
     /// both walkers' falls are decided, at every texture) and the stretch that keeps the

@@ -547,9 +547,10 @@ fn mfpt_kernel_method(
 /// Options of the mesh method from a Python dict (unknown keys are errors).
 fn mesh_options(
     py: Python<'_>,
+    model: Model,
     opts: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<crate::mfpt::MeshOptions> {
-    let mut o = crate::mfpt::MeshOptions::default();
+    let mut o = crate::mfpt::MeshOptions::for_model(model);
     let Some(opts) = opts else { return Ok(o) };
     for (key, value) in opts.iter() {
         let key: String = key.extract()?;
@@ -596,9 +597,10 @@ fn mesh_options(
 
 /// The mesh-method MFPT (Byl and Tedrake; deterministic, no sampling) of the built-in walker
 /// ``target`` (``"A"`` or ``"B"``, paper PD) at texture ``sigma`` (rad): the step-to-step chain
-/// discretised on a grid of the leading principal directions of the linearised stationary
-/// covariance (``rust/src/mfpt/mesh.rs``). ``ci95`` is a mesh-refinement error indicator (the
-/// coarse mesh of every other node), not a statistical interval.
+/// discretised on a grid of slope histories (default) or of the leading principal directions of
+/// the linearised stationary covariance (``rust/src/mfpt/mesh.rs``). ``ci95`` is a mesh-refinement error indicator (the
+/// coarse mesh of every other node), not a statistical interval. Default options per model
+/// (``MeshOptions::for_model``): the last 3 slopes on 15 nodes for B, 5 on 7 for A.
 #[pyfunction]
 #[pyo3(signature = (target, sigma, options=None, params=None))]
 fn mfpt_mesh(
@@ -631,7 +633,7 @@ fn mfpt_mesh(
                  or a neck law)",
             )),
         };
-    let opts = mesh_options(py, options)?;
+    let opts = mesh_options(py, model, options)?;
     let wp = params_arg(py, params)?;
     guarded_interruptible(py, move || {
         let walker = Walker::new(model, wp.clone(), NeckDrive::PaperPd)?;
