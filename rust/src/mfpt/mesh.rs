@@ -27,7 +27,8 @@
 //!   Mahalanobis-orthogonal projection onto the span of `V`. Measured: at `k = 3` the one-step fall
 //!   rates of these states are off those of the walker's own states they stand for by up to 2x
 //!   (B: 0.042 against 0.020), and a third of the box's nodes fall for every slope, so that this choice gives MFPTs low by a factor 3 (B at
-//!   sigma 0.03: 10.8 against direct 34.5) while the history mesh gives 38.3.
+//!   sigma 0.03: 10.8 against direct 34.5), while the history mesh is high by the memory it
+//!   forgets (B at sigma 0.03: 50 with 3 slopes, 43 with 4).
 //!
 //! **Grid.** `n` nodes per dimension (odd, so that a node sits on `xi_l`), at
 //! `g_i = R sinh(c u_i) / sinh(c)`, `u_i` uniform in `[-1, 1]` (`c` = `stretch`; `c = 0` is the
@@ -57,8 +58,12 @@
 //! state is projected onto the mesh coordinates, `y' = W z'`, clamped to the box `[-R, R]^k`
 //! (the clamped mass is the `boundary_share` diagnostic), and spread over the `2^k` surrounding
 //! nodes by multilinear interpolation. In history coordinates no quadrature is needed: the
-//! no-fall mass of each slope cell (between the midpoints of the grid's nodes, the outer cells
-//! unbounded, their mass beyond the box being `boundary_share`) lands on the shifted history.
+//! no-fall mass of each slope cell (cells between the midpoints of the stretched grid's points,
+//! the outer cells unbounded, their mass beyond the box being `boundary_share`) lands on the
+//! shifted history, the cell's node being the conditional mean of the normal in the cell (a
+//! node at the grid point would move a far-tail cell's mass outward: a cell `[4.8, 15.7]` std
+//! would put its mass `Q(4.8) = 8e-7` on a slope of 7.5 std, where the true probability is
+//! `3e-14`; measured, this made A's MFPT at sigma 0.005 come out 1e6 on 7 nodes).
 //!
 //! **MFPT.** `Q` (the no-fall part of the node-to-node transition matrix) is substochastic with
 //! row sums `1 - f_i`. When falls are rare `I - Q` is near singular (a leak of 1e-20 is lost in
@@ -456,9 +461,50 @@ struct Grid {
     k: usize,
     /// Node coordinates along every dimension (increasing).
     g: Vec<f64>,
+    /// Slope cells of the history coordinates: `n + 1` boundaries, `-inf` to `inf`.
+    cells: Vec<f64>,
+}
+
+/// Cell boundaries halfway between the nodes `g`, the outer cells unbounded.
+fn midpoint_cells(g: &[f64]) -> Vec<f64> {
+    let mut c = vec![f64::NEG_INFINITY];
+    c.extend(g.windows(2).map(|w| 0.5 * (w[0] + w[1])));
+    c.push(f64::INFINITY);
+    c
 }
 
 impl Grid {
+    /// The grid of nodes `g` with midpoint cells.
+    fn from_nodes(k: usize, g: Vec<f64>) -> Self {
+        let cells = midpoint_cells(&g);
+        Grid { k, g, cells }
+    }
+
+    /// History coordinates: keep the midpoint cells of the nodes and move every node to the
+    /// conditional mean of the standard normal in its cell, so that a cell's mass sits where
+    /// the slopes of the cell are on average (a node at the cell's middle would push the
+    /// far-tail mass outward, where falls are exponentially likelier).
+    fn with_cell_means(mut self) -> Self {
+        let pdf = |x: f64| {
+            if x.is_finite() {
+                (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
+            } else {
+                0.0
+            }
+        };
+        for j in 0..self.g.len() {
+            let (a, b) = (self.cells[j], self.cells[j + 1]);
+            let mass = normal_mass(a, b);
+            if mass > 1e-300 {
+                let m = (pdf(a) - pdf(b)) / mass;
+                if m.is_finite() {
+                    self.g[j] = m.clamp(a.max(-1e300), b.min(1e300));
+                }
+            }
+        }
+        self
+    }
+
     fn new(k: usize, n: usize, r: f64, stretch: f64) -> Self {
         let g = (0..n)
             .map(|i| {
@@ -470,7 +516,7 @@ impl Grid {
                 }
             })
             .collect();
-        Grid { k, g }
+        Grid::from_nodes(k, g)
     }
 
     fn n(&self) -> usize {
@@ -544,8 +590,6 @@ struct NodeLaw {
     landings: Vec<(f64, Point)>,
     /// No-fall slope intervals (rad).
     intervals: Vec<(f64, f64)>,
-    /// The same in std units, the scan ends at +-infinity.
-    intervals_std: Vec<(f64, f64)>,
     /// No-fall mass of the slopes beyond the box (history coordinates: clamped to the box).
     clamped: f64,
     feasible: bool,
@@ -577,16 +621,7 @@ fn shift_landings(
     let mut landings = Vec::with_capacity(n);
     let mut clamped = 0.0;
     for j in 0..n {
-        let c0 = if j == 0 {
-            f64::NEG_INFINITY
-        } else {
-            0.5 * (grid.g[j - 1] + grid.g[j])
-        };
-        let c1 = if j + 1 == n {
-            f64::INFINITY
-        } else {
-            0.5 * (grid.g[j] + grid.g[j + 1])
-        };
+        let (c0, c1) = (grid.cells[j], grid.cells[j + 1]);
         let mut mass = 0.0;
         for &(lo, hi) in intervals_std {
             mass += normal_mass(lo.max(c0), hi.min(c1));
@@ -621,7 +656,6 @@ fn analyse_node<S: MeshStep>(
             fall: 1.0,
             landings: Vec::new(),
             intervals: Vec::new(),
-            intervals_std: Vec::new(),
             clamped: 0.0,
             feasible: false,
         });
@@ -764,7 +798,6 @@ fn analyse_node<S: MeshStep>(
         fall,
         landings,
         intervals,
-        intervals_std,
         clamped,
         feasible: true,
     })
@@ -985,7 +1018,12 @@ pub fn solve_mesh<S: MeshStep>(map: &S, sigma: f64, opts: &MeshOptions) -> Resul
         ));
     }
     let (r, stretch) = opts.resolved(sigma);
-    let grid = Grid::new(opts.k, opts.n, r, stretch);
+    let base = Grid::new(opts.k, opts.n, r, stretch);
+    let grid = if map.shifts() {
+        base.clone().with_cell_means()
+    } else {
+        base.clone()
+    };
     let gl = gauss_legendre01(opts.quad);
     let laws: Vec<NodeLaw> = (0..grid.nodes())
         .into_par_iter()
@@ -996,11 +1034,8 @@ pub fn solve_mesh<S: MeshStep>(map: &S, sigma: f64, opts: &MeshOptions) -> Resul
     let fine = solve_chain(&grid, &fine_refs, &y0, opts)?;
     // coarse mesh: every other node along every dimension
     let nc = opts.n.div_ceil(2);
-    let coarse_grid = Grid {
-        k: opts.k,
-        g: grid.g.iter().step_by(2).copied().collect(),
-    };
-    let coarse_idx: Vec<usize> = (0..coarse_grid.nodes())
+    let coarse_base = Grid::from_nodes(opts.k, base.g.iter().step_by(2).copied().collect());
+    let coarse_idx: Vec<usize> = (0..coarse_base.nodes())
         .map(|ic| {
             let (mut rem, mut idx, mut stride) = (ic, 0, 1);
             for _ in 0..opts.k {
@@ -1012,28 +1047,18 @@ pub fn solve_mesh<S: MeshStep>(map: &S, sigma: f64, opts: &MeshOptions) -> Resul
         })
         .collect();
     let coarse = if map.shifts() {
-        // slope histories: the coarse mesh's own slope cells, from the same fall sets
-        let coarse_laws: Vec<NodeLaw> = coarse_idx
-            .par_iter()
-            .enumerate()
-            .map(|(ic, &i)| {
-                let law = &laws[i];
-                let mut c = law.clone();
-                if law.feasible {
-                    let (mut landings, clamped) =
-                        shift_landings(&law.intervals_std, &coarse_grid.point(ic), &coarse_grid);
-                    scale_to(&mut landings, law.fall);
-                    c.landings = landings;
-                    c.clamped = clamped;
-                }
-                c
-            })
-            .collect();
+        // slope histories: the coarse mesh's own cells and nodes (their conditional means are
+        // not fine nodes: the coarse nodes are analysed afresh, (1/2)^k of the fine cost)
+        let coarse_grid = coarse_base.with_cell_means();
+        let coarse_laws: Vec<NodeLaw> = (0..coarse_grid.nodes())
+            .into_par_iter()
+            .map(|i| analyse_node(map, &coarse_grid.point(i), sigma, opts, &gl, &coarse_grid))
+            .collect::<Result<_>>()?;
         let refs: Vec<&NodeLaw> = coarse_laws.iter().collect();
         solve_chain(&coarse_grid, &refs, &y0, opts)?
     } else {
         let refs: Vec<&NodeLaw> = coarse_idx.iter().map(|&i| &laws[i]).collect();
-        solve_chain(&coarse_grid, &refs, &y0, opts)?
+        solve_chain(&coarse_base, &refs, &y0, opts)?
     };
     let centre = {
         let mid = opts.n / 2;
