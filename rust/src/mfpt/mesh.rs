@@ -198,9 +198,10 @@ impl Default for MeshOptions {
 impl MeshOptions {
     /// The measured defaults of a walker model: the memory must cover its slow modes. Model B
     /// (one slow Floquet mode, 0.80): the last 3 slopes on 15 nodes (3375 nodes; B at sigma
-    /// 0.03: 38.3 against direct 34.5). Model A (three, 0.76, 0.75, 0.75): the last 5 slopes on
-    /// 7 nodes (16807 nodes; A at sigma 0.03 and 0.02: 6.98 and 9.70 against direct 6.96 and
-    /// 11.07; with 3 slopes 12.3 and 60).
+    /// 0.03: 50.3 against direct 34.5, 42.7 with 4 slopes on 9 nodes). Model A (three, 0.76,
+    /// 0.75, 0.75): the last 5 slopes on 7 nodes (16807 nodes; A at sigma 0.03 and 0.02: 7.84
+    /// and 18.5 against direct 6.96 and 11.07). The forgotten memory biases the MFPT high, more
+    /// so the smaller sigma.
     pub fn for_model(model: crate::model::Model) -> Self {
         match model {
             crate::model::Model::B => MeshOptions::default(),
