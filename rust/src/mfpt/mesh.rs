@@ -89,7 +89,8 @@
 //! same landings spread onto the coarse nodes) as a mesh-refinement error indicator. It does
 //! not measure the truncation of the memory or of the principal directions at `k`, which is
 //! the dominant error: forgetting slopes older than `k` steps biases the MFPT high (Model A,
-//! with three slow modes, is high by 5x at sigma 0.02 with 3 slopes, hence its default of 5;
+//! with three slow modes, was high by 5x at sigma 0.02 with 3 slopes on grid-point nodes, hence
+//! its default of 5;
 //! Model B by 1.5x at sigma 0.03 and 3x at 0.02 with its default of 3). In principal coordinates
 //! the multilinear spreading is moreover a discretisation diffusion that inflates the tails of
 //! `pi` (it moves mass up to a node spacing outward, where the fall probability is
