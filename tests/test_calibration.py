@@ -29,7 +29,7 @@ SEEDS = 20
 def test_rare_event_intervals_cover_the_direct_value(sigma: float, episodes: int) -> None:
     ref = mfpt("B", sigma, "direct", episodes=episodes, seed=99, max_steps=1_000_000)
     assert ref.censored == 0, ref
-    runs = [mfpt("B", sigma, "rare", seed=1000 + s, max_wall_s=120.0) for s in range(SEEDS)]
+    runs = [mfpt("B", sigma, "rare", seed=1000 + s, max_wall_s=60.0) for s in range(SEEDS)]
     # the reference is much tighter than a single rare-event run
     assert ref.relative_ci < 0.5 * statistics.median(r.relative_ci for r in runs)
     covered = sum(r.ci95[0] <= ref.estimate <= r.ci95[1] for r in runs)

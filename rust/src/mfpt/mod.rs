@@ -22,7 +22,11 @@
 //!   Gaussian mixture ("most draws nominal, an occasional large kick") fitted by cross-entropy
 //!   on falls. Falls of the walkers from the limit cycle are sudden (one large slope, then a
 //!   two-to-three-step cascade), which this family captures; its cost does not grow with the
-//!   MFPT, and it measures Model B at sigma = 0.01.
+//!   MFPT. Its excursions start from the kernel's entrance distribution ([`entrance`]), which
+//!   makes its intervals cover direct Monte Carlo on Model B at sigma 0.02 and 0.0175 (19 of 20
+//!   seeds each). At sigma <= 0.0125 its weights become heavy-tailed (under 100 effective
+//!   falls) and runs disagree beyond their intervals; the state-dependent [`threshold`]
+//!   proposal does not fix that, and the [`mesh`] method gives orders of magnitude only.
 //! - [`ams`] ([`mfpt_ams()`], `which = "ams"` in Python; its results say `method = "rare_ams"`):
 //!   renewal + adaptive multilevel splitting (AMS) of `p_f` with the
 //!   kernel's Mahalanobis distance as the score. Unbiased for any score, cost ~ `N log(1/p_f)`,
@@ -42,7 +46,8 @@
 //! [`mfpt_ams()`].
 //!
 //! Layout: [`process`] (the [`StepProcess`] trait, [`Stream`], [`WalkerProcess`]), [`tilt`]
-//! (the changes of measure), [`chains`] (synthetic test chains), the estimators
+//! (the changes of measure), [`chains`] (synthetic test chains), [`entrance`] (the start
+//! states of the excursions), [`threshold`] (the fall-threshold proposal), the estimators
 //! ([`direct`](mod@direct), [`renewal`](mod@renewal), [`ams`], [`importance`]) sharing this
 //! module's prologue (`EstimatorRun::start`: the sigma, start-state and count checks) and
 //! epilogue (`EstimatorRun::finish`: the [`MfptResult`]); the terrain noise the processes draw

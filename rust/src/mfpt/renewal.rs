@@ -11,6 +11,9 @@
 //! `mean(L) / mean(F)` of excursion lengths `L` to fall indicators `F`; its interval is the
 //! delta method on the log of the ratio. The renewal approximation (each return restarts exactly
 //! at xi_l) is itself a bias, which shrinks with the kernel; measure it against [`super::direct`](mod@super::direct).
+//! With [`RenewalOptions::entrance`] set to sample the kernel's entrance distribution
+//! ([`super::entrance`]), excursions start from it instead and the bias goes (the paper's
+//! restart stays the default here).
 
 use std::collections::BTreeMap;
 
