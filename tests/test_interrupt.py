@@ -16,10 +16,16 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+#: A shell that starts a job in the background without job control makes it ignore SIGINT, and
+#: its children inherit that; Python then installs no KeyboardInterrupt handler. The child
+#: restores the interactive default, so the test sees what a user at a terminal sees.
+_INTERACTIVE_SIGINT = "import signal\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
+
+
 def _start(code: str) -> subprocess.Popen[str]:
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     return subprocess.Popen(
-        [sys.executable, "-c", code],
+        [sys.executable, "-c", _INTERACTIVE_SIGINT + code],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
