@@ -1075,17 +1075,23 @@ pub struct WalkerMesh<'a> {
     pub captured: f64,
 }
 
+/// The texture and mesh dimension both mesh coordinates need: rough terrain, `1 <= k <= MAX_K`.
+fn check_mesh_args(sigma: f64, k: usize) -> Result<()> {
+    crate::terrain::check_rough_sigma(sigma, "the mesh method")?;
+    if !(1..=MAX_K).contains(&k) {
+        return Err(HeadstabError::arg(
+            "k",
+            format!("mesh dimension must be in 1..={MAX_K}, got {k}"),
+        ));
+    }
+    Ok(())
+}
+
 impl<'a> WalkerMesh<'a> {
     /// The mesh coordinates of `walker` around `cycle` at texture `sigma` (rad), `k` leading
     /// principal directions.
     pub fn new(walker: &'a Walker, cycle: &LimitCycle, sigma: f64, k: usize) -> Result<Self> {
-        crate::terrain::check_rough_sigma(sigma, "the mesh method")?;
-        if !(1..=MAX_K).contains(&k) {
-            return Err(HeadstabError::arg(
-                "k",
-                format!("mesh dimension must be in 1..={MAX_K}, got {k}"),
-            ));
-        }
+        check_mesh_args(sigma, k)?;
         let unit = super::kernel::linearized_covariance(walker, cycle)?;
         let d = unit.len();
         let sd: Vec<f64> = (0..d).map(|i| unit[i][i].max(0.0).sqrt()).collect();
@@ -1199,13 +1205,7 @@ pub struct HistoryMesh<'a> {
 impl<'a> HistoryMesh<'a> {
     /// History coordinates of memory `k` at texture `sigma` (rad) around `cycle`.
     pub fn new(walker: &'a Walker, cycle: &LimitCycle, sigma: f64, k: usize) -> Result<Self> {
-        crate::terrain::check_rough_sigma(sigma, "the mesh method")?;
-        if !(1..=MAX_K).contains(&k) {
-            return Err(HeadstabError::arg(
-                "k",
-                format!("mesh dimension must be in 1..={MAX_K}, got {k}"),
-            ));
-        }
+        check_mesh_args(sigma, k)?;
         Ok(HistoryMesh {
             walker,
             base: cycle.xi,

@@ -204,20 +204,14 @@ impl StepProcess for WalkerProcess<'_> {
             .state
             .as_mut()
             .ok_or_else(|| HeadstabError::arg("process", "step() before reset()"))?;
-        let Some(proposal) = &self.proposal else {
-            return match self.walker.walk_step(st, &mut self.noise, None)? {
-                Ok(rec) => {
-                    self.xi = rec.xi;
-                    Ok(StepOutcome::Step(rec.xi))
-                }
-                Err(f) => Ok(StepOutcome::Fall(f)),
-            };
-        };
-        // The same step, with the next slope drawn under the proposal at the pre-impact state.
+        // `Walker::walk_step` in its two halves, so that a threshold proposal sees the
+        // pre-impact state the next slope is drawn in.
         match self.walker.integrate(st, f64::INFINITY, None)? {
             Advance::PreImpact => {
-                let xi = self.walker.section(st);
-                self.noise.set_tail_kick(Some(proposal.kick(&xi)))?;
+                if let Some(proposal) = &self.proposal {
+                    let xi = self.walker.section(st);
+                    self.noise.set_tail_kick(Some(proposal.kick(&xi)))?;
+                }
                 let rec = self.walker.complete_step(st, &mut self.noise);
                 self.xi = rec.xi;
                 Ok(StepOutcome::Step(rec.xi))
