@@ -1,5 +1,5 @@
-"""MFPT of Models A and B under RK4 at 1 ms (the default) and the selectable Rosenbrock-W and
-``auto`` schemes, direct estimator on the same terrain streams, with the wall time of each.
+"""MFPT of Models A and B under the paper's RK4 at 1 ms, Rosenbrock-W and the default ``auto``
+scheme, direct estimator on the same terrain streams, with the wall time of each.
 
 ``python benchmarks/integrator_mfpt.py [--episodes 2000] [--out integrator_mfpt.json]``
 (about 3 minutes on 2 cores): the table of docs/MODEL.md section 8.

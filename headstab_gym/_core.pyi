@@ -285,10 +285,11 @@ class WalkerParams:
     step while a set-point joint is saturated. Unit: s. Default: 0.001. Bounds: [1e-7, 0.1]."""
     @property
     def integrator(self) -> IntegratorDict:
-        """Integrator of the single-support phase: {'kind': 'rk4'} (the default), {'kind':
-        'dormand_prince', 'rtol', 'atol', 'h_max'}, {'kind': 'rosenbrock_w', 'h', 'h_first'} or
-        {'kind': 'auto'} (Python also takes 'rk4' / 'dormand_prince' / 'rosenbrock_w' / 'auto').
-        Default: {'kind': 'rk4'}."""
+        """Integrator of the single-support phase: {'kind': 'auto'} (the default: each model's
+        fastest scheme that meets MODEL.md section 8's accuracy), {'kind': 'rk4'} (the paper's
+        scheme, at dt), {'kind': 'dormand_prince', 'rtol', 'atol', 'h_max'} or {'kind':
+        'rosenbrock_w', 'h', 'h_first'} (Python also takes 'auto' / 'rk4' / 'dormand_prince' /
+        'rosenbrock_w'). Default: {'kind': 'auto'}."""
     @integrator.setter
     def integrator(self, value: str | IntegratorDict) -> None: ...
     heel_strike_tol: float

@@ -26,10 +26,13 @@ from headstab_gym.vector import HeadStabVectorEnv
 def test_zero_action_is_model_b_exactly(mode, extra):
     """The paper's PD played as a policy through the env (Python loop over the vector env) and
     the native walker meet the same slopes and walk the same number of steps, episode by episode,
-    at any control period: the zero set-point/residual action is Model B."""
+    at any control period under RK4 (whose steps a control period never cuts): the zero
+    set-point/residual action is Model B. (Under the default's long steps a period cuts a step,
+    so there the agreement is statistical: `test_arena_criterion_default_env`.)"""
     pol = PDHeadStabilization(neck_control=mode, action_dim=4 if extra.get("gain_scales") else 2)
-    a = mfpt(pol, 0.03, "direct", episodes=48, seed=5, env_kwargs=extra)
-    b = mfpt("B", 0.03, "direct", episodes=48, seed=5)
+    rk4 = hg.WalkerParams(integrator="rk4")
+    a = mfpt(pol, 0.03, "direct", episodes=48, seed=5, params=rk4, env_kwargs=extra)
+    b = mfpt("B", 0.03, "direct", episodes=48, seed=5, params=rk4)
     assert (a.estimate, a.total_steps, a.falls) == (b.estimate, b.total_steps, b.falls)
 
 

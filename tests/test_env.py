@@ -187,7 +187,7 @@ def _hold_difference(dt: float, seconds: float = 0.5, seed: int = 0) -> float:
     PD computed from the observation and held over ``control_dt = params.dt = dt``."""
     from headstab_gym._core import BatchEnv
 
-    p = hg.WalkerParams(dt=dt)
+    p = hg.WalkerParams(dt=dt, integrator="rk4")
     a = BatchEnv(1, neck_control="pd", params=p, control_dt=dt)
     b = BatchEnv(1, neck_control="torque", params=p, control_dt=dt)
     oa, ob = a.reset([seed]), b.reset([seed])

@@ -69,7 +69,7 @@ def test_ctrl_c_stops_a_long_cli_simulate_with_exit_130() -> None:
 def test_ctrl_c_stops_a_limit_cycle_at_a_tiny_time_step() -> None:
     code = (
         "from headstab_gym import Walker, WalkerParams\n"
-        "w = Walker('B', WalkerParams(dt=1e-7))\n"
+        "w = Walker('B', WalkerParams(dt=1e-7, integrator='rk4'))\n"
         "print('ready', flush=True)\n"
         "try:\n"
         "    w.limit_cycle()\n"

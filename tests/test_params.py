@@ -12,7 +12,7 @@ def test_defaults_mirror_every_rust_field():
     assert hg.WalkerParams.numeric_fields() == hg.NUMERIC_FIELDS
     assert p.total_mass() == pytest.approx(80.0)
     assert p.k_n_p == 50.0 and p.k_h_p == 150.0 and p.dt == 1e-3
-    assert p.integrator == {"kind": "rk4"}
+    assert p.integrator == {"kind": "auto"}
     assert p.toe_unilateral and p.toe_off_impulse
 
 
@@ -33,7 +33,7 @@ def test_rosenbrock_w_and_auto_are_selectable():
     q = hg.WalkerParams(integrator={"kind": "rosenbrock_w", "h": 4e-3, "h_first": 5e-4})
     assert q.integrator["h"] == 4e-3
     assert hg.WalkerParams(integrator="auto").integrator == {"kind": "auto"}
-    assert hg.WalkerParams().integrator == {"kind": "rk4"}
+    assert hg.WalkerParams(integrator="rk4").integrator == {"kind": "rk4"}
     with pytest.raises(hg.InvalidParameterError, match="integrator.h_first"):
         hg.WalkerParams(integrator={"kind": "rosenbrock_w", "h": 5e-3, "h_first": 0.0})
 

@@ -137,7 +137,7 @@ def test_recorded_limit_cycle_closes_and_its_power_integrates_to_its_energy() ->
     for m in "AB":
         errors = []
         for dt in (1e-3, 5e-4):
-            rec = _core.limit_cycle_record(m, params=WalkerParams(dt=dt))
+            rec = _core.limit_cycle_record(m, params=WalkerParams(dt=dt, integrator="rk4"))
             assert np.max(np.abs(rec["xi_end"] - rec["xi_start"])) < 1e-9
             tr = rec["trajectory"]
             integral = np.sum(0.5 * (tr["power"][1:] + tr["power"][:-1]) * np.diff(tr["t"]))

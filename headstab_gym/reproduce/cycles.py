@@ -123,7 +123,9 @@ def _energy(ctx: Context) -> None:
     lines.append("|---|---|---|---|---|---|---|---|")
     data = []
     for m, color in (("A", "tab:red"), ("B", "tab:blue")):
-        rec = _core.limit_cycle_record(m, stride=1)
+        # RK4 at 1 ms (the paper's scheme): samples dense enough for the trapezoid rule (the
+        # default's steps reach 5 ms for B and 20 ms for A)
+        rec = _core.limit_cycle_record(m, params=_core.WalkerParams(integrator="rk4"), stride=1)
         tr = rec["trajectory"]
         t, p = tr["t"], tr["power"]
         pct = 100 * t / rec["period"]

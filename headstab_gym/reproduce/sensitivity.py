@@ -18,7 +18,11 @@ def _variants() -> list[tuple[str, str, dict[str, Any]]]:
     """(name, description, how): how has ``params`` / ``method`` / ``options`` / ``skip``."""
     d = WalkerParams()
     return [
-        ("baseline", "MODEL.md contract (RK4 1 ms, point masses, θ_c 0.1, lift-off allowed)", {}),
+        (
+            "baseline",
+            "MODEL.md contract (integrator 'auto', point masses, θ_c 0.1, lift-off allowed)",
+            {},
+        ),
         (
             "liftoff_fall",
             "lift-off (toe force clamped to zero) counted as a fall (MODEL.md section 5)",
@@ -37,7 +41,16 @@ def _variants() -> list[tuple[str, str, dict[str, Any]]]:
         ),
         ("theta_c_0.05", "clearance threshold θ_c = 0.05 rad", {"params": d.replace(theta_c=0.05)}),
         ("theta_c_0.2", "clearance threshold θ_c = 0.2 rad", {"params": d.replace(theta_c=0.2)}),
-        ("dt_0.5ms", "RK4 at dt = 0.5 ms", {"params": d.replace(dt=5e-4)}),
+        (
+            "rk4_1ms",
+            "RK4 at dt = 1 ms (the paper's scheme)",
+            {"params": d.replace(integrator="rk4")},
+        ),
+        (
+            "dt_0.5ms",
+            "RK4 at dt = 0.5 ms",
+            {"params": d.replace(integrator="rk4", dt=5e-4)},
+        ),
         (
             "dormand_prince",
             "adaptive Dormand-Prince 5(4) (default tolerances)",

@@ -3,8 +3,8 @@
 //! turned into the neck control of the [`ControlSpec`]'s mode and held
 //!
 //! - for `control_dt` seconds of simulated time (`act_at = "period"`), through heel strikes, the
-//!   period counted from the decision and ending on the first integration grid point at or
-//!   after it (steps are never shortened, see [`Walker::integrate`]); or
+//!   period counted from the decision and ending at most `dt` after it (RK4's steps are never
+//!   cut, the long steps of the other schemes are; see [`Walker::integrate`]); or
 //! - for one walking step (`act_at = "heel_strike"`): a decision at the start of every stance.
 //!
 //! The observation layout and the torque scaling live in [`ControlSpec::observe`] and

@@ -7,8 +7,9 @@
 //! The contract is `MODEL.md`: reduced-coordinate Lagrangian dynamics of point masses on massless
 //! links ([`dynamics`]), a unilateral toe spring-damper, PD joint torques ([`control`]), heel
 //! strikes located by re-integration and the closed-form heel-strike map ([`events`]), seeded
-//! per-episode slopes ([`terrain`]), RK4 (the default), adaptive Dormand-Prince or the linearly
-//! implicit Rosenbrock-W scheme ([`integrate`], [`scheme`], its W matrix in [`wmatrix`]), the
+//! per-episode slopes ([`terrain`]), RK4 (the paper's scheme), adaptive Dormand-Prince or the
+//! linearly implicit Rosenbrock-W scheme, each model's fastest picked by the default
+//! [`Integrator::Auto`] ([`integrate`], [`scheme`], its W matrix in [`wmatrix`]), the
 //! step-to-step map ([`walker`]) and its fixed point with Floquet multipliers ([`limit_cycle`]).
 //!
 //! ```

@@ -14,8 +14,8 @@ use crate::model::Model;
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Integrator {
-    /// Classic fixed-step 4th-order Runge-Kutta with step [`WalkerParams::dt`]. MODEL.md's reference.
-    #[default]
+    /// Classic fixed-step 4th-order Runge-Kutta with step [`WalkerParams::dt`]: the paper's
+    /// scheme, MODEL.md's reference.
     Rk4,
     /// Adaptive Dormand-Prince 5(4) with a PI step-size controller. `rtol`/`atol` are the local
     /// error tolerances (relative, absolute in SI units of the state), `h_max` caps the step (s).
@@ -34,7 +34,7 @@ pub enum Integrator {
     /// treats the linear part of the generalized forces implicitly (the PD gains of the toe, hip,
     /// trunk, neck and head, a saturated joint excepted; [`crate::wmatrix`]), so the stiff
     /// neck-head mode does not bound the step; the short first steps resolve the impact
-    /// transient of that mode (time constant ~0.6 ms). Selectable, not the default:
+    /// transient of that mode (time constant ~0.6 ms). Model B's scheme under [`Integrator::Auto`] (the default):
     /// [`Integrator::rosenbrock_w_default`].
     RosenbrockW {
         /// Largest step (s), reached after the grading.
@@ -45,21 +45,23 @@ pub enum Integrator {
     /// Each model's fastest scheme that meets MODEL.md section 8's acceptance, resolved at each
     /// integration call ([`Integrator::resolve`]): Model B the graded Rosenbrock-W grid
     /// ([`Integrator::rosenbrock_w_default`]) while a linear law drives the neck (RK4 at `dt`
-    /// under external torques or a feedback closure), Model A Dormand-Prince
-    /// ([`Integrator::dormand_prince_model_a`]). Selectable, not the default.
+    /// under held torques, a residual action's offsets included, or a feedback closure), Model
+    /// A Dormand-Prince ([`Integrator::dormand_prince_model_a`]). The default; under a control
+    /// loop the long steps are cut at each period's end, so a period ends at most `dt` late.
+    #[default]
     Auto,
 }
 
 impl Integrator {
-    /// The scheme this integrator means for `model`, `pd_neck` telling whether the neck and
-    /// head torques include a linear law (the paper's PD, a law, a set-point or residual action
-    /// on one; [`crate::scheme::has_pd_law`]): [`Integrator::Auto`] is Model B's graded
-    /// Rosenbrock-W grid with such a law and RK4 at `dt` without one (held external torques
-    /// or a feedback closure give the W matrix no neck gains), and Model A's Dormand-Prince.
-    /// Any other integrator is unchanged.
-    pub fn resolve(self, model: Model, pd_neck: bool) -> Integrator {
+    /// The scheme this integrator means for `model`, `linear_neck` telling whether the neck and
+    /// head torques are a linear law with nothing held added (the paper's PD, a law, a set-point
+    /// action; [`crate::scheme::neck_is_linear_law`]): [`Integrator::Auto`] is Model B's graded
+    /// Rosenbrock-W grid with such a law and RK4 at `dt` without one (held torques or a feedback
+    /// closure: the W matrix has no gains for them), and Model A's Dormand-Prince. Any other
+    /// integrator is unchanged.
+    pub fn resolve(self, model: Model, linear_neck: bool) -> Integrator {
         match (self, model) {
-            (Integrator::Auto, Model::B) if pd_neck => Integrator::rosenbrock_w_default(),
+            (Integrator::Auto, Model::B) if linear_neck => Integrator::rosenbrock_w_default(),
             (Integrator::Auto, Model::B) => Integrator::Rk4,
             (Integrator::Auto, Model::A) => Integrator::dormand_prince_model_a(),
             (other, _) => other,
@@ -318,8 +320,8 @@ macro_rules! walker_params_table {
                 "Longest single support before the walk counts as stalled (MODEL.md: 3).";
             dt / set_dt: f64 = 1e-3, "s", Bound::Closed(MIN_DT, 0.1),
                 "Integration step of RK4, the first trial step of the adaptive scheme, and the Rosenbrock-W step while a set-point joint is saturated.";
-            integrator / set_integrator: Integrator = Integrator::Rk4, "-", Bound::NotNumeric,
-                "Integrator of the single-support phase: {'kind': 'rk4'} (the default), {'kind': 'dormand_prince', 'rtol', 'atol', 'h_max'}, {'kind': 'rosenbrock_w', 'h', 'h_first'} or {'kind': 'auto'} (Python also takes 'rk4' / 'dormand_prince' / 'rosenbrock_w' / 'auto').";
+            integrator / set_integrator: Integrator = Integrator::Auto, "-", Bound::NotNumeric,
+                "Integrator of the single-support phase: {'kind': 'auto'} (the default: each model's fastest scheme that meets MODEL.md section 8's accuracy), {'kind': 'rk4'} (the paper's scheme, at dt), {'kind': 'dormand_prince', 'rtol', 'atol', 'h_max'} or {'kind': 'rosenbrock_w', 'h', 'h_first'} (Python also takes 'auto' / 'rk4' / 'dormand_prince' / 'rosenbrock_w').";
             heel_strike_tol / set_heel_strike_tol: f64 = 1e-12, "m", Bound::Positive,
                 "Heel-strike location tolerance on the swing-toe height (MODEL.md: 1e-12).";
             toe_unilateral / set_toe_unilateral: bool = true, "-", Bound::NotNumeric,

@@ -23,13 +23,17 @@ pub(crate) trait Scheme {
     /// The step's data at `x0`; `k1` is `f(x0)` when the previous step provided it (FSAL).
     fn begin(&self, d: &Dynamics, x0: &State, k1: Option<State>) -> Self::Data;
     /// One accepted step from `x0` (the adaptive scheme updates `st.h_adaptive`, `st.err_prev`):
-    /// its size and end state.
+    /// its size and end state. `remaining` (s, > 0, infinite without a control period) is the
+    /// time left in the caller's period: a step that would end more than `WalkerParams::dt`
+    /// past it is shortened to end on it ([`fit_to_period`]), so a control period ends at most
+    /// one RK4 step late, whatever the scheme's step.
     fn step(
         &self,
         d: &Dynamics,
         st: &mut WalkerState,
         x0: &State,
         data: &Self::Data,
+        remaining: f64,
     ) -> (f64, State);
     /// The same scheme's step of size `tau` from `x0` (event location).
     fn partial(&self, d: &Dynamics, x0: &State, data: &Self::Data, tau: f64) -> State;
@@ -39,7 +43,23 @@ pub(crate) trait Scheme {
     }
 }
 
-/// Classic RK4 with a fixed step (s).
+/// The step `h` (s) fitted to a control period with `remaining` seconds left: `h` itself unless
+/// it would end more than `slack` (s) past the period, else `remaining`. RK4 at `dt` with
+/// `slack = dt` is never shortened, so its grid stays anchored at the last heel strike and a
+/// control loop holding the walker's own neck law reproduces the free walker bit for bit; the
+/// long steps of the adaptive and Rosenbrock-W schemes are cut at the period's end instead of
+/// stretching it (a 2 ms period under 5 ms steps would otherwise last 5 ms).
+#[inline]
+pub(crate) fn fit_to_period(h: f64, remaining: f64, slack: f64) -> f64 {
+    if h > remaining + slack {
+        remaining
+    } else {
+        h
+    }
+}
+
+/// Classic RK4 with a fixed step (s). Its step is never cut at a control period's end
+/// ([`fit_to_period`] with a slack of one step).
 pub(crate) struct Rk4Scheme(pub f64);
 
 impl Scheme for Rk4Scheme {
@@ -49,7 +69,14 @@ impl Scheme for Rk4Scheme {
         k1.unwrap_or_else(|| d.rhs(x0))
     }
     #[inline]
-    fn step(&self, d: &Dynamics, _st: &mut WalkerState, x0: &State, k1: &State) -> (f64, State) {
+    fn step(
+        &self,
+        d: &Dynamics,
+        _st: &mut WalkerState,
+        x0: &State,
+        k1: &State,
+        _remaining: f64,
+    ) -> (f64, State) {
         (self.0, self.partial(d, x0, k1, self.0))
     }
     #[inline]
@@ -81,10 +108,19 @@ impl Scheme for DpScheme {
         }
     }
     #[inline]
-    fn step(&self, d: &Dynamics, st: &mut WalkerState, x0: &State, data: &DpData) -> (f64, State) {
+    fn step(
+        &self,
+        d: &Dynamics,
+        st: &mut WalkerState,
+        x0: &State,
+        data: &DpData,
+        remaining: f64,
+    ) -> (f64, State) {
         let f = |x: &State| d.rhs(x);
         let (rtol, atol, h_max) = (self.rtol, self.atol, self.h_max);
-        let mut h = st.h_adaptive.min(h_max);
+        let h_natural = st.h_adaptive.min(h_max);
+        let mut h = fit_to_period(h_natural, remaining, d.params.dt);
+        let cut = h < h_natural;
         let err_prev = st.err_prev;
         let mut tries = 0;
         loop {
@@ -100,6 +136,10 @@ impl Scheme for DpScheme {
                 };
                 st.err_prev = err.max(1e-4);
                 st.h_adaptive = (h * fac).min(h_max);
+                if cut && tries == 1 {
+                    // a step cut at a period's end says nothing against the natural one
+                    st.h_adaptive = st.h_adaptive.max(h_natural);
+                }
                 data.k7.set(Some(s.k7));
                 return (h, s.x);
             }
@@ -207,8 +247,13 @@ impl Scheme for RoswScheme {
         st: &mut WalkerState,
         x0: &State,
         data: &RoswData,
+        remaining: f64,
     ) -> (f64, State) {
-        let h = (st.step_time + self.h_first).min(self.h);
+        let h = fit_to_period(
+            (st.step_time + self.h_first).min(self.h),
+            remaining,
+            d.params.dt,
+        );
         let x1 = self.solve_step(d, x0, data, h);
         if self.guard && h > self.h_free {
             let free_at_end = || {
@@ -229,9 +274,19 @@ impl Scheme for RoswScheme {
     }
 }
 
-/// Whether the neck torques of `neck` include a linear law in the physics (the paper's PD, a
-/// law, a set-point or residual action on one): what [`crate::Integrator::Auto`] resolves on.
-/// Model A has none to speak of (its neck is rigid) and counts as `true`.
-pub fn has_pd_law(model: Model, neck: &NeckDrive) -> bool {
-    model == Model::A || !matches!(neck, NeckDrive::External(_) | NeckDrive::Feedback(_))
+/// Whether the neck torques of `neck` are a linear law in the physics, with nothing held added
+/// to it: the paper's PD, a law, a set-point action (moved references, scaled gains, a
+/// saturation); what [`crate::Integrator::Auto`] resolves on. Held torques (the `torque` mode,
+/// a `residual` action's offsets) and a feedback closure are not: the W matrix has no gains for
+/// them, and a large held torque on the light neck makes the configuration dependence of
+/// `M^-1 Q`, which the W matrix leaves out, stiff (measured: 25-50 N m offsets put the
+/// 5 ms steps 0.2 m off fine RK4 after 25 walking steps; `tests/rosenbrock_env.rs`). Model A
+/// has none to speak of (its neck is rigid) and counts as `true`.
+pub fn neck_is_linear_law(model: Model, neck: &NeckDrive) -> bool {
+    model == Model::A
+        || match neck {
+            NeckDrive::External(_) | NeckDrive::Feedback(_) => false,
+            NeckDrive::SetPoint(_, s) => s.offset == [0.0, 0.0],
+            NeckDrive::PaperPd | NeckDrive::Law(_) => true,
+        }
 }

@@ -18,7 +18,7 @@ use crate::model::{
     LP, NQ, PHI, V2,
 };
 use crate::params::{Integrator, WalkerParams};
-use crate::scheme::{has_pd_law, DpScheme, Rk4Scheme, RoswScheme, Scheme};
+use crate::scheme::{neck_is_linear_law, DpScheme, Rk4Scheme, RoswScheme, Scheme};
 use crate::section::NXI;
 use crate::terrain::SlopeSource;
 use crate::trajectory::Trajectory;
@@ -216,10 +216,12 @@ impl Walker {
     /// `heel_strike_tol` on the toe height, by re-integrating the step) or at a fall (a state
     /// leaving the physical envelope is the fall `Diverged`, the last state inside kept).
     ///
-    /// Steps are never shortened to meet `duration`: the integration grid is anchored at the
-    /// last heel strike whatever the caller's period, so a control loop that holds the walker's
-    /// own neck law (the zero action of the `setpoint` and `residual` modes) reproduces the free
-    /// walker bit for bit; the control period ends on the first grid point at or after it.
+    /// The integration grid is anchored at the last heel strike whatever the caller's period. A
+    /// step that would end more than `dt` past `duration` is cut to end on it
+    /// ([`crate::scheme`]'s `fit_to_period`): RK4's steps never are, so under RK4 a control loop
+    /// that holds the walker's own neck law (the zero action of the `setpoint` and `residual`
+    /// modes) reproduces the free walker bit for bit, the control period ending on the first grid
+    /// point at or after it; the long steps of the other schemes end a period at most `dt` late.
     pub fn integrate(
         &self,
         st: &mut WalkerState,
@@ -227,8 +229,8 @@ impl Walker {
         rec: Option<&mut Trajectory>,
     ) -> Result<Advance> {
         let p = self.params();
-        let pd_neck = has_pd_law(self.model(), &self.dynamics.neck);
-        match p.integrator.resolve(self.model(), pd_neck) {
+        let linear_neck = neck_is_linear_law(self.model(), &self.dynamics.neck);
+        match p.integrator.resolve(self.model(), linear_neck) {
             Integrator::DormandPrince { rtol, atol, h_max } => {
                 self.integrate_with(&DpScheme { rtol, atol, h_max }, st, duration, rec)
             }
@@ -270,7 +272,7 @@ impl Walker {
             }
             let x0 = pack(&st.q, &st.qd);
             let data = scheme.begin(d, &x0, k1_cache.take());
-            let (h, x1) = scheme.step(d, st, &x0, &data);
+            let (h, x1) = scheme.step(d, st, &x0, &data, remaining);
             if !within_envelope(&x1) {
                 // keep the last state inside the envelope: observations stay finite
                 return Ok(Advance::Fall(Fall {

@@ -8,7 +8,7 @@ use common::{cycle, walker_dt};
 use headstab::events::{check_fall, within_envelope, FallReason, MAX_RATE};
 use headstab::model::{LP, NQ, PHI, THETA};
 use headstab::walker::Advance;
-use headstab::{Model, NeckDrive, RoughTerrain, Trajectory, Walker, WalkerParams};
+use headstab::{Integrator, Model, NeckDrive, RoughTerrain, Trajectory, Walker, WalkerParams};
 
 /// `e(u) = (sin u, cos u)` of MODEL.md section 2.
 fn e(u: f64) -> [f64; 2] {
@@ -121,27 +121,36 @@ fn toppled_on_sloped_ground_both_ways() {
 }
 
 /// Stall through t_max in a simulation: with t_max shorter than the gait's step the walker
-/// stalls at the first grid point past t_max, before any heel strike; with t_max longer it walks.
+/// stalls at the first grid point past t_max (at most one step of the scheme late: `dt` for
+/// RK4, `h_max` for Model A's Dormand-Prince under the default), before any heel strike; with
+/// t_max longer it walks.
 #[test]
 fn stall_ends_a_step_longer_than_t_max() {
     let c = cycle(&Walker::paper(Model::A));
-    for (t_max, stalls) in [(0.25, true), (c.step_period + 0.05, false)] {
-        let p = WalkerParams {
-            t_max,
-            ..WalkerParams::default()
-        };
-        let w = Walker::new(Model::A, p.clone(), NeckDrive::PaperPd).unwrap();
-        let mut st = w.start_after_heel_strike(&c.xi, 0.0).unwrap();
-        let out = w.walk(&mut st, &mut RoughTerrain::flat(), 3, None).unwrap();
-        if stalls {
-            assert!(out.steps.is_empty());
-            let f = out.fall.expect("a stall");
-            assert_eq!(f.reason, FallReason::Stall);
-            assert!(f.step_time > t_max && f.step_time <= t_max + p.dt + 1e-9);
-            assert!((st.time - f.step_time).abs() < 1e-12);
-        } else {
-            assert_eq!(out.steps.len(), 3);
-            assert!(out.fall.is_none());
+    let dp_h_max = match Integrator::dormand_prince_model_a() {
+        Integrator::DormandPrince { h_max, .. } => h_max,
+        _ => unreachable!(),
+    };
+    for (integrator, late_max) in [(Integrator::Rk4, 1e-3), (Integrator::Auto, dp_h_max)] {
+        for (t_max, stalls) in [(0.25, true), (c.step_period + 0.05, false)] {
+            let p = WalkerParams {
+                t_max,
+                integrator,
+                ..WalkerParams::default()
+            };
+            let w = Walker::new(Model::A, p.clone(), NeckDrive::PaperPd).unwrap();
+            let mut st = w.start_after_heel_strike(&c.xi, 0.0).unwrap();
+            let out = w.walk(&mut st, &mut RoughTerrain::flat(), 3, None).unwrap();
+            if stalls {
+                assert!(out.steps.is_empty());
+                let f = out.fall.expect("a stall");
+                assert_eq!(f.reason, FallReason::Stall);
+                assert!(f.step_time > t_max && f.step_time <= t_max + late_max + 1e-9);
+                assert!((st.time - f.step_time).abs() < 1e-12);
+            } else {
+                assert_eq!(out.steps.len(), 3);
+                assert!(out.fall.is_none());
+            }
         }
     }
 }

@@ -7,7 +7,7 @@ use common::{cycle, dist, kin, walker_dt};
 use headstab::events::{apply_toe_off_impulse, leg_exchange};
 use headstab::limit_cycle::{paper_table, random_start_average};
 use headstab::model::LP;
-use headstab::{Model, NeckDrive, Walker, WalkerParams};
+use headstab::{Integrator, Model, NeckDrive, Walker, WalkerParams};
 
 /// The Newton fixed point of the 1 ms RK4 map is a fixed point of the *exact* step-to-step map up
 /// to RK4's error: re-integrating one step from it with finer RK4 steps and with the adaptive
@@ -18,7 +18,8 @@ use headstab::{Model, NeckDrive, Walker, WalkerParams};
 #[test]
 fn both_models_have_stable_fixed_points_from_the_paper_table() {
     for model in [Model::A, Model::B] {
-        let c = cycle(&Walker::paper(model));
+        let rk4 = walker_dt(model, 1e-3);
+        let c = cycle(&rk4);
         assert!(
             c.floquet_moduli[0] < 1.0,
             "{model:?} moduli {:?}",
@@ -66,7 +67,7 @@ fn both_models_have_stable_fixed_points_from_the_paper_table() {
             );
         }
         // and of the map of the walker itself with the default event tolerance (not Newton's)
-        let (r_self, _) = residual(&Walker::paper(model));
+        let (r_self, _) = residual(&rk4);
         assert!(r_self < 1e-10, "{model:?}: {r_self}");
         // within a few percent of the paper's table where the entries are not near zero
         let paper = paper_table(model);
@@ -94,15 +95,29 @@ fn rigid_neck_takes_longer_steps() {
 #[test]
 fn random_starts_converge_to_the_newton_fixed_point() {
     for model in [Model::A, Model::B] {
-        let w = Walker::paper(model);
-        let c = cycle(&w);
-        let mut half = [0.0; 12];
-        for (k, h) in half.iter_mut().enumerate() {
-            *h = 0.05 * paper_table(model)[k].abs();
+        for w in [walker_dt(model, 1e-3), Walker::paper(model)] {
+            let c = cycle(&w);
+            let mut half = [0.0; 12];
+            for (k, h) in half.iter_mut().enumerate() {
+                *h = 0.05 * paper_table(model)[k].abs();
+            }
+            let est = random_start_average(&w, &paper_table(model), &half, 8, 200, 220, 3).unwrap();
+            assert!(est.viable >= 6, "{model:?}: {} of 8 viable", est.viable);
+            let d = dist(&est.mean, &c.xi);
+            eprintln!(
+                "{model:?} {:?}: random-start average {d:.2e} from Newton",
+                w.params().integrator
+            );
+            // RK4's map is smooth; the default's Dormand-Prince for A picks its steps from the
+            // state, so its map is smooth only piecewise and the average settles within its
+            // tolerance-level accuracy (5e-7 from the converged point, tests/integrators.rs)
+            let tol = if w.params().integrator == Integrator::Rk4 || model == Model::B {
+                1e-8
+            } else {
+                1e-6
+            };
+            assert!(d < tol, "{model:?}: {:?}", est.mean);
         }
-        let est = random_start_average(&w, &paper_table(model), &half, 8, 200, 220, 3).unwrap();
-        assert!(est.viable >= 6, "{model:?}: {} of 8 viable", est.viable);
-        assert!(dist(&est.mean, &c.xi) < 1e-8, "{model:?}: {:?}", est.mean);
     }
 }
 

@@ -3,13 +3,15 @@
 
 mod common;
 
-use common::cycle;
-use headstab::{Model, RoughTerrain, Trajectory, Walker};
+use common::{cycle, walker_dt};
+use headstab::{Model, RoughTerrain, Trajectory};
 
+/// Under RK4 at 1 ms, whose samples are dense enough for the trapezoid rule (the default's
+/// Rosenbrock-W and Dormand-Prince steps reach 5 and 20 ms).
 #[test]
 fn power_integrates_to_the_energy_change_within_each_step() {
     for model in [Model::A, Model::B] {
-        let w = Walker::paper(model);
+        let w = walker_dt(model, 1e-3);
         let c = cycle(&w);
         let mut st = w.start_after_heel_strike(&c.xi, 0.0).unwrap();
         let mut rec = Trajectory::new(1);

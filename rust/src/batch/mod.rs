@@ -512,6 +512,7 @@ fn step_slot(
 mod tests {
     use super::*;
     use crate::env_spec::{ActAt, NeckMode};
+    use crate::params::Integrator;
     use crate::terrain::SlopeSource;
 
     fn run(b: &mut BatchEnv, k: usize, a: [f64; 2]) -> Vec<Vec<StepOut>> {
@@ -552,25 +553,44 @@ mod tests {
     }
 
     /// The zero action of the set-point and residual modes is the paper's Model B bit for bit,
-    /// at any control period and with per-step decisions: the integration grid does not depend
-    /// on the control loop. Checked at the fall, where both stop on the same grid point.
+    /// at any control period under RK4 (whose steps a period never cuts) and with per-step
+    /// decisions under every scheme: the integration grid does not depend on such a control
+    /// loop. Checked at the fall, where both stop on the same grid point.
     #[test]
     fn zero_action_reproduces_the_free_walker() {
-        let walker = Walker::paper(Model::B);
-        let xi = cached_limit_cycle(Model::B, walker.params()).unwrap().xi;
-        for seed in [0u64, 1] {
-            let mut terrain = LookaheadSlopes::episode(0.03, seed, 0);
-            let first = terrain.next_slope();
-            let mut free = walker.start_after_heel_strike(&xi, first).unwrap();
-            let out = walker.walk(&mut free, &mut terrain, 10_000, None).unwrap();
-            assert!(out.fall.is_some());
-            for (mode, dt, act_at) in [
-                (NeckMode::Setpoint, 0.01, ActAt::Period),
-                (NeckMode::Setpoint, 0.0137, ActAt::Period),
-                (NeckMode::Residual, 0.003, ActAt::Period),
-                (NeckMode::Setpoint, 0.01, ActAt::HeelStrike),
-            ] {
+        let cases = [
+            (Integrator::Rk4, NeckMode::Setpoint, 0.01, ActAt::Period),
+            (Integrator::Rk4, NeckMode::Setpoint, 0.0137, ActAt::Period),
+            (Integrator::Rk4, NeckMode::Residual, 0.003, ActAt::Period),
+            (Integrator::Rk4, NeckMode::Setpoint, 0.01, ActAt::HeelStrike),
+            (
+                Integrator::Auto,
+                NeckMode::Setpoint,
+                0.01,
+                ActAt::HeelStrike,
+            ),
+            (
+                Integrator::Auto,
+                NeckMode::Residual,
+                0.01,
+                ActAt::HeelStrike,
+            ),
+        ];
+        for (integrator, mode, dt, act_at) in cases {
+            let params = WalkerParams {
+                integrator,
+                ..WalkerParams::default()
+            };
+            let walker = Walker::new(Model::B, params.clone(), NeckDrive::PaperPd).unwrap();
+            let xi = cached_limit_cycle(Model::B, walker.params()).unwrap().xi;
+            for seed in [0u64, 1] {
+                let mut terrain = LookaheadSlopes::episode(0.03, seed, 0);
+                let first = terrain.next_slope();
+                let mut free = walker.start_after_heel_strike(&xi, first).unwrap();
+                let out = walker.walk(&mut free, &mut terrain, 10_000, None).unwrap();
+                assert!(out.fall.is_some());
                 let mut cfg = EnvConfig::new(mode);
+                cfg.params = params.clone();
                 cfg.control.control_dt = dt;
                 cfg.control.act_at = act_at;
                 cfg.control.gain_scales = act_at == ActAt::HeelStrike;
@@ -586,12 +606,54 @@ mod tests {
                         break o[0].fall;
                     }
                 };
-                assert_eq!(fall, out.fall.map(|f| f.reason), "{mode:?} {dt}");
+                let case = format!("{integrator:?} {mode:?} {dt} {act_at:?}");
+                assert_eq!(fall, out.fall.map(|f| f.reason), "{case}");
                 let st = &env.slots[0].state;
                 assert_eq!(
                     (st.time, st.q, st.qd, st.steps),
-                    (free.time, free.q, free.qd, free.steps)
+                    (free.time, free.q, free.qd, free.steps),
+                    "{case}"
                 );
+            }
+        }
+    }
+
+    /// A control period of the env ends at most one RK4 step `dt` after its nominal end,
+    /// whatever the scheme's step (5 ms for Model B's Rosenbrock-W under the default): the time
+    /// between decisions of a zero-action episode, over periods shorter than, equal to and
+    /// between the long steps, heel strikes inside periods included.
+    #[test]
+    fn control_periods_end_at_most_dt_late() {
+        {
+            for integrator in [Integrator::Auto, Integrator::Rk4] {
+                for period in [0.002, 0.005, 0.0137] {
+                    let mut cfg = EnvConfig::new(NeckMode::Setpoint);
+                    cfg.params.integrator = integrator;
+                    cfg.control.control_dt = period;
+                    cfg.terrain_sigma = 0.01;
+                    cfg.max_walking_steps = Some(6);
+                    let late_max = cfg.params.dt;
+                    let mut env = BatchEnv::new(cfg, 1).unwrap();
+                    env.reset(0, Some(3)).unwrap();
+                    let d = env.config().obs_dim();
+                    let (mut obs, mut fo) = (vec![0.0; d], vec![0.0; d]);
+                    let zero = vec![0.0; env.config().action_dim()];
+                    let (mut periods, mut strikes) = (0, 0);
+                    loop {
+                        let (t0, s0) = (env.slots[0].state.time, env.slots[0].state.steps);
+                        let o = env.step(&zero, &mut obs, &mut fo).unwrap()[0];
+                        if o.terminated || o.truncated {
+                            break;
+                        }
+                        let st = &env.slots[0].state;
+                        let late = st.time - t0 - period;
+                        let case = format!("{integrator:?} {period}");
+                        assert!(late > -1e-9 && late <= late_max + 1e-12, "{case}: {late}");
+                        periods += 1;
+                        strikes += (st.steps > s0) as usize;
+                    }
+                    assert!(periods > 100 && strikes >= 5, "{periods} {strikes}");
+                }
             }
         }
     }

@@ -4,15 +4,16 @@
 use headstab::limit_cycle::{find_limit_cycle, paper_table, LimitCycle, NewtonOptions};
 use headstab::mfpt::direct::{run_one, Episode};
 use headstab::mfpt::{Stream, WalkerProcess};
-use headstab::{Model, NeckDrive, Walker, WalkerParams};
+use headstab::{Integrator, Model, NeckDrive, Walker, WalkerParams};
 use rayon::prelude::*;
 
-/// The paper's walker with `dt` (s).
+/// The paper's walker under RK4 (the paper's scheme) at step `dt` (s).
 pub fn walker_dt(model: Model, dt: f64) -> Walker {
     Walker::new(
         model,
         WalkerParams {
             dt,
+            integrator: Integrator::Rk4,
             ..WalkerParams::default()
         },
         NeckDrive::PaperPd,
