@@ -34,8 +34,9 @@ pub enum Integrator {
     /// treats the linear part of the generalized forces implicitly (the PD gains of the toe, hip,
     /// trunk, neck and head, a saturated joint excepted; [`crate::wmatrix`]), so the stiff
     /// neck-head mode does not bound the step; the short first steps resolve the impact
-    /// transient of that mode (time constant ~0.6 ms). Model B's scheme under [`Integrator::Auto`] (the default):
-    /// [`Integrator::rosenbrock_w_default`].
+    /// transient of that mode (time constant ~0.6 ms). [`Integrator::rosenbrock_w_default`] (5 ms
+    /// steps) is `"rosenbrock_w"`; Model B's scheme under [`Integrator::Auto`] (the default) is
+    /// [`Integrator::rosenbrock_w_model_b`] (7.5 ms).
     RosenbrockW {
         /// Largest step (s), reached after the grading.
         h: f64,
@@ -43,8 +44,8 @@ pub enum Integrator {
         h_first: f64,
     },
     /// Each model's fastest scheme that meets MODEL.md section 8's acceptance, resolved at each
-    /// integration call ([`Integrator::resolve`]): Model B the graded Rosenbrock-W grid
-    /// ([`Integrator::rosenbrock_w_default`]) while a linear law drives the neck (RK4 at `dt`
+    /// integration call ([`Integrator::resolve`]): Model B the graded Rosenbrock-W grid up to
+    /// 7.5 ms steps ([`Integrator::rosenbrock_w_model_b`]) while a linear law drives the neck (RK4 at `dt`
     /// under held torques, a residual action's offsets included, or a feedback closure), Model
     /// A Dormand-Prince ([`Integrator::dormand_prince_model_a`]). The default; under a control
     /// loop the long steps are cut at each period's end, so a period ends at most `dt` late.
@@ -61,7 +62,7 @@ impl Integrator {
     /// integrator is unchanged.
     pub fn resolve(self, model: Model, linear_neck: bool) -> Integrator {
         match (self, model) {
-            (Integrator::Auto, Model::B) if linear_neck => Integrator::rosenbrock_w_default(),
+            (Integrator::Auto, Model::B) if linear_neck => Integrator::rosenbrock_w_model_b(),
             (Integrator::Auto, Model::B) => Integrator::Rk4,
             (Integrator::Auto, Model::A) => Integrator::dormand_prince_model_a(),
             (other, _) => other,
@@ -76,6 +77,22 @@ impl Integrator {
     pub fn rosenbrock_w_default() -> Self {
         Integrator::RosenbrockW {
             h: 5e-3,
+            h_first: 3.125e-4,
+        }
+    }
+
+    /// Model B's scheme under [`Integrator::Auto`]: the graded Rosenbrock-W grid with steps from
+    /// 0.3125 ms doubling to 7.5 ms (~80 steps per walking step). Measured against the converged
+    /// fixed point (RK4 at 62.5 us) with 64 seeded rough-terrain episodes per texture against
+    /// fine RK4 (`examples/accuracy.rs`), largest step 5 / 6.25 / 7.5 / 10 ms: fixed point
+    /// 6.0e-5 / 1.15e-4 / 2.0e-4 / 4.4e-4 off (RK4 at 1 ms: 3.3e-4, the bound), fall steps at
+    /// sigma 0.02 63 / 63 / 63 / 63 and at 0.03 62 / 62 / 62 / 60 of 64 (RK4 at 1 ms: 56 and
+    /// 60); walking steps per second 13.6k / 17.9k / 20.7k (RK4 at 1 ms: 4.6k; `benches/walking.rs`
+    /// in one run). 7.5 ms is the longest step inside the bound. Model A has no stiff mode and
+    /// the third-order steps lose there (4.9e-4 at 7.5 ms, 1.6e-4 at 5 ms), so it is Model B's only.
+    pub fn rosenbrock_w_model_b() -> Self {
+        Integrator::RosenbrockW {
+            h: 7.5e-3,
             h_first: 3.125e-4,
         }
     }

@@ -71,11 +71,12 @@ fn walker_with(model: Model, integrator: Integrator) -> Walker {
     .unwrap()
 }
 
-/// The graded Rosenbrock-W grid (0.3125 ms doubling to 5 ms) and `Auto` (Rosenbrock-W for B,
-/// Dormand-Prince at rtol 3e-6 for A): fixed points at least as close to the converged one as
-/// RK4 at 1 ms is for Model B (MODEL.md's 3.3e-4). Measured: Rosenbrock-W 6.0e-5 for B (RK4 at
-/// 1 ms: 3.3e-4) but 1.6e-4 for A (RK4 at 1 ms: 4.4e-8; Model A has no stiff mode, so the
-/// third-order 5 ms steps only lose there); `Auto` 6.0e-5 for B and 5.0e-7 for A.
+/// The graded Rosenbrock-W grid (0.3125 ms doubling to 5 ms) and the default `Auto`
+/// (Rosenbrock-W up to 7.5 ms for B, Dormand-Prince at rtol 3e-6 for A): fixed points at least
+/// as close to the converged one as RK4 at 1 ms is for Model B (MODEL.md's 3.3e-4). Measured:
+/// Rosenbrock-W 6.0e-5 for B (RK4 at 1 ms: 3.3e-4) but 1.6e-4 for A (RK4 at 1 ms: 4.4e-8;
+/// Model A has no stiff mode, so the third-order 5 ms steps only lose there); `Auto` 2.0e-4 for
+/// B and 5.0e-7 for A.
 #[test]
 fn rosenbrock_w_and_auto_meet_the_fixed_point_acceptance() {
     for model in [Model::A, Model::B] {
@@ -111,28 +112,22 @@ fn same_fall_steps(model: Model, integ: Integrator, sigma: f64, n: u64, cap: u64
 
 #[test]
 fn rosenbrock_w_falls_at_the_reference_step_as_often_as_rk4() {
-    let [same, same_rk4] =
-        same_fall_steps(Model::B, Integrator::rosenbrock_w_default(), 0.03, 16, 300);
-    eprintln!("B: Rosenbrock-W {same}/16, RK4 1 ms {same_rk4}/16 at sigma 0.03");
+    let [same, same_rk4] = same_fall_steps(Model::B, Integrator::Auto, 0.03, 16, 300);
+    eprintln!("B: Auto (Rosenbrock-W, 7.5 ms) {same}/16, RK4 1 ms {same_rk4}/16 at sigma 0.03");
     assert!(same >= same_rk4, "{same} < {same_rk4}");
 }
 
 /// MODEL.md section 8's fall-step acceptance for Model B in full: 64 seeded episodes at sigma
-/// 0.02 and 0.03 each (cap 2000 steps), against fine RK4. Measured: Rosenbrock-W 63/64 and
-/// 62/64 where RK4 at 1 ms gets 56 and 60; `Auto` for Model A (Dormand-Prince) 64/64 and 64/64
-/// as RK4. About 70 s on two shared cores.
+/// 0.02 and 0.03 each (cap 2000 steps), against fine RK4. Measured: the default `Auto` for
+/// Model B (Rosenbrock-W up to 7.5 ms) 63/64 and 62/64 where RK4 at 1 ms gets 56 and 60 (the
+/// 5 ms `rosenbrock_w` the same); for Model A (Dormand-Prince) 64/64 and 64/64 as RK4. About
+/// 70 s on two shared cores.
 #[test]
 #[ignore = "slow: 2 x 64 fine-RK4 episodes (about a minute on two cores)"]
 fn rosenbrock_w_meets_the_fall_step_acceptance_in_full() {
     for sigma in [0.02, 0.03] {
-        let [same, same_rk4] = same_fall_steps(
-            Model::B,
-            Integrator::rosenbrock_w_default(),
-            sigma,
-            64,
-            2000,
-        );
-        eprintln!("B sigma {sigma}: Rosenbrock-W {same}/64, RK4 1 ms {same_rk4}/64");
+        let [same, same_rk4] = same_fall_steps(Model::B, Integrator::Auto, sigma, 64, 2000);
+        eprintln!("B sigma {sigma}: Auto (Rosenbrock-W, 7.5 ms) {same}/64, RK4 1 ms {same_rk4}/64");
         assert!(same >= same_rk4, "sigma {sigma}: {same} < {same_rk4}");
         let [same, same_rk4] = same_fall_steps(Model::A, Integrator::Auto, sigma, 64, 2000);
         eprintln!("A sigma {sigma}: Auto (Dormand-Prince) {same}/64, RK4 1 ms {same_rk4}/64");
