@@ -165,34 +165,69 @@ pub fn leg_exchange(
 ) -> ([f64; NQ], [f64; NQ], V2) {
     let v_pre = mass_velocities(q, qd, p);
     let toe = skeleton(q, p).swing_toe;
-    let mut qp = *q;
-    qp[PHI] = q[PHI] - q[THETA];
-    qp[THETA] = -q[THETA];
-    qp[LP] = p.l_p0;
-    // the old swing leg becomes the new stance leg and vice versa
-    let mut v_new = v_pre;
-    v_new[STANCE_LEG] = v_pre[SWING_LEG];
-    v_new[SWING_LEG] = v_pre[STANCE_LEG];
     let w = segment_rate_rows();
     let mut omega_pre = [0.0; N_MASSES];
     for i in 0..N_MASSES {
         omega_pre[i] = (0..NQ).map(|k| w[i][k] * qd[k]).sum();
     }
-    omega_pre.swap(STANCE_LEG, SWING_LEG);
-    let j = mass_jacobians(&qp, p);
+    let (qp, qdp) = exchange_legs(model, q, &v_pre, &omega_pre, p);
+    (qp, qdp, toe)
+}
+
+/// The leg exchange from the point-mass velocities `v` (m/s) and segment rates `omega` (rad/s)
+/// just before it, in [`crate::model::masses`] order (the legs as before the exchange): the new
+/// configuration (`phi+ = phi - theta`, `theta+ = -theta`, `l_p+ = l_p0`) and its velocities by
+/// [`project_momentum`] with the two legs' roles swapped. [`leg_exchange`] is this with the
+/// velocities of a pinned state; the flight phase ([`crate::flight`]) calls it with floating
+/// ones.
+pub fn exchange_legs(
+    model: Model,
+    q: &[f64; NQ],
+    v: &[V2; N_MASSES],
+    omega: &[f64; N_MASSES],
+    p: &WalkerParams,
+) -> ([f64; NQ], [f64; NQ]) {
+    let mut qp = *q;
+    qp[PHI] = q[PHI] - q[THETA];
+    qp[THETA] = -q[THETA];
+    qp[LP] = p.l_p0;
+    // the old swing leg becomes the new stance leg and vice versa
+    let mut v_new = *v;
+    v_new[STANCE_LEG] = v[SWING_LEG];
+    v_new[SWING_LEG] = v[STANCE_LEG];
+    let mut omega_new = *omega;
+    omega_new.swap(STANCE_LEG, SWING_LEG);
+    let qdp = project_momentum(model, &qp, &v_new, &omega_new, p);
+    (qp, qdp)
+}
+
+/// Perfectly inelastic, no-slip contact of the stance toe at configuration `q` (pinned
+/// coordinates): the velocities `q'+` with `M(q) q'+ = sum_i m_i J_i(q)^T v_i +
+/// sum_i I_i w_i^T omega_i` (conservation of generalized momentum; the toe's impulse is lateral
+/// only, its axial motion going through the massless spring-damper), from the point-mass
+/// velocities `v` (m/s) and segment rates `omega` (rad/s) just before contact.
+pub fn project_momentum(
+    model: Model,
+    q: &[f64; NQ],
+    v: &[V2; N_MASSES],
+    omega: &[f64; N_MASSES],
+    p: &WalkerParams,
+) -> [f64; NQ] {
+    let w = segment_rate_rows();
+    let j = mass_jacobians(q, p);
     let m = masses(p);
     let inertia = segment_inertias(p);
     let mut rhs = [0.0; NQ];
     for (k, r) in rhs.iter_mut().enumerate() {
         for i in 0..N_MASSES {
-            *r += m[i] * (j[i][k][0] * v_new[i][0] + j[i][k][1] * v_new[i][1]);
-            *r += inertia[i] * w[i][k] * omega_pre[i];
+            *r += m[i] * (j[i][k][0] * v[i][0] + j[i][k][1] * v[i][1]);
+            *r += inertia[i] * w[i][k] * omega[i];
         }
     }
-    let mm = mass_and_bias(&qp, &[0.0; NQ], p).m;
+    let mm = mass_and_bias(q, &[0.0; NQ], p).m;
     let ok = solve_mass(model, &mm, &mut rhs);
     debug_assert!(ok, "mass matrix is positive definite for finite states");
-    (qp, rhs, toe)
+    rhs
 }
 
 /// Angular momentum (kg m^2/s, clockwise positive as the angles) of the point masses about `o`.

@@ -277,14 +277,15 @@ pub fn rosw_step<F: Fn(&State) -> State, S: Fn(&State) -> State>(
 /// Illinois (modified regula falsi) on `tau in (0, h]` for `g(tau) = 0` with `g(0) = g0 > 0`,
 /// `g(h) = g1 <= 0`; stops when `|g| <= tol` (or the bracket cannot shrink). Returns the root and
 /// the state there.
-pub fn locate_crossing<G: FnMut(f64) -> (f64, State)>(
+/// Generic over the state type `T` (the walker's [`State`], the flight phase's longer one).
+pub fn locate_crossing<T: Copy, G: FnMut(f64) -> (f64, T)>(
     mut g: G,
     g0: f64,
     h: f64,
     g1: f64,
-    x1: State,
+    x1: T,
     tol: f64,
-) -> (f64, State) {
+) -> (f64, T) {
     let (mut a, mut fa) = (0.0, g0);
     let (mut b, mut fb) = (h, g1);
     let mut best = (h, x1, g1.abs());

@@ -30,6 +30,7 @@ pub mod env_spec;
 pub mod error;
 pub mod events;
 pub mod fastmath;
+pub mod flight;
 pub mod integrate;
 pub mod limit_cycle;
 pub mod mfpt;

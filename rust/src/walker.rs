@@ -226,19 +226,40 @@ impl Walker {
         duration: f64,
         rec: Option<&mut Trajectory>,
     ) -> Result<Advance> {
+        match self.integrate_stopping(st, duration, rec, false)? {
+            Some(a) => Ok(a),
+            None => unreachable!("no lift-off stop requested"),
+        }
+    }
+
+    /// [`Walker::integrate`], also stopping at a lift-off point when `stop_at_liftoff`: the stance
+    /// length reaching `l_p0` from below inside an integration step with `l_p' > 0` and the toe
+    /// force clamped to zero (the unilateral toe only), located to `heel_strike_tol` on
+    /// `l_p - l_p0`; `Ok(None)` there. This is exactly where the pinned model starts telescoping
+    /// beyond rest length; the flight-phase variant ([`crate::flight`]) lets the toe leave the
+    /// ground there. A heel strike earlier in the same step wins. Without the stop (or without a
+    /// lift-off) the arithmetic is [`Walker::integrate`]'s, bit for bit.
+    pub fn integrate_stopping(
+        &self,
+        st: &mut WalkerState,
+        duration: f64,
+        rec: Option<&mut Trajectory>,
+        stop_at_liftoff: bool,
+    ) -> Result<Option<Advance>> {
         let p = self.params();
         let pd_neck = has_pd_law(self.model(), &self.dynamics.neck);
         match p.integrator.resolve(self.model(), pd_neck) {
             Integrator::DormandPrince { rtol, atol, h_max } => {
-                self.integrate_with(&DpScheme { rtol, atol, h_max }, st, duration, rec)
+                let scheme = DpScheme { rtol, atol, h_max };
+                self.integrate_with(&scheme, st, duration, rec, stop_at_liftoff)
             }
             Integrator::RosenbrockW { h, h_first } => {
                 let scheme = RoswScheme::new(&self.dynamics, h, h_first);
-                self.integrate_with(&scheme, st, duration, rec)
+                self.integrate_with(&scheme, st, duration, rec, stop_at_liftoff)
             }
             // `resolve` leaves no `Auto`
             Integrator::Rk4 | Integrator::Auto => {
-                self.integrate_with(&Rk4Scheme(p.dt), st, duration, rec)
+                self.integrate_with(&Rk4Scheme(p.dt), st, duration, rec, stop_at_liftoff)
             }
         }
     }
@@ -251,7 +272,8 @@ impl Walker {
         st: &mut WalkerState,
         duration: f64,
         mut rec: Option<&mut Trajectory>,
-    ) -> Result<Advance> {
+        stop_at_liftoff: bool,
+    ) -> Result<Option<Advance>> {
         let p = self.params();
         let d = &self.dynamics;
         let t_end = st.time + duration;
@@ -266,22 +288,54 @@ impl Walker {
             polls = polls.wrapping_add(1);
             let remaining = t_end - st.time;
             if remaining <= GRID_TOL {
-                return Ok(Advance::TimeUp);
+                return Ok(Some(Advance::TimeUp));
             }
             let x0 = pack(&st.q, &st.qd);
             let data = scheme.begin(d, &x0, k1_cache.take());
             let (h, x1) = scheme.step(d, st, &x0, &data);
             if !within_envelope(&x1) {
                 // keep the last state inside the envelope: observations stay finite
-                return Ok(Advance::Fall(Fall {
+                return Ok(Some(Advance::Fall(Fall {
                     reason: FallReason::Diverged,
                     forward: st.q[PHI] > 0.0,
                     step_time: st.step_time,
-                }));
+                })));
             }
             let (q1, qd1) = unpack(&x1);
             let sk1 = skeleton(&q1, p);
             let h1 = height_above_ground(sk1.swing_toe, st.slope);
+            if stop_at_liftoff && p.toe_unilateral && st.q[LP] < p.l_p0 && x1[LP] >= p.l_p0 {
+                let (tau, xs) = locate_crossing(
+                    |tau| {
+                        let x = scheme.partial(d, &x0, &data, tau);
+                        (p.l_p0 - x[LP], x)
+                    },
+                    p.l_p0 - st.q[LP],
+                    h,
+                    p.l_p0 - x1[LP],
+                    x1,
+                    p.heel_strike_tol,
+                );
+                let (qs, qds) = unpack(&xs);
+                let hs = swing_toe_height(&qs, st.slope, p);
+                let strike_first = st.toe_above && hs <= 0.0 && past_clearance(&qs, p);
+                let pulls = -p.k_toe_p * (qs[LP] - p.l_p0) - p.k_toe_d * qds[LP] < 0.0;
+                if !strike_first && qds[LP] > 0.0 && pulls && within_envelope(&xs) {
+                    st.q = qs;
+                    st.qd = qds;
+                    st.time += tau;
+                    st.step_time += tau;
+                    st.toe_above = hs > 0.0;
+                    self.update_liftoff(st);
+                    if let Some(r) = rec.as_deref_mut() {
+                        r.push(self, st, false);
+                    }
+                    if let Some(fall) = check_fall(&st.q, st.slope, st.step_time, p) {
+                        return Ok(Some(Advance::Fall(fall)));
+                    }
+                    return Ok(None);
+                }
+            }
             if st.toe_above && h1 <= 0.0 && past_clearance(&q1, p) {
                 let h0 = swing_toe_height(&st.q, st.slope, p);
                 let (tau, xs) = locate_crossing(
@@ -307,9 +361,9 @@ impl Walker {
                         r.push(self, st, true);
                     }
                     if let Some(fall) = check_fall(&st.q, st.slope, st.step_time, p) {
-                        return Ok(Advance::Fall(fall));
+                        return Ok(Some(Advance::Fall(fall)));
                     }
-                    return Ok(Advance::PreImpact);
+                    return Ok(Some(Advance::PreImpact));
                 }
             }
             st.q = q1;
@@ -323,12 +377,12 @@ impl Walker {
                 r.push(self, st, false);
             }
             if let Some(fall) = check_fall_on(&sk1, &st.q, st.slope, st.step_time, p) {
-                return Ok(Advance::Fall(fall));
+                return Ok(Some(Advance::Fall(fall)));
             }
         }
     }
 
-    fn update_liftoff(&self, st: &mut WalkerState) {
+    pub(crate) fn update_liftoff(&self, st: &mut WalkerState) {
         let p = self.params();
         let ext = st.q[LP] - p.l_p0;
         if ext > st.max_extension {
