@@ -616,3 +616,17 @@ def liftoff_fall_mfpt(
     params: _ParamsArg = None,
 ) -> MfptResult:
     """MFPT with lift-off counted as a fall (``"direct"`` or ``"is"``)."""
+
+def flight_phase_mfpt(
+    model: str,
+    sigma: float,
+    method: str = "direct",
+    seed: int = 0,
+    episodes: int = 1000,
+    max_steps: int = 1000000,
+    excursions: int = 10000,
+    params: _ParamsArg = None,
+) -> MfptResult:
+    """MFPT with the flight phase: the toe leaves the ground at lift-off, floating-base dynamics
+    until a toe touches down (``"direct"`` or ``"is"``; ``"direct"`` puts the flight statistics
+    in ``diagnostics``, ``flight_*``)."""

@@ -80,3 +80,18 @@ def test_ctrl_c_stops_a_limit_cycle_at_a_tiny_time_step() -> None:
     rc, err, dt = _interrupt(_start(code), "ready")
     assert rc == 130, err
     assert dt < 3.0
+
+
+def test_ctrl_c_stops_the_flight_phase_mfpt() -> None:
+    code = (
+        "from headstab_gym import _core\n"
+        "print('ready', flush=True)\n"
+        "try:\n"
+        "    _core.flight_phase_mfpt('B', 0.03, episodes=10_000_000)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('stopped', flush=True)\n"
+        "    raise SystemExit(130)\n"
+    )
+    rc, err, dt = _interrupt(_start(code), "ready")
+    assert rc == 130, err
+    assert dt < 3.0

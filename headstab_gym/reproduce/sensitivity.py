@@ -26,8 +26,9 @@ def _variants() -> list[tuple[str, str, dict[str, Any]]]:
         ),
         (
             "flight_phase",
-            "flight phase on floating-base dynamics until a toe touches down",
-            {"skip": "not implemented (MODEL.md: 'a later option')"},
+            "flight phase: the toe leaves the ground at lift-off, floating-base dynamics until "
+            "a toe touches down (MODEL.md section 5)",
+            {"variant": "flight_phase"},
         ),
         ("inertia_rods", "uniform-rod segment inertias m l²/12", {"params": _rod_params()}),
         (

@@ -33,7 +33,14 @@
 //! Falls (`toppled` on the old stance leg's `phi`, `body_contact`, `stall`) are checked after
 //! every flight step as in single support; a state leaving the physical envelope is the fall
 //! `diverged` (MODEL.md section 5 of the project). The flight phase is integrated by classic RK4
-//! at the walker's `dt` whatever its `integrator` (flights last tens of milliseconds).
+//! at `dt / FLIGHT_SUBSTEPS` whatever the walker's `integrator` (flights last tens of
+//! milliseconds): without the ground holding the stance leg, Model B's stiffest mode is faster
+//! than in single support (the linearised flight dynamics just after a heel strike have an
+//! eigenvalue near -2.6e3 1/s, against -1.6e3 in stance), beyond RK4's stability bound
+//! `|lambda h| < 2.78` at 1 ms; at `dt` itself some Model B flights on rough terrain blew up (3
+//! of 100 episodes at sigma 0.03), at `dt / 2` and below none did and the MFPT no longer
+//! changed. The linearisation also has one unstable real mode (near +31 1/s): the trunk PD acts
+//! on the torso's absolute angle and in flight its reaction spins the free legs.
 //!
 //! The section state of a heel strike from flight has `l_p - l_p0 = 0` and `l_p' = 0` (the old
 //! stance leg at rest length, no axial motion relative to its airborne toe).
@@ -72,6 +79,8 @@ pub const FALPHA: usize = 4;
 pub const FGAMMA: usize = 5;
 /// Index of the head angle beta (rad).
 pub const FBETA: usize = 6;
+/// RK4 steps of the flight phase per walker step `dt` (see the module docs).
+pub const FLIGHT_SUBSTEPS: u32 = 4;
 /// Length of the first-order flight state `(z, z')`.
 pub const NF: usize = 2 * NZ;
 /// A first-order flight state `(z, z')`.
@@ -566,7 +575,7 @@ impl<'w> FlightPhaseProcess<'w> {
         let w = self.walker;
         let p = w.params();
         let model = w.model();
-        let h = p.dt;
+        let h = p.dt / f64::from(FLIGHT_SUBSTEPS);
         let slope = st.slope;
         let t0 = st.time;
         self.stats.liftoffs += 1;

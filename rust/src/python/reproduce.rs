@@ -1,5 +1,5 @@
 //! Bindings of the paper-reproduction pieces: the random-gain sweep, the cart upper-body model,
-//! one recorded limit cycle, and the lift-off-as-a-fall MFPT variant.
+//! one recorded limit cycle, and the lift-off-as-a-fall and flight-phase MFPT variants.
 
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArrayLike1};
@@ -13,6 +13,7 @@ use crate::batch::cached_limit_cycle;
 use crate::control::NeckDrive;
 use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
+use crate::flight::{FlightPhaseProcess, FlightStats};
 use crate::mfpt::direct::{summarize, Episode};
 use crate::mfpt::{rare_is, walker_kernel, IsOptions, Stream};
 use crate::python::errors::to_py;
@@ -537,6 +538,148 @@ fn liftoff_fall_mfpt(
     .map(PyMfptResult::from)
 }
 
+// ---------------------------------------------------------------------------------------------
+// Flight phase
+
+/// MFPT of the walker with the flight phase (``flight.rs``, MODEL.md section 5): at lift-off the
+/// stance toe leaves the ground and the walker flies on floating-base dynamics until the old toe
+/// touches down again (re-pinned, single support goes on) or the swing toe strikes (a heel strike
+/// without the toe-off impulse). As the typed result ``mfpt_kernel_method`` returns.
+/// ``method="direct"``: ``episodes`` episodes capped at ``max_steps`` (episode ``i`` on terrain
+/// stream ``(seed, i)``, as the direct estimator; an episode without lift-off is the pinned
+/// walker's bit for bit); ``diagnostics`` then holds the flight statistics summed over the
+/// episodes: ``flight_liftoffs``, ``flight_ended_old_toe`` (a), ``flight_ended_heel_strike`` (b),
+/// ``flight_ended_fall``, ``flight_grazing``, ``flight_repinned_extending``, ``flight_time_s``
+/// (total), ``flight_time_mean_s``, ``flight_time_max_s``, ``flight_steps`` (heel strikes) and
+/// ``flight_liftoffs_per_step``. ``method="is"``: renewal with importance sampling
+/// (``excursions`` excursions), without the flight statistics.
+#[pyfunction]
+#[pyo3(signature = (model, sigma, method = "direct", seed = 0, episodes = 1000, max_steps = 1_000_000, excursions = 10_000, params = None))]
+#[allow(clippy::too_many_arguments)]
+fn flight_phase_mfpt(
+    py: Python<'_>,
+    model: &str,
+    sigma: f64,
+    method: &str,
+    seed: u64,
+    episodes: u64,
+    max_steps: u64,
+    excursions: u64,
+    params: Option<&Bound<'_, PyAny>>,
+) -> PyResult<PyMfptResult> {
+    let m = model_arg(py, model)?;
+    let p = params_arg(py, params)?;
+    check_sigma(sigma).map_err(|e| to_py(py, e))?;
+    if episodes == 0 || max_steps == 0 || excursions == 0 {
+        return Err(arg_err(
+            py,
+            "episodes",
+            "episodes, max_steps and excursions must be >= 1",
+        ));
+    }
+    let method = match method {
+        "direct" | "is" => method.to_string(),
+        _ => {
+            return Err(arg_err(
+                py,
+                "method",
+                format!("expected 'direct' or 'is', got {method:?}"),
+            ))
+        }
+    };
+    if method == "is" {
+        check_rough_sigma(sigma, "importance sampling").map_err(|e| to_py(py, e))?;
+    }
+    guarded_interruptible(py, move || {
+        use crate::mfpt::{StepOutcome, StepProcess};
+        let t0 = std::time::Instant::now();
+        let cycle = cached_limit_cycle(m, &p)?;
+        let walker = Walker::new(m, p, NeckDrive::PaperPd)?;
+        let proto = FlightPhaseProcess::new(&walker, sigma)?;
+        let xi = cycle.xi;
+        let mut r = if method == "direct" {
+            let eps: Vec<(Episode, FlightStats)> = (0..episodes)
+                .into_par_iter()
+                .map(|i| {
+                    let mut pr = proto.clone();
+                    pr.reset(&xi, Stream::episode(seed, i))?;
+                    let mut fall = None;
+                    while pr.steps() < max_steps {
+                        if let StepOutcome::Fall(f) = pr.step()? {
+                            fall = Some(f);
+                            break;
+                        }
+                    }
+                    crate::cancel::tick();
+                    let e = Episode {
+                        steps: pr.steps(),
+                        fall,
+                    };
+                    Ok((e, pr.stats))
+                })
+                .collect::<Result<_>>()?;
+            let mut s = FlightStats::default();
+            for (_, st) in &eps {
+                s.add(st);
+            }
+            let plain: Vec<Episode> = eps.into_iter().map(|e| e.0).collect();
+            let mut r = summarize(&plain, seed, sigma);
+            let d = &mut r.diagnostics;
+            d.insert("flight_liftoffs".into(), s.liftoffs as f64);
+            d.insert("flight_ended_old_toe".into(), s.ended_old_toe as f64);
+            d.insert(
+                "flight_ended_heel_strike".into(),
+                s.ended_heel_strike as f64,
+            );
+            d.insert("flight_ended_fall".into(), s.ended_fall as f64);
+            d.insert("flight_grazing".into(), s.grazing as f64);
+            d.insert(
+                "flight_repinned_extending".into(),
+                s.repinned_extending as f64,
+            );
+            d.insert("flight_time_s".into(), s.flight_time);
+            d.insert(
+                "flight_time_mean_s".into(),
+                if s.liftoffs > 0 {
+                    s.flight_time / s.liftoffs as f64
+                } else {
+                    0.0
+                },
+            );
+            d.insert("flight_time_max_s".into(), s.flight_time_max);
+            d.insert("flight_steps".into(), s.steps as f64);
+            d.insert(
+                "flight_liftoffs_per_step".into(),
+                s.liftoffs as f64 / (s.steps.max(1)) as f64,
+            );
+            r
+        } else {
+            let pd = Walker::new(m, walker.params().clone(), NeckDrive::PaperPd)?;
+            let kernel = walker_kernel(
+                &pd,
+                &cycle,
+                sigma,
+                crate::mfpt::kernel::DEFAULT_Q,
+                crate::mfpt::kernel::DEFAULT_RANK_TOL,
+            )?;
+            let opts = IsOptions {
+                seed,
+                excursions,
+                ..IsOptions::default()
+            };
+            rare_is(&proto, &xi, &kernel, &opts)?
+        };
+        r.notes.push(
+            "variant: flight phase (the toe leaves the ground at lift-off; floating-base \
+             dynamics until a toe touches down)"
+                .to_string(),
+        );
+        r.wall_time_s = t0.elapsed().as_secs_f64();
+        Ok(r)
+    })
+    .map(PyMfptResult::from)
+}
+
 /// Register this file's functions on the module.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -549,6 +692,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cart_impulse_response, m)?)?;
     m.add_function(wrap_pyfunction!(limit_cycle_record, m)?)?;
     m.add_function(wrap_pyfunction!(liftoff_fall_mfpt, m)?)?;
+    m.add_function(wrap_pyfunction!(flight_phase_mfpt, m)?)?;
     m.add("SWEEP_GAINS", PyList::new(py, GAIN_NAMES)?)?;
     m.add("SWEEP_V_REF_SPLIT", V_REF_SPLIT)?;
     Ok(())
