@@ -50,9 +50,7 @@ def _mfpt_estimate(
 
     def compute() -> dict[str, Any]:
         if variant in ("liftoff_fall", "flight_phase"):
-            run = (
-                _core.liftoff_fall_mfpt if variant == "liftoff_fall" else _core.flight_phase_mfpt
-            )
+            run = _core.liftoff_fall_mfpt if variant == "liftoff_fall" else _core.flight_phase_mfpt
             native = run(
                 model,
                 sigma,
