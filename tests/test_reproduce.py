@@ -197,6 +197,9 @@ def test_reproduce_smoke_writes_every_artifact(
         assert (out / name).stat().st_size > 0, name
     report = (out / "REPORT.md").read_text()
     assert "Paper vs headstab" in report and "Sensitivity" in report
+    # both lift-off variants are measured, not skipped (MODEL.md section 5)
+    sens = (out / "sensitivity.csv").read_text()
+    assert "liftoff_fall," in sens and "flight_phase," in sens
     # a second run refuses the directory; with --resume it reuses every finished result
     assert main(["reproduce", "--smoke", "--out", str(out), "--quiet"]) == 2
     kept = {p: p.stat().st_mtime_ns for p in (out / "cache").iterdir()}
