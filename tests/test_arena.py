@@ -133,14 +133,19 @@ def test_streams_are_disjoint():
 
 def test_tuned_pd_native_equals_env_path(tmp_path):
     """The tuned PD evaluated natively (a law target, and its exported file) and through the env
-    (mode "pd" with the law) walks the same steps."""
+    (mode "pd" with the law, decisions every 10 ms) walks the same steps under RK4, whose steps
+    a control period never cuts (under the default the env path's cut steps make the agreement
+    statistical, as for the paper's PD: `test_arena_criterion_default_env`)."""
     t = TunedPD()
     assert t.meta.get("found_by") == "agents/tune_pd.py"
-    a = mfpt(t, 0.03, "direct", episodes=40, seed=2)
-    b = mfpt(t.__call__, 0.03, "direct", episodes=40, seed=2, env_kwargs=t.env_kwargs)
+    rk4 = hg.WalkerParams(integrator="rk4")
+    a = mfpt(t, 0.03, "direct", episodes=40, seed=2, params=rk4)
+    b = mfpt(
+        t.__call__, 0.03, "direct", episodes=40, seed=2, params=rk4, env_kwargs=t.env_kwargs
+    )
     path = tmp_path / "law.json"
     export_neck_law(t.neck_law, path)
-    c = mfpt(NativePolicy.load(path), 0.03, "direct", episodes=40, seed=2)
+    c = mfpt(NativePolicy.load(path), 0.03, "direct", episodes=40, seed=2, params=rk4)
     assert a.total_steps == b.total_steps == c.total_steps
     # a law is a law: the paper's gains as a law are Model B
     p = hg.WalkerParams()
