@@ -1,8 +1,8 @@
 """The random-gain sweep (MODEL.md section 11) under the default ``auto`` integrator and the
 paper's RK4 at 1 ms, each against fine RK4 (0.25 ms) on the same samples and terrain streams.
 
-The sweep's gains reach 3x the paper's toe stiffness and 2.7x its hip stiffness, a range where
-the integrators' accuracy was measured for the paper's gains only. Per integrator: how many
+The sweep's gains range from a quarter to 3x the paper's (``sweep_gain_ranges``), where the
+integrators' accuracy was otherwise measured at the paper's gains only. Per integrator: how many
 samples get fine RK4's viability verdict and fall step for Models A and B, how many viable
 samples fall at fine RK4's step in the rough-terrain robustness episode, and the samples per
 second (one process, all cores).
