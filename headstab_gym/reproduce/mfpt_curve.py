@@ -51,15 +51,23 @@ def _mfpt_estimate(
     def compute() -> dict[str, Any]:
         if variant in ("liftoff_fall", "flight_phase"):
             run = _core.liftoff_fall_mfpt if variant == "liftoff_fall" else _core.flight_phase_mfpt
-            native = run(
-                model,
-                sigma,
-                "direct",
-                seed=0,
-                episodes=max(64, math.ceil((1.96 / pr.rel_ci) ** 2)),
-                max_steps=200_000,
-                params=params,
-            )
+            # a direct pilot of 64 episodes of at most 5000 walking steps; where one outlives the
+            # cap, importance sampling (direct would take hours for a lower bound)
+            pilot = run(model, sigma, "direct", seed=0, episodes=64, max_steps=5000, params=params)
+            if pilot.censored > 0:
+                native = run(
+                    model, sigma, "is", seed=0, excursions=pr.rare_excursions, params=params
+                )
+            else:
+                native = run(
+                    model,
+                    sigma,
+                    "direct",
+                    seed=0,
+                    episodes=max(64, math.ceil((1.96 / pr.rel_ci) ** 2)),
+                    max_steps=200_000,
+                    params=params,
+                )
             return MfptResult._from_core(native, model).to_dict()
         kw: dict[str, Any] = {}
         if method in ("auto", "rare"):
