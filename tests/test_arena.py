@@ -140,9 +140,7 @@ def test_tuned_pd_native_equals_env_path(tmp_path):
     assert t.meta.get("found_by") == "agents/tune_pd.py"
     rk4 = hg.WalkerParams(integrator="rk4")
     a = mfpt(t, 0.03, "direct", episodes=40, seed=2, params=rk4)
-    b = mfpt(
-        t.__call__, 0.03, "direct", episodes=40, seed=2, params=rk4, env_kwargs=t.env_kwargs
-    )
+    b = mfpt(t.__call__, 0.03, "direct", episodes=40, seed=2, params=rk4, env_kwargs=t.env_kwargs)
     path = tmp_path / "law.json"
     export_neck_law(t.neck_law, path)
     c = mfpt(NativePolicy.load(path), 0.03, "direct", episodes=40, seed=2, params=rk4)
