@@ -373,9 +373,12 @@ def mfpt(
     :param max_steps: cap per direct episode; capped episodes are censored, never dropped.
     :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
     :param rare_method: ``"is"`` (importance sampling) or ``"ams"`` (multilevel splitting).
-    :param max_wall_s: ``"auto"`` stops enlarging a rare-event sample after this much time; for
-        a policy or neck law (never sent to the rare-event estimators, whose kernel is the
-        paper PD's) it is the budget of the direct episodes.
+    :param max_wall_s: ``"auto"`` stops enlarging a rare-event sample after this much time;
+        ``"rare"`` with importance sampling and no ``excursions`` option doubles its sample
+        (from 10,000 excursions) until the interval is reliable and within ``rel_ci`` or the
+        next doubling would end past this budget; for a policy or neck law (never sent to the
+        rare-event estimators, whose kernel is the paper PD's) it is the budget of the direct
+        episodes.
     :param budget_s: ``"direct"`` without ``episodes``: run episodes until the falls needed for
         ``rel_ci`` were seen or this many seconds passed (at most ``100 * falls needed``
         episodes); the estimate then rests on the episodes run (reported in ``episodes``).
@@ -452,6 +455,10 @@ def mfpt(
         return _direct_native(
             core_target, name, sigma, seed, episodes or falls_needed, max_steps, params, progress
         )[0]
+    if method == "rare" and rare_method == "is" and "excursions" not in options:
+        return _rare_grown(
+            core_target, name, sigma, seed, params, options, progress, rel_ci, max_wall_s
+        )
     if method in ("renewal", "rare"):
         return _rare_or_renewal(
             core_target, name, sigma, seed, method, rare_method, params, options, progress
@@ -562,6 +569,45 @@ def mfpt_mesh(target: Any, sigma: float, *, params: Any = None, **options: Any) 
     t0 = time.perf_counter()
     core_result = _core.mfpt_mesh(target.strip(), sigma, options, params)
     return MfptResult._from_core(core_result, target.strip(), time.perf_counter() - t0)
+
+
+def _rare_grown(
+    core_target: Any,
+    name: str,
+    sigma: float,
+    seed: int,
+    params: Any,
+    options: dict[str, Any],
+    progress: bool,
+    rel_ci: float,
+    max_wall_s: float,
+) -> MfptResult:
+    """Importance sampling whose sample doubles (excursions and pilot, from 10,000 and 1000)
+    until the interval is reliable and within ``rel_ci``, or the next run, about twice the last,
+    would end past ``max_wall_s``. Each run is a complete, independent estimate (the same seed,
+    a larger sample); the last one is returned, with the wall time of all of them."""
+    t0 = time.perf_counter()
+    opts = dict(options)
+    opts["excursions"] = 10_000
+    opts.setdefault("pilot", 1000)
+    res = _rare_or_renewal(core_target, name, sigma, seed, "rare", "is", params, opts, progress)
+    runs = 1
+    while not (res.relative_ci <= rel_ci and res.reliable):
+        spent = time.perf_counter() - t0
+        if spent + 2.0 * res.wall_time_s > max_wall_s:
+            break
+        opts["excursions"] = int(opts["excursions"]) * 2
+        opts["pilot"] = int(opts["pilot"]) * 2
+        res = _rare_or_renewal(core_target, name, sigma, seed, "rare", "is", params, opts, progress)
+        runs += 1
+    notes = list(res.notes)
+    if res.relative_ci > rel_ci or not res.reliable:
+        notes.append(
+            f"rare: requested relative CI {rel_ci:g} with a reliable weight diagnostic not "
+            f"reached within max_wall_s = {max_wall_s:g} s ({runs} runs)"
+        )
+    notes.append(f"rare: {runs} run(s), the sample doubled each time; wall time includes all")
+    return replace(res, notes=notes, wall_time_s=time.perf_counter() - t0)
 
 
 def _rare_or_renewal(

@@ -229,3 +229,20 @@ def test_the_python_package_parses_no_core_json() -> None:
 
     src = inspect.getsource(m)
     assert "json.loads" not in src and "import json" not in src
+
+
+def test_rare_doubles_its_sample_until_the_interval_is_met():
+    """``"rare"`` without ``excursions``: importance sampling from 10,000 excursions, doubled
+    until the interval is reliable and within ``rel_ci``. On Model A at sigma 0.03 one run gives
+    a relative half-width near 0.020, so asking for 0.016 takes a second run of twice the sample
+    (half-width / sqrt 2, near 0.014); an explicit ``excursions`` runs exactly once."""
+    grown = mfpt("A", 0.03, "rare", rel_ci=0.016, max_wall_s=600.0, seed=1)
+    once = mfpt("A", 0.03, "rare", excursions=10_000, seed=1)
+    assert once.relative_ci > 0.016 and grown.relative_ci <= 0.016 and grown.reliable
+    assert grown.episodes > once.episodes
+    assert any("2 run(s)" in n for n in grown.notes), grown.notes
+    assert not any("run(s)" in n for n in once.notes)
+    # a budget too small for a second run: the first run's result, said to miss the target
+    short = mfpt("A", 0.03, "rare", rel_ci=0.001, max_wall_s=1e-3, seed=1)
+    assert short.estimate == once.estimate
+    assert any("not reached" in n for n in short.notes), short.notes
