@@ -673,16 +673,7 @@ impl<'w> FlightPhaseProcess<'w> {
                         let xi = w.section(st);
                         let next = self.noise.next_slope();
                         let (q, qd, toe) = heel_strike_from_flight(model, &xs, p);
-                        st.q = q;
-                        st.qd = qd;
-                        st.stance_toe = [st.stance_toe[0] + toe[0], st.stance_toe[1] + toe[1]];
-                        st.slope = next;
-                        st.step_time = 0.0;
-                        st.steps += 1;
-                        st.toe_above = swing_toe_height(&st.q, st.slope, p) > 0.0;
-                        st.liftoff = false;
-                        st.max_extension = st.q[LP] - p.l_p0;
-                        st.err_prev = 1.0;
+                        w.start_stance(st, q, qd, toe, next);
                         FlightEnd::HeelStrike(xi)
                     }
                 };

@@ -181,11 +181,28 @@ impl Walker {
         }
         info.kinetic_energy_after_impulse = kinetic_energy(&st.q, &st.qd, p);
         let (q, qd, toe) = leg_exchange(model, &st.q, &st.qd, p);
+        self.start_stance(st, q, qd, toe, next_slope);
+        info.toe_displacement = toe;
+        info.kinetic_energy_post = kinetic_energy(&st.q, &st.qd, p);
+        info
+    }
+
+    /// The new stance after a heel strike's leg exchange: the post-impact `(q, q')`, the new
+    /// stance toe `toe` (m) from the old one in the old ground-line frame, ground of slope
+    /// `next_slope` (rad) under it, the per-step records restarted and one walking step counted.
+    /// Shared by [`Walker::heel_strike`] and the flight phase's heel strike.
+    pub(crate) fn start_stance(
+        &self,
+        st: &mut WalkerState,
+        q: [f64; NQ],
+        qd: [f64; NQ],
+        toe: V2,
+        next_slope: f64,
+    ) {
+        let p = self.params();
         st.q = q;
         st.qd = qd;
         st.stance_toe = [st.stance_toe[0] + toe[0], st.stance_toe[1] + toe[1]];
-        info.toe_displacement = toe;
-        info.kinetic_energy_post = kinetic_energy(&st.q, &st.qd, p);
         st.slope = next_slope;
         st.step_time = 0.0;
         st.steps += 1;
@@ -193,7 +210,6 @@ impl Walker {
         st.liftoff = false;
         st.max_extension = st.q[LP] - p.l_p0;
         st.err_prev = 1.0;
-        info
     }
 
     /// Start of single support on the limit cycle: the pre-impact state `xi` mapped through the
