@@ -13,6 +13,8 @@ NUMERIC_FIELDS: list[str]
 FALL_REASONS: list[str]
 SWEEP_GAINS: list[str]
 SWEEP_V_REF_SPLIT: float
+IS_DEFAULT_EXCURSIONS: int
+IS_DEFAULT_PILOT: int
 
 class HeadstabError(Exception): ...
 

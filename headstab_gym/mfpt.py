@@ -373,12 +373,11 @@ def mfpt(
     :param max_steps: cap per direct episode; capped episodes are censored, never dropped.
     :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
     :param rare_method: ``"is"`` (importance sampling) or ``"ams"`` (multilevel splitting).
-    :param max_wall_s: ``"auto"`` stops enlarging a rare-event sample after this much time;
-        ``"rare"`` with importance sampling and no ``excursions`` option doubles its sample
-        (from 10,000 excursions) until the interval is reliable and within ``rel_ci`` or the
-        next doubling would end past this budget; for a policy or neck law (never sent to the
-        rare-event estimators, whose kernel is the paper PD's) it is the budget of the direct
-        episodes.
+    :param max_wall_s: the rare-event sample doubles (``"auto"``: at most three times;
+        ``"rare"`` with importance sampling and no ``excursions`` option: without limit) until
+        the interval is reliable and within ``rel_ci``, or the next doubling would end past this
+        budget (s); for a policy or neck law (never sent to the rare-event estimators, whose
+        kernel is the paper PD's) it is the budget of the direct episodes.
     :param budget_s: ``"direct"`` without ``episodes``: run episodes until the falls needed for
         ``rel_ci`` were seen or this many seconds passed (at most ``100 * falls needed``
         episodes); the estimate then rests on the episodes run (reported in ``episodes``).
@@ -457,7 +456,7 @@ def mfpt(
         )[0]
     if method == "rare" and rare_method == "is" and "excursions" not in options:
         return _rare_grown(
-            core_target, name, sigma, seed, params, options, progress, rel_ci, max_wall_s
+            core_target, name, sigma, seed, "is", params, options, progress, rel_ci, max_wall_s
         )
     if method in ("renewal", "rare"):
         return _rare_or_renewal(
@@ -504,34 +503,20 @@ def mfpt(
         note += "kernel is the paper PD's)"
         return replace(res, notes=[*res.notes, note], wall_time_s=time.perf_counter() - t_auto)
     # rare event: grow the final sample until the interval is tight enough (or the budget ends)
-    opts = dict(options)
-    opts.setdefault("excursions", 10_000)
-    bar = _progress(4, f"MFPT {name} sigma={sigma:g} ({rare_method})", progress, unit="run")
-    res = _rare_or_renewal(
-        core_target, name, sigma, seed, "rare", rare_method, params, opts, progress
+    res = _rare_grown(
+        core_target,
+        name,
+        sigma,
+        seed,
+        rare_method,
+        params,
+        options,
+        progress,
+        rel_ci,
+        max_wall_s,
+        rounds=3,
     )
-    spent = res.wall_time_s
-    for _ in range(3):
-        if bar is not None:
-            bar.set_postfix(mfpt=f"{res.estimate:.3g}", rel_ci=f"{res.relative_ci:.2f}")
-            bar.update(1)
-        if res.relative_ci <= rel_ci and res.reliable:
-            break
-        if spent > max_wall_s:
-            break
-        opts["excursions"] = int(opts["excursions"]) * 2
-        if rare_method == "is":
-            opts["pilot"] = int(opts.get("pilot", 1000)) * 2
-        res = _rare_or_renewal(
-            core_target, name, sigma, seed, "rare", rare_method, params, opts, progress
-        )
-        spent += res.wall_time_s
-    if bar is not None:
-        bar.close()
-    notes = list(res.notes)
-    if res.relative_ci > rel_ci or not res.reliable:
-        notes.append(f"auto: requested relative CI {rel_ci:g} not reached within budget")
-    notes.append("auto: wall time includes the pilot and every rare-event attempt")
+    notes = [*res.notes, "auto: wall time includes the pilot and every rare-event attempt"]
     return replace(res, notes=notes, wall_time_s=time.perf_counter() - t_auto)
 
 
@@ -576,30 +561,47 @@ def _rare_grown(
     name: str,
     sigma: float,
     seed: int,
+    rare_method: str,
     params: Any,
     options: dict[str, Any],
     progress: bool,
     rel_ci: float,
     max_wall_s: float,
+    rounds: int | None = None,
 ) -> MfptResult:
-    """Importance sampling whose sample doubles (excursions and pilot, from 10,000 and 1000)
-    until the interval is reliable and within ``rel_ci``, or the next run, about twice the last,
-    would end past ``max_wall_s``. Each run is a complete, independent estimate (the same seed,
-    a larger sample); the last one is returned, with the wall time of all of them."""
+    """A rare-event estimate whose sample doubles (``excursions`` from the given value or the
+    core's ``IS_DEFAULT_EXCURSIONS``, and importance sampling's ``pilot`` from
+    ``IS_DEFAULT_PILOT``) until the interval is reliable and within ``rel_ci``, the next run
+    (about twice the last) would end past ``max_wall_s``, or ``rounds`` doublings were made
+    (``None``: no limit). Each run is a complete, independent estimate (the same seed, a larger
+    sample); the last one is returned, with the wall time of all of them."""
     t0 = time.perf_counter()
     opts = dict(options)
-    opts["excursions"] = 10_000
-    opts.setdefault("pilot", 1000)
-    res = _rare_or_renewal(core_target, name, sigma, seed, "rare", "is", params, opts, progress)
+    opts.setdefault("excursions", _core.IS_DEFAULT_EXCURSIONS)
+    if rare_method == "is":
+        opts.setdefault("pilot", _core.IS_DEFAULT_PILOT)
+    label = f"MFPT {name} sigma={sigma:g} ({rare_method})"
+    bar = _progress(None if rounds is None else rounds + 1, label, progress, unit="run")
+    res = _rare_or_renewal(
+        core_target, name, sigma, seed, "rare", rare_method, params, opts, progress
+    )
     runs = 1
     while not (res.relative_ci <= rel_ci and res.reliable):
+        if bar is not None:
+            bar.set_postfix(mfpt=f"{res.estimate:.3g}", rel_ci=f"{res.relative_ci:.2f}")
+            bar.update(1)
         spent = time.perf_counter() - t0
-        if spent + 2.0 * res.wall_time_s > max_wall_s:
+        if (rounds is not None and runs > rounds) or spent + 2.0 * res.wall_time_s > max_wall_s:
             break
         opts["excursions"] = int(opts["excursions"]) * 2
-        opts["pilot"] = int(opts["pilot"]) * 2
-        res = _rare_or_renewal(core_target, name, sigma, seed, "rare", "is", params, opts, progress)
+        if rare_method == "is":
+            opts["pilot"] = int(opts["pilot"]) * 2
+        res = _rare_or_renewal(
+            core_target, name, sigma, seed, "rare", rare_method, params, opts, progress
+        )
         runs += 1
+    if bar is not None:
+        bar.close()
     notes = list(res.notes)
     if res.relative_ci > rel_ci or not res.reliable:
         notes.append(

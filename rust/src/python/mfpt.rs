@@ -715,5 +715,9 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(summarize_direct, m)?)?;
     m.add_function(wrap_pyfunction!(mfpt_kernel_method, m)?)?;
     m.add_function(wrap_pyfunction!(mfpt_mesh, m)?)?;
+    // importance sampling's defaults, for the Python layer that grows its sample from them
+    let is = IsOptions::default();
+    m.add("IS_DEFAULT_EXCURSIONS", is.excursions)?;
+    m.add("IS_DEFAULT_PILOT", is.pilot)?;
     Ok(())
 }

@@ -15,7 +15,8 @@ use crate::error::{HeadstabError, Result};
 use crate::events::FallReason;
 use crate::flight::{FlightPhaseProcess, FlightStats};
 use crate::mfpt::direct::{summarize, Episode};
-use crate::mfpt::{rare_is, walker_kernel, IsOptions, Stream};
+use crate::limit_cycle::LimitCycle;
+use crate::mfpt::{rare_is, walker_kernel, IsOptions, MfptResult, Stream};
 use crate::python::errors::to_py;
 use crate::sweep::{SampleResult, Sweep, SweepOptions, GAIN_NAMES, GAIN_RANGES, V_REF_SPLIT};
 use crate::terrain::{check_rough_sigma, check_sigma};
@@ -426,6 +427,65 @@ fn limit_cycle_record<'py>(
 // ---------------------------------------------------------------------------------------------
 // Lift-off counted as a fall
 
+/// The arguments shared by the modelling-choice variants' MFPT functions: `sigma` a texture,
+/// the counts >= 1, `method` `"direct"` or `"is"` (the latter on rough terrain only).
+fn check_variant_args(
+    py: Python<'_>,
+    sigma: f64,
+    method: &str,
+    episodes: u64,
+    max_steps: u64,
+    excursions: u64,
+) -> PyResult<String> {
+    check_sigma(sigma).map_err(|e| to_py(py, e))?;
+    if episodes == 0 || max_steps == 0 || excursions == 0 {
+        return Err(arg_err(
+            py,
+            "episodes",
+            "episodes, max_steps and excursions must be >= 1",
+        ));
+    }
+    match method {
+        "direct" => Ok(method.to_string()),
+        "is" => {
+            check_rough_sigma(sigma, "importance sampling").map_err(|e| to_py(py, e))?;
+            Ok(method.to_string())
+        }
+        _ => Err(arg_err(
+            py,
+            "method",
+            format!("expected 'direct' or 'is', got {method:?}"),
+        )),
+    }
+}
+
+/// Renewal with importance sampling for a variant's step process `proto`, from `cycle` with the
+/// paper-PD kernel of `walker`'s parameters (the estimators' kernel) and `excursions` final
+/// excursions.
+fn variant_is<P: crate::mfpt::StepProcess + Clone + Send + Sync>(
+    proto: &P,
+    walker: &Walker,
+    cycle: &LimitCycle,
+    sigma: f64,
+    seed: u64,
+    excursions: u64,
+) -> Result<MfptResult> {
+    let pd = Walker::new(walker.model(), walker.params().clone(), NeckDrive::PaperPd)?;
+    let kernel = walker_kernel(
+        &pd,
+        cycle,
+        sigma,
+        crate::mfpt::kernel::DEFAULT_Q,
+        crate::mfpt::kernel::DEFAULT_RANK_TOL,
+    )?;
+    let opts = IsOptions {
+        seed,
+        excursions,
+        ..IsOptions::default()
+    };
+    rare_is(proto, &cycle.xi, &kernel, &opts)
+}
+
 /// MFPT of the walker with lift-off counted as a fall (``variants.rs``), as the typed result
 /// ``mfpt_kernel_method`` returns. ``method="direct"``: ``episodes`` episodes capped at
 /// ``max_steps`` (episode ``i`` on terrain stream ``(seed, i)``, as the direct estimator); the
@@ -448,27 +508,7 @@ fn liftoff_fall_mfpt(
 ) -> PyResult<PyMfptResult> {
     let m = model_arg(py, model)?;
     let p = params_arg(py, params)?;
-    check_sigma(sigma).map_err(|e| to_py(py, e))?;
-    if episodes == 0 || max_steps == 0 || excursions == 0 {
-        return Err(arg_err(
-            py,
-            "episodes",
-            "episodes, max_steps and excursions must be >= 1",
-        ));
-    }
-    let method = match method {
-        "direct" | "is" => method.to_string(),
-        _ => {
-            return Err(arg_err(
-                py,
-                "method",
-                format!("expected 'direct' or 'is', got {method:?}"),
-            ))
-        }
-    };
-    if method == "is" {
-        check_rough_sigma(sigma, "importance sampling").map_err(|e| to_py(py, e))?;
-    }
+    let method = check_variant_args(py, sigma, method, episodes, max_steps, excursions)?;
     guarded_interruptible(py, move || {
         let t0 = std::time::Instant::now();
         let cycle = cached_limit_cycle(m, &p)?;
@@ -512,20 +552,7 @@ fn liftoff_fall_mfpt(
             r.fall_reasons.insert(LIFTOFF_FALL.to_string(), lifts);
             r
         } else {
-            let pd = Walker::new(m, walker.params().clone(), NeckDrive::PaperPd)?;
-            let kernel = walker_kernel(
-                &pd,
-                &cycle,
-                sigma,
-                crate::mfpt::kernel::DEFAULT_Q,
-                crate::mfpt::kernel::DEFAULT_RANK_TOL,
-            )?;
-            let opts = IsOptions {
-                seed,
-                excursions,
-                ..IsOptions::default()
-            };
-            let mut r = rare_is(&proto, &xi, &kernel, &opts)?;
+            let mut r = variant_is(&proto, &walker, &cycle, sigma, seed, excursions)?;
             r.notes
                 .push("lift-off falls are counted under 'toppled'".to_string());
             r
@@ -569,27 +596,7 @@ fn flight_phase_mfpt(
 ) -> PyResult<PyMfptResult> {
     let m = model_arg(py, model)?;
     let p = params_arg(py, params)?;
-    check_sigma(sigma).map_err(|e| to_py(py, e))?;
-    if episodes == 0 || max_steps == 0 || excursions == 0 {
-        return Err(arg_err(
-            py,
-            "episodes",
-            "episodes, max_steps and excursions must be >= 1",
-        ));
-    }
-    let method = match method {
-        "direct" | "is" => method.to_string(),
-        _ => {
-            return Err(arg_err(
-                py,
-                "method",
-                format!("expected 'direct' or 'is', got {method:?}"),
-            ))
-        }
-    };
-    if method == "is" {
-        check_rough_sigma(sigma, "importance sampling").map_err(|e| to_py(py, e))?;
-    }
+    let method = check_variant_args(py, sigma, method, episodes, max_steps, excursions)?;
     guarded_interruptible(py, move || {
         use crate::mfpt::{StepOutcome, StepProcess};
         let t0 = std::time::Instant::now();
@@ -654,20 +661,7 @@ fn flight_phase_mfpt(
             );
             r
         } else {
-            let pd = Walker::new(m, walker.params().clone(), NeckDrive::PaperPd)?;
-            let kernel = walker_kernel(
-                &pd,
-                &cycle,
-                sigma,
-                crate::mfpt::kernel::DEFAULT_Q,
-                crate::mfpt::kernel::DEFAULT_RANK_TOL,
-            )?;
-            let opts = IsOptions {
-                seed,
-                excursions,
-                ..IsOptions::default()
-            };
-            rare_is(&proto, &xi, &kernel, &opts)?
+            variant_is(&proto, &walker, &cycle, sigma, seed, excursions)?
         };
         r.notes.push(
             "variant: flight phase (the toe leaves the ground at lift-off; floating-base \
