@@ -84,6 +84,15 @@ def _count(name: str, v: Any, low: int = 1) -> int:
 #: unbiased proposals read 6.6e8 and 2.9e9 with 51 and 39 (earlier runs 1.1e8 to 3.0e8 with 6
 #: to 77): there the weights are heavy-tailed and the intervals narrower than the spread.
 MIN_ESS = 100.0
+#: Importance-sampling estimates whose fall weights have a Pareto tail index
+#: (``diagnostics["pareto_k"]``, Vehtari et al.'s PSIS diagnostic) at or above this are flagged
+#: unreliable: above 0.5 the weights have no finite variance and the interval's standard error
+#: understates the spread; 0.7 is PSIS's threshold of practical convergence. Measured on Model B
+#: (``benchmarks/rare_seeds.py``, five seeds each): sigma 0.02 read 0.37-0.56 (all five
+#: intervals overlapping, and 38 of 40 calibration intervals covering direct Monte Carlo); sigma
+#: 0.0125 read 0.51-0.75; sigma 0.01 read 0.61-0.94, where two seeds' intervals were disjoint
+#: although both had ESS above ``MIN_ESS``: both read k >= 0.8 and are flagged by this rule.
+MAX_PARETO_K = 0.7
 
 
 @dataclass(frozen=True)
@@ -124,10 +133,14 @@ class MfptResult:
     @property
     def reliable(self) -> bool:
         """False when the estimator's own diagnostics say its interval is not trustworthy:
-        importance sampling with fewer than ``MIN_ESS`` effective falls, or splitting whose runs
+        importance sampling with fewer than ``MIN_ESS`` effective falls or with heavy-tailed
+        weights (Pareto tail index ``pareto_k`` >= ``MAX_PARETO_K``), or splitting whose runs
         went extinct."""
         ess = self.diagnostics.get("ess_falls")
         if ess is not None and ess < MIN_ESS:
+            return False
+        k = self.diagnostics.get("pareto_k")
+        if k is not None and not k < MAX_PARETO_K:  # NaN (too few falls to fit) is unreliable
             return False
         return not self.diagnostics.get("runs_extinct", 0) > 0
 
@@ -389,9 +402,10 @@ def mfpt(
         excursions start: the kernel's entrance distribution, sampled by that many chains of
         that many excursions; importance sampling and splitting default to 2000 and 3,
         ``"renewal"`` to 0 generations, the paper's restart at the limit cycle); for
-        importance sampling ``proposal="threshold"`` (the state-dependent fall-threshold
-        proposal instead of the cross-entropy mixture, built-in walkers only) with
-        ``kick_weight``, ``kick_margin`` and ``kick_horizon``.
+        importance sampling ``proposal``: ``"mixture"`` (the default, the cross-entropy
+        Gaussian mixture), ``"tail_bins"`` (the cross-entropy log-tail histogram) or
+        ``"threshold"`` (the state-dependent fall-threshold proposal, built-in walkers only,
+        with ``kick_weight``, ``kick_margin`` and ``kick_horizon``).
     :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
     """
     if method not in METHODS:

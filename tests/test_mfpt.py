@@ -246,3 +246,18 @@ def test_rare_doubles_its_sample_until_the_interval_is_met():
     short = mfpt("A", 0.03, "rare", rel_ci=0.001, max_wall_s=1e-3, seed=1)
     assert short.estimate == once.estimate
     assert any("not reached" in n for n in short.notes), short.notes
+
+
+def test_tail_bin_proposal_agrees_with_direct_monte_carlo() -> None:
+    """Importance sampling under the log-tail histogram against a second method, direct Monte
+    Carlo on Model A at sigma 0.01 (MFPT about 49): the two intervals overlap; the proposal is
+    defensive (nominal share >= 0.9) and reports its weight diagnostics; an unknown proposal
+    is named in the error."""
+    tb = mfpt("A", 0.01, "rare", proposal="tail_bins", excursions=10_000, seed=3)
+    direct = mfpt("A", 0.01, "direct", episodes=3000, seed=3)
+    assert tb.ci95[0] < direct.ci95[1] and direct.ci95[0] < tb.ci95[1], (tb, direct)
+    d = tb.diagnostics
+    assert d["bins_base"] >= 0.9 - 1e-12 and 0 < d["max_weight_share"] < 1
+    assert "tail_bins" not in tb.method and any("log-tail" in n for n in tb.notes)
+    with pytest.raises(InvalidArgumentError, match="proposal"):
+        mfpt("A", 0.01, "rare", proposal="gaussian", excursions=100)

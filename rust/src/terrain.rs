@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{HeadstabError, Result};
-use crate::mfpt::{Stream, TailKick, Tilt, TiltedNormal};
+use crate::mfpt::{SharedTailBins, Stream, TailKick, Tilt, TiltedNormal};
 
 /// Where the slopes of successive steps come from.
 pub trait SlopeSource {
@@ -89,6 +89,7 @@ pub fn check_rough_sigma(sigma: f64, needs: &str) -> Result<()> {
 pub struct TerrainNoise {
     sigma: f64,
     tilt: Tilt,
+    bins: Option<SharedTailBins>,
     source: TiltedNormal,
 }
 
@@ -100,6 +101,7 @@ impl TerrainNoise {
         Ok(TerrainNoise {
             sigma,
             tilt: Tilt::IDENTITY,
+            bins: None,
             source: TiltedNormal::new(Stream::episode(0, 0), Tilt::IDENTITY),
         })
     }
@@ -109,6 +111,7 @@ impl TerrainNoise {
     pub fn restart(&mut self, stream: Stream) {
         let record = self.source.record;
         self.source = TiltedNormal::new(stream, self.tilt);
+        self.source.bins = self.bins.clone();
         self.source.record = record;
     }
 
@@ -165,6 +168,19 @@ impl TerrainNoise {
         Ok(())
     }
 
+    /// Draw under the log-tail histogram `bins` ([`crate::mfpt::tail_bins`]; it overrides the
+    /// tilt, `None` goes back to it) from the next draw on, in this episode and the next ones;
+    /// recording on.
+    pub fn set_tail_bins(&mut self, bins: Option<SharedTailBins>) -> Result<()> {
+        if let Some(b) = &bins {
+            b.check()?;
+        }
+        self.source.bins = bins.clone();
+        self.bins = bins;
+        self.source.record = true;
+        Ok(())
+    }
+
     /// Log likelihood ratio (nominal / tilted) of the draws of this episode.
     pub fn log_weight(&self) -> f64 {
         self.source.log_w
@@ -201,6 +217,7 @@ impl LookaheadSlopes {
         let noise = TerrainNoise {
             sigma,
             tilt: Tilt::IDENTITY,
+            bins: None,
             source: TiltedNormal::new(Stream::episode(seed, episode), Tilt::IDENTITY),
         };
         LookaheadSlopes::over(noise)

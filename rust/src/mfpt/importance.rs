@@ -16,7 +16,11 @@
 //! first pilot iteration, `n_f = sum(W F L) / sum(W F)`. `MFPT = r n_l + n_f`; 95 % interval
 //! log-normal, delta method. Falls from the limit cycle are sudden (a few steps, driven by a few
 //! large slopes), which is the regime where a per-step tilt works; the relative error grows
-//! slowly with `1 / p_f` instead of like it.
+//! slowly with `1 / p_f` instead of like it. [`IsProposal::TailBins`] fits the log-tail
+//! histogram of [`super::tail_bins`] instead of the mixture, started log-tail-uniform after the
+//! untilted first pilot iteration (no inflation phase). The diagnostics report the effective
+//! number of falls, the Pareto tail index of their weights ([`super::stats::pareto_k`]) and the
+//! largest weight's share.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -26,7 +30,8 @@ use serde::{Deserialize, Serialize};
 
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
-use super::stats::{clustered_se, mean_var};
+use super::stats::{clustered_se, mean_var, pareto_k};
+use super::tail_bins::{SharedTailBins, TailBins};
 use super::threshold::ThresholdProposal;
 use super::{
     empty_reasons, renewal_mfpt, EstimatorRun, Kernel, Kick, MfptResult, StepProcess, Stream,
@@ -42,6 +47,8 @@ const INFLATE: f64 = 1.3;
 /// Smallest weight of the nominal component in the fitted mixture (likelihood ratio of a
 /// nominal draw <= 1 / MIN_BASE).
 const MIN_BASE: f64 = 0.9;
+/// Nominal weight of the log-tail-uniform start of the tail-bin proposal.
+const BINS_START_BASE: f64 = 0.95;
 
 /// Options of [`rare_is`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -65,6 +72,43 @@ pub struct IsOptions {
     /// Start states of the excursions (pilot and final): the kernel's entrance distribution
     /// ([`super::entrance`]).
     pub entrance: EntranceOptions,
+    /// The family the cross-entropy pilot fits (module docs).
+    #[serde(default)]
+    pub proposal: IsProposal,
+}
+
+/// The change of measure importance sampling fits on its pilot excursions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IsProposal {
+    /// The defensive Gaussian mixture ([`Tilt`]), started by scale inflation.
+    #[default]
+    Mixture,
+    /// The log-tail histogram ([`super::tail_bins`]), started log-tail-uniform (measured there:
+    /// not better than the mixture below sigma 0.015, so not the default).
+    TailBins,
+}
+
+impl IsProposal {
+    /// `"tail_bins"` or `"mixture"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            IsProposal::TailBins => "tail_bins",
+            IsProposal::Mixture => "mixture",
+        }
+    }
+
+    /// The proposal called `name`.
+    pub fn parse(name: &str) -> Result<IsProposal> {
+        match name {
+            "tail_bins" => Ok(IsProposal::TailBins),
+            "mixture" => Ok(IsProposal::Mixture),
+            other => Err(HeadstabError::arg(
+                "proposal",
+                format!("'tail_bins', 'mixture' or 'threshold' expected, got {other:?}"),
+            )),
+        }
+    }
 }
 
 impl Default for IsOptions {
@@ -79,6 +123,7 @@ impl Default for IsOptions {
             seed: 0,
             require_exit: true,
             entrance: EntranceOptions::default(),
+            proposal: IsProposal::default(),
         }
     }
 }
@@ -294,6 +339,7 @@ fn is_estimate<P: StepProcess>(
     let mut last_fall_frac = 0.0;
     let mut ce_phase = 0u64;
     let mut inflation = 1.0f64;
+    let mut bins: Option<SharedTailBins> = None;
     for k in 0..opts.ce_iters {
         let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, |i| {
             vec![TAG_CE, k, i]
@@ -317,6 +363,38 @@ fn is_estimate<P: StepProcess>(
         last_fall_frac = falls as f64 / pilot.len() as f64;
         if proposal.is_some() {
             break;
+        }
+        if opts.proposal == IsProposal::TailBins {
+            if k == 0 {
+                // the untilted first iteration gave n_l; start log-tail-uniform
+                let b = Arc::new(TailBins::uniform_for_sigma(proto.sigma(), BINS_START_BASE)?);
+                proc_.set_tail_bins(Some(b.clone()))?;
+                bins = Some(b);
+                continue;
+            }
+            if falls < 10 {
+                continue; // too few falls to fit: another pilot under the same proposal
+            }
+            let elite: Vec<(f64, &[f64])> = {
+                let lw_max = pilot
+                    .iter()
+                    .filter(|w| is_fall(w))
+                    .map(|w| w.log_w)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                pilot
+                    .iter()
+                    .filter(|w| is_fall(w))
+                    .map(|w| ((w.log_w - lw_max).exp(), w.draws.as_slice()))
+                    .collect()
+            };
+            let b = Arc::new(bins.as_deref().expect("set at k = 0").fit(&elite, MIN_BASE));
+            proc_.set_tail_bins(Some(b.clone()))?;
+            bins = Some(b);
+            ce_phase += 1;
+            if ce_phase >= opts.ce_updates {
+                break;
+            }
+            continue;
         }
         let min_falls = ((opts.elite * opts.pilot as f64) as usize).max(10);
         if falls < min_falls {
@@ -388,6 +466,13 @@ fn is_estimate<P: StepProcess>(
             p.at_cycle.down.unwrap_or(f64::NAN),
         );
         diag.insert("threshold_hazard_at_cycle".into(), p.hazard_at_cycle());
+    } else if let Some(b) = &bins {
+        let (up, down) = b.kick_masses();
+        diag.insert("bins_base".into(), b.base);
+        diag.insert("bins_kick_up".into(), up);
+        diag.insert("bins_kick_down".into(), down);
+        diag.insert("bins_heaviest_std".into(), b.heaviest_bin());
+        diag.insert("bins_count".into(), b.up.len() as f64);
     } else {
         diag.insert("tilt_base".into(), tilt.base);
         for (c, k) in tilt.kicks.iter().enumerate() {
@@ -403,6 +488,17 @@ fn is_estimate<P: StepProcess>(
         falls as f64 / fin.len() as f64,
     );
     diag.insert("ess_falls".into(), ess);
+    // the tail of the falls' weights (stats::pareto_k): above 0.5 their variance is infinite
+    // and the interval's standard error understates the spread
+    diag.insert("pareto_k".into(), pareto_k(&wf));
+    diag.insert(
+        "max_weight_share".into(),
+        if swf > 0.0 {
+            wf.iter().cloned().fold(0.0, f64::max) / swf
+        } else {
+            f64::NAN
+        },
+    );
     diag.insert("d0".into(), kernel.d0);
     diag.insert("entrance_states".into(), pool.len() as f64);
     diag.insert("entrance_generations".into(), pool.generations as f64);
@@ -429,6 +525,10 @@ fn is_estimate<P: StepProcess>(
             if proposal.is_some() {
                 "p_f by importance sampling of the standardised slopes under the state-dependent \
                  fall-threshold proposal; falls counted under it"
+                    .into()
+            } else if bins.is_some() {
+                "p_f by importance sampling of the standardised slopes under the log-tail \
+                 histogram fitted by cross-entropy; falls counted under it"
                     .into()
             } else {
                 "p_f by importance sampling of the standardised slopes, tilt by cross-entropy; \

@@ -63,6 +63,7 @@ pub mod mesh;
 pub mod process;
 pub mod renewal;
 pub mod stats;
+pub mod tail_bins;
 pub mod threshold;
 pub mod tilt;
 
@@ -79,11 +80,12 @@ pub use ams::{mfpt_ams, AmsOptions};
 pub use chains::{Ar1Process, GeometricProcess};
 pub use direct::{direct, DirectOptions};
 pub use entrance::{EntranceOptions, EntrancePool};
-pub use importance::{rare_is, rare_is_threshold, IsOptions};
+pub use importance::{rare_is, rare_is_threshold, IsOptions, IsProposal};
 pub use kernel::{walker_kernel, Kernel};
 pub use mesh::{mfpt_mesh, MeshOptions};
 pub use process::{StepOutcome, StepProcess, Stream, WalkerProcess};
 pub use renewal::{renewal, RenewalOptions};
+pub use tail_bins::{SharedTailBins, TailBins};
 pub use threshold::{fall_thresholds, FallThresholds, ThresholdProposal};
 pub use tilt::{Kick, TailKick, Tilt, TiltedNormal};
 

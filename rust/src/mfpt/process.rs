@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 
 use std::sync::Arc;
 
+use super::tail_bins::SharedTailBins;
 use super::threshold::ThresholdProposal;
 use super::tilt::Tilt;
 use crate::error::{HeadstabError, Result};
@@ -128,6 +129,17 @@ pub trait StepProcess: Clone + Send + Sync {
             Some(n) => n.set_tilt(tilt),
             None => Err(HeadstabError::arg(
                 "tilt",
+                "this process does not support importance sampling",
+            )),
+        }
+    }
+    /// Draw the noise under the log-tail histogram `bins` ([`super::tail_bins`]; `None`: back
+    /// to the tilt); kept across `reset`, applied as `set_tilt` is.
+    fn set_tail_bins(&mut self, bins: Option<SharedTailBins>) -> Result<()> {
+        match self.noise_mut() {
+            Some(n) => n.set_tail_bins(bins),
+            None => Err(HeadstabError::arg(
+                "proposal",
                 "this process does not support importance sampling",
             )),
         }

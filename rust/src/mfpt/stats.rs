@@ -159,9 +159,112 @@ pub fn lognormal_ci95(estimate: f64, rel: f64, defined: bool) -> (f64, f64) {
     )
 }
 
+/// Pareto tail index `k` of positive weights (importance ratios), the shape of a generalized
+/// Pareto distribution fitted to their largest `M = min(n / 5, 3 sqrt n)` values over the next
+/// largest, by Zhang and Stephens' (2009) profile-likelihood posterior mean with the weakly
+/// informative prior of Vehtari et al. (2024, "Pareto smoothed importance sampling", JMLR 25):
+/// the tail estimate is shrunk towards 0.5 as if by 10 further observations. `k < 0.5`: the
+/// weights have a finite variance and the central limit interval of their mean is sound;
+/// `0.5 <= k < 1`: a finite mean but no finite variance, so the sample variance understates the
+/// spread and intervals built from it cover too rarely; `k >= 1`: not even the mean converges.
+/// Scale-free (the weights may be given up to a common factor). NaN when fewer than 5 weights
+/// are positive and finite.
+pub fn pareto_k(weights: &[f64]) -> f64 {
+    let mut w: Vec<f64> = weights
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .collect();
+    let n = w.len();
+    if n < 5 {
+        return f64::NAN;
+    }
+    w.sort_by(|a, b| a.total_cmp(b));
+    let m = ((n as f64 / 5.0).min(3.0 * (n as f64).sqrt()).ceil() as usize).clamp(5, n - 1);
+    let cutoff = w[n - m - 1];
+    // exceedances over the cutoff, ascending, scaled by the largest (the fit is scale-free)
+    let top = w[n - 1] - cutoff;
+    if top <= 0.0 {
+        return 0.0; // a flat top: no tail at all
+    }
+    let x: Vec<f64> = w[n - m..].iter().map(|v| (v - cutoff) / top).collect();
+    gpd_shape(&x)
+}
+
+/// Zhang-Stephens estimate of the generalized Pareto shape of the exceedances `x` (ascending,
+/// positive), with the prior of [`pareto_k`].
+fn gpd_shape(x: &[f64]) -> f64 {
+    const PRIOR_B: f64 = 3.0;
+    const PRIOR_K: f64 = 10.0;
+    let n = x.len();
+    let nf = n as f64;
+    let grid = 30 + (nf.sqrt() as usize);
+    let quartile = x[((nf / 4.0 + 0.5) as usize).saturating_sub(1)];
+    let xmax = x[n - 1];
+    let bs: Vec<f64> = (1..=grid)
+        .map(|j| {
+            (1.0 - (grid as f64 / (j as f64 - 0.5)).sqrt()) / (PRIOR_B * quartile) + 1.0 / xmax
+        })
+        .collect();
+    // k(b) = -mean ln(1 - b x) in Zhang-Stephens' sign (negative for heavy tails); its profile
+    // log-likelihood n (ln(-b / k) - k - 1) in the flipped sign used below
+    let ks: Vec<f64> = bs
+        .iter()
+        .map(|&b| x.iter().map(|&xi| (-b * xi).ln_1p()).sum::<f64>() / nf)
+        .collect();
+    let ll: Vec<f64> = bs
+        .iter()
+        .zip(&ks)
+        .map(|(&b, &k)| nf * ((-b / k).ln() - k - 1.0))
+        .collect();
+    let lmax = ll.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let wts: Vec<f64> = ll
+        .iter()
+        .map(|l| if l.is_finite() { (l - lmax).exp() } else { 0.0 })
+        .collect();
+    let wsum: f64 = wts.iter().sum();
+    let b_post: f64 = bs.iter().zip(&wts).map(|(b, w)| b * w).sum::<f64>() / wsum;
+    let k_post = x.iter().map(|&xi| (-b_post * xi).ln_1p()).sum::<f64>() / nf;
+    // k_post is minus Zhang-Stephens' k: the usual shape, positive for heavy tails
+    (nf * k_post + PRIOR_K * 0.5) / (nf + PRIOR_K)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The tail index of samples with a known generalized Pareto tail: Pareto (Lomax) draws
+    /// `(U^-xi - 1) / xi` have shape `xi` exactly, and log-normal weights (all moments finite)
+    /// read near 0, whatever their common scale.
+    #[test]
+    fn pareto_k_recovers_known_tail_shapes() {
+        use rand::{Rng, SeedableRng};
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for xi in [0.2f64, 0.5, 0.8, 1.2] {
+            let mut est = Vec::new();
+            for _ in 0..20 {
+                let w: Vec<f64> = (0..5000)
+                    .map(|_| {
+                        let u: f64 = rng.random::<f64>().max(1e-300);
+                        1e-7 * (u.powf(-xi) - 1.0) / xi
+                    })
+                    .collect();
+                est.push(pareto_k(&w));
+            }
+            let mean = est.iter().sum::<f64>() / est.len() as f64;
+            assert!((mean - xi).abs() < 0.08, "xi {xi}: mean estimate {mean}");
+        }
+        let w: Vec<f64> = (0..5000)
+            .map(|_| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                (3.0 + 0.5 * z).exp()
+            })
+            .collect();
+        let k = pareto_k(&w);
+        assert!(k < 0.3, "log-normal(0.5) weights read k = {k}");
+        assert!(pareto_k(&[1.0, 2.0]).is_nan());
+    }
 
     /// The normal tail against tabulated values (Abramowitz & Stegun 26.2.3 and the asymptotic
     /// series `Q(x) ~ phi(x) / x (1 - 1/x^2 + 3/x^4)` far out).

@@ -8,6 +8,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::process::Stream;
 use super::stats::{ln_normal_sf, normal_quantile};
+use super::tail_bins::SharedTailBins;
 use crate::error::{HeadstabError, Result};
 
 /// One Gaussian component of a [`Tilt`] (standardised units).
@@ -112,7 +113,7 @@ pub struct TailKick {
 }
 
 /// `ln(exp(a) + exp(b))`.
-fn log_add(a: f64, b: f64) -> f64 {
+pub(crate) fn log_add(a: f64, b: f64) -> f64 {
     let m = a.max(b);
     if m == f64::NEG_INFINITY {
         return m;
@@ -122,7 +123,7 @@ fn log_add(a: f64, b: f64) -> f64 {
 
 /// A draw from `N(0, 1)` truncated to `e > t`, from the uniform `u` in (0, 1): the inverse of the
 /// upper tail at `u Q(t)`, refined by Newton steps on `ln Q` (accurate far into the tail).
-fn upper_tail_draw(t: f64, u: f64) -> f64 {
+pub(crate) fn upper_tail_draw(t: f64, u: f64) -> f64 {
     let ln_p = u.ln() + ln_normal_sf(t);
     let mut x = if ln_p > -700.0 {
         -normal_quantile(ln_p.exp().min(1.0 - 1e-16))
@@ -205,6 +206,8 @@ pub struct TiltedNormal {
     pub draws: Vec<f64>,
     /// A state-dependent measure of the next draws, overriding `tilt` (set by the process).
     pub(crate) kick: Option<TailKick>,
+    /// A state-independent log-tail histogram measure, overriding `tilt` (not `kick`).
+    pub(crate) bins: Option<SharedTailBins>,
 }
 
 impl TiltedNormal {
@@ -217,6 +220,7 @@ impl TiltedNormal {
             record: tilt != Tilt::IDENTITY,
             draws: Vec::new(),
             kick: None,
+            bins: None,
         }
     }
 
@@ -229,6 +233,11 @@ impl TiltedNormal {
             // v in (0, 1]: the truncated draw needs ln v finite
             let e = k.draw(z, u, 1.0 - v);
             self.log_w += k.log_ratio(e);
+            e
+        } else if let Some(b) = &self.bins {
+            let (u, v): (f64, f64) = (self.rng.random(), self.rng.random());
+            let e = b.draw(z, u, 1.0 - v);
+            self.log_w += b.log_ratio(e);
             e
         } else if t == Tilt::IDENTITY {
             z

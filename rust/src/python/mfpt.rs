@@ -21,7 +21,7 @@ use crate::mfpt::direct::{run_one, summarize, Episode};
 use crate::mfpt::kernel::{linearized_covariance, DEFAULT_Q, DEFAULT_RANK_TOL};
 use crate::mfpt::{
     mfpt_ams, rare_is, rare_is_threshold, renewal, threshold, walker_kernel, AmsOptions, IsOptions,
-    MfptResult, RenewalOptions, Stream, ThresholdProposal, WalkerProcess,
+    IsProposal, MfptResult, RenewalOptions, Stream, ThresholdProposal, WalkerProcess,
 };
 use crate::model::Model;
 use crate::params::WalkerParams;
@@ -482,20 +482,19 @@ fn kernel_options(
                 k.is.entrance.generations = n;
             }
             "proposal" => {
-                let v: String = value
-                    .extract()
-                    .map_err(|_| arg_err(py, &key, "must be 'mixture' or 'threshold'"))?;
-                k.threshold = match v.as_str() {
-                    "mixture" => false,
-                    "threshold" => true,
-                    _ => {
-                        return Err(arg_err(
+                let v: String = value.extract().map_err(|_| {
+                    arg_err(py, &key, "must be 'tail_bins', 'mixture' or 'threshold'")
+                })?;
+                k.threshold = v == "threshold";
+                if !k.threshold {
+                    k.is.proposal = IsProposal::parse(&v).map_err(|_| {
+                        arg_err(
                             py,
                             &key,
-                            format!("must be 'mixture' or 'threshold', got {v:?}"),
-                        ))
-                    }
-                };
+                            format!("must be 'tail_bins', 'mixture' or 'threshold', got {v:?}"),
+                        )
+                    })?;
+                }
             }
             "kick_weight" => k.kick_weight = float(&value)?,
             "kick_margin" => k.kick_margin = float(&value)?,
