@@ -6,7 +6,7 @@
 //! cargo run --release --example mfpt -- table --model B --sigmas 0.005,0.01,0.02 --method rare
 //! cargo run --release --example mfpt -- speedup --model A --sigma 0.01 --episodes 2000
 //! ```
-//! Options: --method direct|renewal|rare|is (rare = AMS, is = importance sampling), --pilot N, --episodes N (direct episodes / renewal excursions),
+//! Options: --method direct|renewal|rare|is (rare = AMS, is = importance sampling), --pilot N, --ce-updates N, --proposal mixture|tail_bins, --episodes N (direct episodes / renewal excursions),
 //! --max-steps N, --seed S, --threads T, --q Q (kernel size, stationary Mahalanobis units),
 //! --particles N, --runs R, --paper-return (return test without a prior exit).
 
@@ -14,8 +14,8 @@ use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::{
     direct,
     kernel::{DEFAULT_Q, DEFAULT_RANK_TOL},
-    mfpt_ams, rare_is, renewal, walker_kernel, AmsOptions, DirectOptions, IsOptions, MfptResult,
-    RenewalOptions, WalkerProcess,
+    mfpt_ams, rare_is, renewal, walker_kernel, AmsOptions, DirectOptions, IsOptions, IsProposal,
+    MfptResult, RenewalOptions, WalkerProcess,
 };
 use headstab::{Model, Walker};
 use serde_json::json;
@@ -36,6 +36,7 @@ struct Args {
     rank_tol: f64,
     pilot: u64,
     ce_updates: u64,
+    proposal: IsProposal,
 }
 
 fn die(msg: &str) -> ! {
@@ -64,6 +65,7 @@ fn parse() -> Args {
         rank_tol: DEFAULT_RANK_TOL,
         pilot: 1000,
         ce_updates: IsOptions::default().ce_updates,
+        proposal: IsProposal::default(),
     };
     let mut i = 1;
     while i < v.len() {
@@ -84,6 +86,9 @@ fn parse() -> Args {
             "--rank-tol" => a.rank_tol = num(&val),
             "--pilot" => a.pilot = num(&val) as u64,
             "--ce-updates" => a.ce_updates = num(&val) as u64,
+            "--proposal" => {
+                a.proposal = IsProposal::parse(&val).unwrap_or_else(|e| die(&e.to_string()))
+            }
             "--particles" => a.particles = num(&val) as u64,
             "--runs" => a.runs = num(&val) as u64,
             "--paper-return" => {
@@ -154,6 +159,7 @@ fn estimate(a: &Args, walker: &Walker, xi: &[f64; 12], sigma: f64) -> MfptResult
                 &IsOptions {
                     pilot: a.pilot,
                     ce_updates: a.ce_updates,
+                    proposal: a.proposal,
                     excursions: a.episodes,
                     max_excursion_steps: a.max_steps,
                     seed: a.seed,
