@@ -1,16 +1,17 @@
 """``headstab mfpt`` and ``headstab mfpt-curve``: robustness on rough terrain.
 
 ``headstab mfpt --model A|B|zero|PATH --sigma 0.02 [--method auto|direct|renewal|rare]
-[--rel-ci 0.1] [--seed 0] [--json F]``
+[--rel-ci 0.1] [--seed 0] [--max-wall-s 600] [--json F]``
     one MFPT estimate with its 95 % interval, episodes, falls, censoring, steps and wall time.
 ``headstab mfpt-curve --sigmas 0.005:0.05:10 --models A,B,POLICY.json [--out DIR]``
     MFPT against the terrain texture for several walkers: ``mfpt_curve.csv``, ``.json`` and a
-    log-scale plot with interval bars (the paper's Fig. PlotIdeal). Finished points are kept in
+    log-scale plot with interval bars (the paper's Fig. PlotIdeal; hollow markers and the CSV's
+    ``reliable`` column: intervals the estimator's diagnostics flag). Finished points are kept in
     the JSON file under a key of every setting that changes a result (target as given and, for
     a policy file, the SHA-256 of its contents; sigma, method, rel-ci, seed, episodes,
-    max-steps), so an interrupted run resumes where it stopped and a run with other settings
-    computes its own points; the CSV and the plot show the points of the current settings only
-    (a policy file labelled by its file name).
+    max-steps, max-wall-s), so an interrupted run resumes where it stopped and a run with other
+    settings computes its own points; the CSV and the plot show the points of the current
+    settings only (a policy file labelled by its file name).
 """
 
 from __future__ import annotations
@@ -78,6 +79,7 @@ def run_mfpt(args: argparse.Namespace) -> int:
         seed=args.seed,
         episodes=args.episodes,
         max_steps=args.max_steps,
+        max_wall_s=args.max_wall_s,
         progress=not args.quiet,
     )
     _print(r)
@@ -153,6 +155,7 @@ def curve_key(t: dict[str, Any], sigma: float, args: argparse.Namespace) -> dict
         "seed": int(args.seed),
         "episodes": args.episodes,
         "max_steps": args.max_steps,
+        "max_wall_s": float(args.max_wall_s),
     }
 
 
@@ -215,6 +218,7 @@ def run_curve(args: argparse.Namespace) -> int:
                 seed=args.seed,
                 episodes=key["episodes"],
                 max_steps=key["max_steps"],
+                max_wall_s=key["max_wall_s"],
                 progress=not args.quiet,
             )
             d = r.to_dict()
@@ -243,6 +247,7 @@ def run_curve(args: argparse.Namespace) -> int:
                 "censored",
                 "total_steps",
                 "wall_time_s",
+                "reliable",
             ]
         )
         for r in current:
@@ -259,6 +264,7 @@ def run_curve(args: argparse.Namespace) -> int:
                     r["censored"],
                     r["total_steps"],
                     r["wall_time_s"],
+                    r.get("reliable", True),
                 ]
             )
             print(
@@ -305,6 +311,12 @@ def _estimator_options(p: argparse.ArgumentParser, rel_ci_default: float) -> Non
     )
     p.add_argument(
         "--max-steps", type=ct.positive_int, default=1_000_000, help="cap per direct episode"
+    )
+    p.add_argument(
+        "--max-wall-s",
+        type=ct.positive_float,
+        default=600.0,
+        help="time budget (s) of one estimate: the rare-event sample grows until it is spent",
     )
 
 

@@ -105,7 +105,7 @@ def test_cli_mfpt_and_resumable_curve(tmp_path, capsys) -> None:
     assert len(rows) == 2
     assert (tmp_path / "curve" / "mfpt_curve.png").stat().st_size > 1000
     csv_lines = (tmp_path / "curve" / "mfpt_curve.csv").read_text().splitlines()
-    assert len(csv_lines) == 3
+    assert len(csv_lines) == 3 and csv_lines[0].endswith(",reliable")
     # a second run finds both points done and recomputes nothing
     (tmp_path / "curve" / "mfpt_curve.png").unlink()
     assert cli_main(args) == 0
