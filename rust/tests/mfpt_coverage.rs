@@ -30,7 +30,7 @@
 
 use headstab::mfpt::{
     direct, mfpt_ams, rare_is, renewal, AmsOptions, Ar1Process, DirectOptions, GeometricProcess,
-    IsOptions, Kernel, MfptResult, RenewalOptions,
+    IsOptions, IsProposal, Kernel, MfptResult, RenewalOptions,
 };
 use std::time::Instant;
 
@@ -297,6 +297,17 @@ fn is_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
     rare_is(p, &XI0, k, &opts).unwrap()
 }
 
+fn is_tail_bins_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
+    let opts = IsOptions {
+        pilot: 1000,
+        excursions: 5000,
+        seed,
+        proposal: IsProposal::TailBins,
+        ..Default::default()
+    };
+    rare_is(p, &XI0, k, &opts).unwrap()
+}
+
 fn renewal_geo(g: &GeometricProcess, k: &Kernel, seed: u64) -> MfptResult {
     let opts = RenewalOptions {
         excursions: 2000,
@@ -369,6 +380,15 @@ fn is_covers_ar1() {
 }
 
 #[test]
+fn is_tail_bins_covers_ar1() {
+    let (p, k, m0, _) = ar1();
+    let c = coverage("IS tail bins AR(1)", m0, SEEDS, |s| {
+        is_tail_bins_ar1(&p, &k, s)
+    });
+    assert_band("IS tail bins AR(1)", c, SEEDS, BAND);
+}
+
+#[test]
 fn renewal_covers_geometric() {
     let (g, k, exact) = geometric();
     let c = coverage("renewal geometric", exact, SEEDS, |s| {
@@ -398,7 +418,8 @@ const LONG_SEEDS: u64 = 2000;
 ///
 /// Measured (this file's configurations; seconds on 2 shared cores, release):
 /// direct AR(1) 94.7 % (3.4 s), renewal AR(1) 94.2 % (2.5 s), AMS AR(1) 92.8 % (5.8 s),
-/// IS AR(1) 94.2 % (12.7 s), renewal geometric 95.2 % (0.7 s), AMS geometric 96.1 % (0.7 s),
+/// IS AR(1) 94.2 % (12.7 s), IS under the tail bins AR(1) 94.4 % (17.4 s, on a busy machine),
+/// renewal geometric 95.2 % (0.7 s), AMS geometric 96.1 % (0.7 s),
 /// IS geometric 95.0 % (1.9 s). AMS on AR(1) under-covers slightly (1857 of 2000, 4.4 sd below
 /// 95 %): its `p_f` from 8 runs is right-skewed, and `1 / p_f` is not well described by the
 /// log-normal delta interval (its mean estimate, 470 vs 438, shows the same skew).
@@ -426,6 +447,10 @@ fn coverage_2000_seeds() {
         (
             "IS AR(1)",
             coverage("IS AR(1)", m0, n, |s| is_ar1(&p, &k, s)),
+        ),
+        (
+            "IS tail bins AR(1)",
+            coverage("IS tail bins AR(1)", m0, n, |s| is_tail_bins_ar1(&p, &k, s)),
         ),
         (
             "renewal geometric",

@@ -17,10 +17,10 @@
 //! log-normal, delta method. Falls from the limit cycle are sudden (a few steps, driven by a few
 //! large slopes), which is the regime where a per-step tilt works; the relative error grows
 //! slowly with `1 / p_f` instead of like it. [`IsProposal::TailBins`] fits the log-tail
-//! histogram of [`super::tail_bins`] instead of the mixture, started log-tail-uniform after the
-//! untilted first pilot iteration (no inflation phase). The diagnostics report the effective
-//! number of falls, the Pareto tail index of their weights ([`super::stats::pareto_k`]) and the
-//! largest weight's share.
+//! histogram of [`super::tail_bins`] instead of the mixture, started with equal bin masses
+//! after the untilted first pilot iteration (no inflation phase). The diagnostics report the
+//! effective number of falls, the Pareto tail index of their weights
+//! ([`super::stats::pareto_k`]) and the largest weight's share.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -47,7 +47,7 @@ const INFLATE: f64 = 1.3;
 /// Smallest weight of the nominal component in the fitted mixture (likelihood ratio of a
 /// nominal draw <= 1 / MIN_BASE).
 const MIN_BASE: f64 = 0.9;
-/// Nominal weight of the log-tail-uniform start of the tail-bin proposal.
+/// Nominal weight of the equal-mass start of the tail-bin proposal.
 const BINS_START_BASE: f64 = 0.95;
 
 /// Options of [`rare_is`].
@@ -84,7 +84,7 @@ pub enum IsProposal {
     /// The defensive Gaussian mixture ([`Tilt`]), started by scale inflation.
     #[default]
     Mixture,
-    /// The log-tail histogram ([`super::tail_bins`]), started log-tail-uniform (measured there:
+    /// The log-tail histogram ([`super::tail_bins`]), started with equal bin masses (measured:
     /// not better than the mixture below sigma 0.015, so not the default).
     TailBins,
 }
@@ -366,7 +366,7 @@ fn is_estimate<P: StepProcess>(
         }
         if opts.proposal == IsProposal::TailBins {
             if k == 0 {
-                // the untilted first iteration gave n_l; start log-tail-uniform
+                // the untilted first iteration gave n_l; start with equal bin masses
                 let b = Arc::new(TailBins::uniform_for_sigma(proto.sigma(), BINS_START_BASE)?);
                 proc_.set_tail_bins(Some(b.clone()))?;
                 bins = Some(b);

@@ -77,7 +77,8 @@ pub struct TailBins {
 
 impl TailBins {
     /// Bins of [`BIN_STD`] from [`FIRST_EDGE_STD`] to `max(8, LAST_EDGE_RAD / sigma)` std, the
-    /// kick mass `1 - base` spread evenly over them (the "log-tail-uniform" proposal).
+    /// kick mass `1 - base` spread evenly over them (equal masses per bin; inside each bin the
+    /// density is log-tail-uniform).
     pub fn uniform_for_sigma(sigma: f64, base: f64) -> Result<TailBins> {
         if !(sigma.is_finite() && sigma > 0.0) {
             return Err(HeadstabError::arg(
