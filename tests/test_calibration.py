@@ -1,14 +1,14 @@
 """Calibration of the rare-event intervals on Model B, where direct Monte Carlo can check them.
 
-Selected by ``-m calibration`` (about 40 minutes on 2 cores, so CI leaves it out; the closing
-note of issue 10 records its measured run). At each texture a direct estimate with an interval
-several times tighter than a rare-event one is the reference; then ``SEEDS`` independent runs
-of ``mfpt(..., "rare")`` (importance sampling from the kernel's entrance distribution) must
-cover it with their 95 % intervals in 85-100 % of the runs: with 20 runs that is 17 or more
-(a correct 95 % interval passes with probability 0.98; one covering 75 % of the time passes
-with probability 0.23, one covering 60 % with 0.016). The run-to-run spread of the estimates
-must also match their stated widths (the intervals are not padded): the standard deviation of
-the log estimates lies within a factor 2 of the mean stated log half-width / 1.96.
+Selected by ``-m calibration`` (13 minutes on 2 cores at the last measurement, so CI leaves it
+out; the closing notes of issue 10 record its measured runs). At each texture a direct estimate
+with an interval several times tighter than a rare-event one is the reference; then ``SEEDS``
+independent runs of ``mfpt(..., "rare")`` (importance sampling from the kernel's entrance
+distribution) must cover it with their 95 % intervals in 85-100 % of the runs: with 20 runs that
+is 17 or more (a correct 95 % interval passes with probability 0.98; one covering 75 % of the
+time passes with probability 0.23, one covering 60 % with 0.016). The run-to-run spread of the
+estimates must also match their stated widths (the intervals are not padded): the standard
+deviation of the log estimates lies within a factor 2 of the mean stated log half-width / 1.96.
 """
 
 from __future__ import annotations
