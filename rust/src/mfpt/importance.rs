@@ -90,15 +90,7 @@ pub enum IsProposal {
 }
 
 impl IsProposal {
-    /// `"tail_bins"` or `"mixture"`.
-    pub fn name(self) -> &'static str {
-        match self {
-            IsProposal::TailBins => "tail_bins",
-            IsProposal::Mixture => "mixture",
-        }
-    }
-
-    /// The proposal called `name`.
+    /// The proposal called `name` (`"mixture"` or `"tail_bins"`).
     pub fn parse(name: &str) -> Result<IsProposal> {
         match name {
             "tail_bins" => Ok(IsProposal::TailBins),

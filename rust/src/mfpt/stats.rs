@@ -167,8 +167,8 @@ pub fn lognormal_ci95(estimate: f64, rel: f64, defined: bool) -> (f64, f64) {
 /// weights have a finite variance and the central limit interval of their mean is sound;
 /// `0.5 <= k < 1`: a finite mean but no finite variance, so the sample variance understates the
 /// spread and intervals built from it cover too rarely; `k >= 1`: not even the mean converges.
-/// Scale-free (the weights may be given up to a common factor). NaN when fewer than 5 weights
-/// are positive and finite.
+/// Scale-free (the weights may be given up to a common factor). NaN when fewer than 6 weights
+/// are positive and finite (the fit needs 5 exceedances over a sixth).
 pub fn pareto_k(weights: &[f64]) -> f64 {
     let mut w: Vec<f64> = weights
         .iter()
@@ -176,7 +176,7 @@ pub fn pareto_k(weights: &[f64]) -> f64 {
         .filter(|x| x.is_finite() && *x > 0.0)
         .collect();
     let n = w.len();
-    if n < 5 {
+    if n < 6 {
         return f64::NAN;
     }
     w.sort_by(|a, b| a.total_cmp(b));
@@ -264,6 +264,9 @@ mod tests {
         let k = pareto_k(&w);
         assert!(k < 0.3, "log-normal(0.5) weights read k = {k}");
         assert!(pareto_k(&[1.0, 2.0]).is_nan());
+        // the smallest samples: too few is NaN, six is a finite estimate (no panic)
+        assert!(pareto_k(&[1.0, 2.0, 3.0, 4.0, 5.0]).is_nan());
+        assert!(pareto_k(&[1.0, 2.0, 3.0, 4.0, 5.0, 9.0]).is_finite());
     }
 
     /// The normal tail against tabulated values (Abramowitz & Stegun 26.2.3 and the asymptotic
