@@ -53,6 +53,23 @@ def _interrupt(proc: subprocess.Popen[str], ready: str) -> tuple[int, str, float
     return proc.returncode, err, time.monotonic() - t0
 
 
+def _ctrl_c_stops(setup: str, call: str) -> None:
+    """Run ``setup``, then the long ``call`` in a child; SIGINT must raise KeyboardInterrupt
+    out of it (the child exits 130) within 3 s."""
+    code = (
+        f"{setup}\n"
+        "print('ready', flush=True)\n"
+        "try:\n"
+        f"    {call}\n"
+        "except KeyboardInterrupt:\n"
+        "    print('stopped', flush=True)\n"
+        "    raise SystemExit(130)\n"
+    )
+    rc, err, dt = _interrupt(_start(code), "ready")
+    assert rc == 130, err
+    assert dt < 3.0
+
+
 def test_ctrl_c_stops_a_long_cli_simulate_with_exit_130() -> None:
     code = (
         "import sys\n"
@@ -67,31 +84,15 @@ def test_ctrl_c_stops_a_long_cli_simulate_with_exit_130() -> None:
 
 
 def test_ctrl_c_stops_a_limit_cycle_at_a_tiny_time_step() -> None:
-    code = (
+    _ctrl_c_stops(
         "from headstab_gym import Walker, WalkerParams\n"
-        "w = Walker('B', WalkerParams(dt=1e-7, integrator='rk4'))\n"
-        "print('ready', flush=True)\n"
-        "try:\n"
-        "    w.limit_cycle()\n"
-        "except KeyboardInterrupt:\n"
-        "    print('stopped', flush=True)\n"
-        "    raise SystemExit(130)\n"
+        "w = Walker('B', WalkerParams(dt=1e-7, integrator='rk4'))",
+        "w.limit_cycle()",
     )
-    rc, err, dt = _interrupt(_start(code), "ready")
-    assert rc == 130, err
-    assert dt < 3.0
 
 
 def test_ctrl_c_stops_the_flight_phase_mfpt() -> None:
-    code = (
-        "from headstab_gym import _core\n"
-        "print('ready', flush=True)\n"
-        "try:\n"
-        "    _core.flight_phase_mfpt('B', 0.03, episodes=10_000_000)\n"
-        "except KeyboardInterrupt:\n"
-        "    print('stopped', flush=True)\n"
-        "    raise SystemExit(130)\n"
+    _ctrl_c_stops(
+        "from headstab_gym import _core",
+        "_core.flight_phase_mfpt('B', 0.03, episodes=10_000_000)",
     )
-    rc, err, dt = _interrupt(_start(code), "ready")
-    assert rc == 130, err
-    assert dt < 3.0
