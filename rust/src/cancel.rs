@@ -60,17 +60,5 @@ pub fn check() -> Result<()> {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn request_then_clear() {
-        clear();
-        assert!(check().is_ok());
-        request();
-        assert!(matches!(check(), Err(HeadstabError::Interrupted)));
-        clear();
-        assert!(check().is_ok());
-    }
-}
+// The flag is process-wide, so its test lives in `rust/tests/cancel.rs`, a process of its own:
+// setting it here would interrupt whichever unit tests run beside it.
