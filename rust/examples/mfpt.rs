@@ -6,7 +6,7 @@
 //! cargo run --release --example mfpt -- table --model B --sigmas 0.005,0.01,0.02 --method rare
 //! cargo run --release --example mfpt -- speedup --model A --sigma 0.01 --episodes 2000
 //! ```
-//! Options: --method direct|renewal|rare|is (rare = AMS, is = importance sampling), --pilot N, --ce-updates N, --proposal mixture|tail_bins, --episodes N (direct episodes / renewal excursions),
+//! Options: --method direct|renewal|rare|is (rare = AMS, is = importance sampling), --pilot N, --ce-updates N, --proposal mixture|tail_bins|state_tilt, --episodes N (direct episodes / renewal excursions),
 //! --max-steps N, --seed S, --threads T, --q Q (kernel size, stationary Mahalanobis units),
 //! --particles N, --runs R, --paper-return (return test without a prior exit).
 

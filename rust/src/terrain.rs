@@ -156,6 +156,16 @@ impl TerrainNoise {
         Ok(())
     }
 
+    /// Draw the next slopes of this episode under `tilt` (a state-dependent measure set by the
+    /// process before each draw, [`crate::mfpt::state_tilt`]; the next restart goes back to the
+    /// tilt of [`TerrainNoise::set_tilt`]); recording on.
+    pub fn set_draw_tilt(&mut self, tilt: Tilt) -> Result<()> {
+        tilt.check()?;
+        self.source.tilt = tilt;
+        self.source.record = true;
+        Ok(())
+    }
+
     /// Draw the next slopes under the state-dependent `kick` (importance sampling with
     /// [`crate::mfpt::threshold`]; it overrides the tilt until cleared with `None` or the next
     /// restart); recording on.

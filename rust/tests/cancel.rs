@@ -18,7 +18,11 @@ fn a_stop_request_interrupts_walking_and_clearing_it_lets_walking_resume() {
 
     cancel::clear();
     assert!(cancel::check().is_ok());
-    assert_eq!(walk().unwrap().steps.len(), 3, "the limit cycle walks on flat ground");
+    assert_eq!(
+        walk().unwrap().steps.len(),
+        3,
+        "the limit cycle walks on flat ground"
+    );
 
     cancel::request();
     assert!(matches!(cancel::check(), Err(HeadstabError::Interrupted)));
@@ -29,5 +33,9 @@ fn a_stop_request_interrupts_walking_and_clearing_it_lets_walking_resume() {
 
     cancel::clear();
     assert!(cancel::check().is_ok());
-    assert_eq!(walk().unwrap().steps.len(), 3, "a withdrawn request leaves no trace");
+    assert_eq!(
+        walk().unwrap().steps.len(),
+        3,
+        "a withdrawn request leaves no trace"
+    );
 }

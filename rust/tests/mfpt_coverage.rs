@@ -308,6 +308,17 @@ fn is_tail_bins_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
     rare_is(p, &XI0, k, &opts).unwrap()
 }
 
+fn is_state_tilt_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
+    let opts = IsOptions {
+        pilot: 1000,
+        excursions: 5000,
+        seed,
+        proposal: IsProposal::StateTilt,
+        ..Default::default()
+    };
+    rare_is(p, &XI0, k, &opts).unwrap()
+}
+
 fn renewal_geo(g: &GeometricProcess, k: &Kernel, seed: u64) -> MfptResult {
     let opts = RenewalOptions {
         excursions: 2000,
@@ -389,6 +400,33 @@ fn is_tail_bins_covers_ar1() {
 }
 
 #[test]
+fn is_state_tilt_covers_ar1() {
+    let (p, k, m0, _) = ar1();
+    let c = coverage("IS state tilt AR(1)", m0, SEEDS, |s| {
+        is_state_tilt_ar1(&p, &k, s)
+    });
+    assert_band("IS state tilt AR(1)", c, SEEDS, BAND);
+}
+
+/// On the AR(1) chain the zero-variance kick from `x` is the slope beyond `limit - a x`:
+/// linear in the state, so the state tilt's family holds nearly optimal proposals and the
+/// mixture's does not. Over 50 seeds its intervals must be clearly narrower at the same sample
+/// (measured over 200: mean relative half-width 0.089 against 0.135).
+#[test]
+fn the_state_tilt_beats_the_mixture_where_the_optimal_kick_is_linear_in_the_state() {
+    let (p, k, _, _) = ar1();
+    let mean_rel =
+        |f: &dyn Fn(u64) -> MfptResult| (0..50).map(|s| f(s).relative_ci()).sum::<f64>() / 50.0;
+    let tilt = mean_rel(&|s| is_state_tilt_ar1(&p, &k, s));
+    let mixture = mean_rel(&|s| is_ar1(&p, &k, s));
+    eprintln!("mean relative half-width: state tilt {tilt:.3}, mixture {mixture:.3}");
+    assert!(
+        tilt < 0.8 * mixture,
+        "state tilt {tilt} vs mixture {mixture}"
+    );
+}
+
+#[test]
 fn renewal_covers_geometric() {
     let (g, k, exact) = geometric();
     let c = coverage("renewal geometric", exact, SEEDS, |s| {
@@ -419,6 +457,8 @@ const LONG_SEEDS: u64 = 2000;
 /// Measured (this file's configurations; seconds on 2 shared cores, release):
 /// direct AR(1) 94.7 % (3.4 s), renewal AR(1) 94.2 % (2.5 s), AMS AR(1) 92.8 % (5.8 s),
 /// IS AR(1) 94.2 % (12.7 s), IS under the tail bins AR(1) 94.4 % (17.4 s, on a busy machine),
+/// IS under the state tilt AR(1) 95.1 % (42.1 s; mean relative half-width 0.089 against the
+/// mixture's 0.135),
 /// renewal geometric 95.2 % (0.7 s), AMS geometric 96.1 % (0.7 s),
 /// IS geometric 95.0 % (1.9 s). AMS on AR(1) under-covers slightly (1857 of 2000, 4.4 sd below
 /// 95 %): its `p_f` from 8 runs is right-skewed, and `1 / p_f` is not well described by the
@@ -451,6 +491,12 @@ fn coverage_2000_seeds() {
         (
             "IS tail bins AR(1)",
             coverage("IS tail bins AR(1)", m0, n, |s| is_tail_bins_ar1(&p, &k, s)),
+        ),
+        (
+            "IS state tilt AR(1)",
+            coverage("IS state tilt AR(1)", m0, n, |s| {
+                is_state_tilt_ar1(&p, &k, s)
+            }),
         ),
         (
             "renewal geometric",

@@ -3,7 +3,10 @@
 //! ([`Ar1Process`], MFPT from a first-passage integral equation, see `tests/mfpt_coverage.rs`).
 //! Both draw their randomness from a [`TerrainNoise`], so both support importance sampling.
 
+use std::sync::Arc;
+
 use super::process::{StepOutcome, StepProcess, Stream};
+use super::state_tilt::StateTilt;
 use super::stats::normal_quantile;
 use crate::error::{HeadstabError, Result};
 use crate::events::{Fall, FallReason};
@@ -89,6 +92,8 @@ pub struct Ar1Process {
     x: f64,
     noise: TerrainNoise,
     steps: u64,
+    state_tilt: Option<Arc<StateTilt>>,
+    draw_states: Vec<[f64; NXI]>,
 }
 
 impl Ar1Process {
@@ -107,6 +112,8 @@ impl Ar1Process {
             x: 0.0,
             noise,
             steps: 0,
+            state_tilt: None,
+            draw_states: Vec::new(),
         })
     }
 
@@ -122,9 +129,15 @@ impl StepProcess for Ar1Process {
         self.noise.restart(stream);
         self.x = xi[0];
         self.steps = 0;
+        self.draw_states.clear();
         Ok(())
     }
     fn step(&mut self) -> Result<StepOutcome> {
+        if let Some(t) = &self.state_tilt {
+            let here = self.section();
+            self.noise.set_draw_tilt(t.tilt_at(&here))?;
+            self.draw_states.push(here);
+        }
         let x = self.a * self.x + self.noise.slope();
         if x.abs() > self.limit {
             return Ok(StepOutcome::Fall(Fall {
@@ -154,5 +167,12 @@ impl StepProcess for Ar1Process {
     }
     fn noise_mut(&mut self) -> Option<&mut TerrainNoise> {
         Some(&mut self.noise)
+    }
+    fn set_state_tilt(&mut self, proposal: Option<Arc<StateTilt>>) -> Result<()> {
+        self.state_tilt = proposal;
+        Ok(())
+    }
+    fn draw_states(&self) -> &[[f64; NXI]] {
+        &self.draw_states
     }
 }

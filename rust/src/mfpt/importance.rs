@@ -18,7 +18,10 @@
 //! large slopes), which is the regime where a per-step tilt works; the relative error grows
 //! slowly with `1 / p_f` instead of like it. [`IsProposal::TailBins`] fits the log-tail
 //! histogram of [`super::tail_bins`] instead of the mixture, started with equal bin masses
-//! after the untilted first pilot iteration (no inflation phase). The diagnostics report the
+//! after the untilted first pilot iteration (no inflation phase). [`IsProposal::StateTilt`]
+//! runs the mixture's pilot, then `ce_updates` more iterations fitting the state tilt of
+//! [`super::state_tilt`] (kick means linear in the pre-impact state) from the fitted mixture,
+//! and draws the final excursions under it. The diagnostics report the
 //! effective number of falls, the Pareto tail index of their weights
 //! ([`super::stats::pareto_k`]) and the largest weight's share.
 
@@ -30,6 +33,7 @@ use serde::{Deserialize, Serialize};
 
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
+use super::state_tilt::StateTilt;
 use super::stats::{clustered_se, mean_var, pareto_k};
 use super::tail_bins::{SharedTailBins, TailBins};
 use super::threshold::ThresholdProposal;
@@ -42,6 +46,7 @@ use crate::section::NXI;
 
 const TAG_CE: u64 = 0x6365_6365;
 const TAG_IS: u64 = 0x6973_6973;
+const TAG_STATE: u64 = 0x7374_6174;
 /// Scale factor of the inflation phase.
 const INFLATE: f64 = 1.3;
 /// Smallest weight of the nominal component in the fitted mixture (likelihood ratio of a
@@ -87,6 +92,11 @@ pub enum IsProposal {
     /// The log-tail histogram ([`super::tail_bins`]), started with equal bin masses (measured:
     /// not better than the mixture below sigma 0.015, so not the default).
     TailBins,
+    /// The mixture, then the state tilt ([`super::state_tilt`]: kick means linear in the
+    /// pre-impact state, near and far regimes) fitted by `ce_updates` more cross-entropy
+    /// iterations from it. Needs a process that shows the proposal its states
+    /// ([`StepProcess::set_state_tilt`]).
+    StateTilt,
 }
 
 impl IsProposal {
@@ -95,9 +105,10 @@ impl IsProposal {
         match name {
             "tail_bins" => Ok(IsProposal::TailBins),
             "mixture" => Ok(IsProposal::Mixture),
+            "state_tilt" => Ok(IsProposal::StateTilt),
             other => Err(HeadstabError::arg(
                 "proposal",
-                format!("'tail_bins', 'mixture' or 'threshold' expected, got {other:?}"),
+                format!("'mixture', 'tail_bins' or 'state_tilt' expected, got {other:?}"),
             )),
         }
     }
@@ -125,6 +136,8 @@ struct WeightedExcursion {
     ex: Excursion,
     log_w: f64,
     draws: Vec<f64>,
+    /// The pre-impact states of the draws (under a state tilt; else empty).
+    states: Vec<[f64; NXI]>,
 }
 
 fn weighted_excursion<P: StepProcess>(
@@ -150,6 +163,7 @@ fn weighted_excursion<P: StepProcess>(
         ex,
         log_w: p.log_weight(),
         draws: p.noise_draws().to_vec(),
+        states: p.draw_states().to_vec(),
     })
 }
 
@@ -405,6 +419,44 @@ fn is_estimate<P: StepProcess>(
             break;
         }
     }
+    let mut state_tilt: Option<Arc<StateTilt>> = None;
+    if proposal.is_none() && opts.proposal == IsProposal::StateTilt {
+        // from the fitted mixture, `ce_updates` cross-entropy updates of the state tilt
+        let mut st = Arc::new(StateTilt::from_tilt(&tilt, kernel)?);
+        proc_.set_state_tilt(Some(st.clone()))?;
+        for u in 0..opts.ce_updates {
+            let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, |i| {
+                vec![TAG_STATE, u, i]
+            })?;
+            ce_done += 1;
+            for w in &pilot {
+                total_steps += w.ex.steps;
+                censored += (w.ex.end == ExcursionEnd::Censored) as u64;
+            }
+            let elite: Vec<&WeightedExcursion> = pilot.iter().filter(|w| is_fall(w)).collect();
+            last_fall_frac = elite.len() as f64 / pilot.len() as f64;
+            if elite.len() < 10 {
+                continue; // too few falls to fit: another pilot under the same proposal
+            }
+            let lw_max = elite
+                .iter()
+                .map(|w| w.log_w)
+                .fold(f64::NEG_INFINITY, f64::max);
+            let samples: Vec<_> = elite
+                .iter()
+                .map(|w| {
+                    (
+                        (w.log_w - lw_max).exp(),
+                        w.states.as_slice(),
+                        w.draws.as_slice(),
+                    )
+                })
+                .collect();
+            st = Arc::new(st.fit(&samples)?);
+            proc_.set_state_tilt(Some(st.clone()))?;
+        }
+        state_tilt = Some(st);
+    }
     if let Some(p) = &proposal {
         proc_ = proto.clone();
         proc_.set_threshold_proposal(Some(p.clone()))?;
@@ -458,6 +510,19 @@ fn is_estimate<P: StepProcess>(
             p.at_cycle.down.unwrap_or(f64::NAN),
         );
         diag.insert("threshold_hazard_at_cycle".into(), p.hazard_at_cycle());
+    } else if let Some(st) = &state_tilt {
+        let coef = st.largest_slope_coefficients();
+        for (g, name) in ["near", "far"].iter().enumerate() {
+            let r = &st.regimes[g];
+            diag.insert(format!("state_{name}_base"), r.base);
+            for (c, k) in r.kicks.iter().enumerate() {
+                diag.insert(format!("state_{name}_kick{c}_weight"), k.weight);
+                diag.insert(format!("state_{name}_kick{c}_intercept"), k.coef[0]);
+                diag.insert(format!("state_{name}_kick{c}_scale"), k.scale);
+            }
+            diag.insert(format!("state_{name}_largest_coefficient"), coef[g]);
+        }
+        diag.insert("state_far_distance".into(), st.far_distance);
     } else if let Some(b) = &bins {
         let (up, down) = b.kick_masses();
         diag.insert("bins_base".into(), b.base);
@@ -517,6 +582,10 @@ fn is_estimate<P: StepProcess>(
             if proposal.is_some() {
                 "p_f by importance sampling of the standardised slopes under the state-dependent \
                  fall-threshold proposal; falls counted under it"
+                    .into()
+            } else if state_tilt.is_some() {
+                "p_f by importance sampling of the standardised slopes under the state tilt \
+                 (kick means linear in the pre-impact state) fitted by cross-entropy"
                     .into()
             } else if bins.is_some() {
                 "p_f by importance sampling of the standardised slopes under the log-tail \

@@ -26,7 +26,9 @@
 //!   makes its intervals cover direct Monte Carlo on Model B at sigma 0.02 and 0.0175 (19 of 20
 //!   seeds each). At sigma <= 0.0125 its weights become heavy-tailed (under 100 effective
 //!   falls) and runs disagree beyond their intervals; the state-dependent [`threshold`]
-//!   proposal does not fix that, and the [`mesh`] method gives orders of magnitude only.
+//!   proposal does not fix that, and the [`mesh`] method gives orders of magnitude only. The
+//!   [`state_tilt`] proposal (kick means linear in the state, fitted by cross-entropy) made
+//!   five seeds agree at sigma 0.01 (1.4e8-1.6e8), not all of them reliable yet.
 //! - [`ams`] ([`mfpt_ams()`], `which = "ams"` in Python; its results say `method = "rare_ams"`):
 //!   renewal + adaptive multilevel splitting (AMS) of `p_f` with the
 //!   kernel's Mahalanobis distance as the score. Unbiased for any score, cost ~ `N log(1/p_f)`,
@@ -47,7 +49,8 @@
 //!
 //! Layout: [`process`] (the [`StepProcess`] trait, [`Stream`], [`WalkerProcess`]), [`tilt`]
 //! (the changes of measure), [`chains`] (synthetic test chains), [`entrance`] (the start
-//! states of the excursions), [`threshold`] (the fall-threshold proposal), the estimators
+//! states of the excursions), [`threshold`] (the fall-threshold proposal), [`tail_bins`] and
+//! [`state_tilt`] (two more importance-sampling proposals), the estimators
 //! ([`direct`](mod@direct), [`renewal`](mod@renewal), [`ams`], [`importance`]) sharing this
 //! module's prologue (`EstimatorRun::start`: the sigma, start-state and count checks) and
 //! epilogue (`EstimatorRun::finish`: the [`MfptResult`]); the terrain noise the processes draw
@@ -62,6 +65,7 @@ pub mod kernel;
 pub mod mesh;
 pub mod process;
 pub mod renewal;
+pub mod state_tilt;
 pub mod stats;
 pub mod tail_bins;
 pub mod threshold;

@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 
 use std::sync::Arc;
 
+use super::state_tilt::StateTilt;
 use super::tail_bins::SharedTailBins;
 use super::threshold::ThresholdProposal;
 use super::tilt::Tilt;
@@ -162,6 +163,22 @@ pub trait StepProcess: Clone + Send + Sync {
             "this process does not support the state-dependent (threshold) proposal",
         ))
     }
+    /// Draw every slope under the state tilt ([`super::state_tilt`]; `None`: back to the
+    /// tilt), from the next `reset` on, recording the pre-impact state of every draw
+    /// ([`draw_states`](StepProcess::draw_states)). Only a process that can show the proposal
+    /// the state each slope is drawn in supports it ([`WalkerProcess`]).
+    fn set_state_tilt(&mut self, proposal: Option<Arc<StateTilt>>) -> Result<()> {
+        let _ = proposal;
+        Err(HeadstabError::arg(
+            "proposal",
+            "this process does not support the state-dependent (state_tilt) proposal",
+        ))
+    }
+    /// The pre-impact states the draws since `reset` were made in (under a state tilt; else
+    /// empty).
+    fn draw_states(&self) -> &[[f64; NXI]] {
+        &[]
+    }
 }
 
 /// The exact walker (any model, parameters and built-in [`crate::NeckDrive`]) on
@@ -172,6 +189,8 @@ pub struct WalkerProcess<'w> {
     walker: &'w Walker,
     noise: TerrainNoise,
     proposal: Option<Arc<ThresholdProposal>>,
+    state_tilt: Option<Arc<StateTilt>>,
+    draw_states: Vec<[f64; NXI]>,
     state: Option<WalkerState>,
     xi: [f64; NXI],
 }
@@ -183,6 +202,8 @@ impl<'w> WalkerProcess<'w> {
             walker,
             noise: TerrainNoise::new(sigma)?,
             proposal: None,
+            state_tilt: None,
+            draw_states: Vec::new(),
             state: None,
             xi: [0.0; NXI],
         })
@@ -197,14 +218,25 @@ impl<'w> WalkerProcess<'w> {
     pub fn state(&self) -> Option<&WalkerState> {
         self.state.as_ref()
     }
+
+    /// Before a draw in the pre-impact state `xi`: the state-dependent measures take it.
+    fn before_draw(&mut self, xi: &[f64; NXI]) -> Result<()> {
+        if let Some(p) = &self.proposal {
+            self.noise.set_tail_kick(Some(p.kick(xi)))?;
+        }
+        if let Some(t) = &self.state_tilt {
+            self.noise.set_draw_tilt(t.tilt_at(xi))?;
+            self.draw_states.push(*xi);
+        }
+        Ok(())
+    }
 }
 
 impl StepProcess for WalkerProcess<'_> {
     fn reset(&mut self, xi: &[f64; NXI], stream: Stream) -> Result<()> {
         self.noise.restart(stream);
-        if let Some(p) = &self.proposal {
-            self.noise.set_tail_kick(Some(p.kick(xi)))?;
-        }
+        self.draw_states.clear();
+        self.before_draw(xi)?;
         let first = self.noise.slope();
         self.state = Some(self.walker.start_after_heel_strike(xi, first)?);
         self.xi = *xi;
@@ -220,10 +252,11 @@ impl StepProcess for WalkerProcess<'_> {
         // pre-impact state the next slope is drawn in.
         match self.walker.integrate(st, f64::INFINITY, None)? {
             Advance::PreImpact => {
-                if let Some(proposal) = &self.proposal {
+                if self.proposal.is_some() || self.state_tilt.is_some() {
                     let xi = self.walker.section(st);
-                    self.noise.set_tail_kick(Some(proposal.kick(&xi)))?;
+                    self.before_draw(&xi)?;
                 }
+                let st = self.state.as_mut().expect("stepped above");
                 let rec = self.walker.complete_step(st, &mut self.noise);
                 self.xi = rec.xi;
                 Ok(StepOutcome::Step(rec.xi))
@@ -252,5 +285,14 @@ impl StepProcess for WalkerProcess<'_> {
     fn set_threshold_proposal(&mut self, proposal: Option<Arc<ThresholdProposal>>) -> Result<()> {
         self.proposal = proposal;
         Ok(())
+    }
+
+    fn set_state_tilt(&mut self, proposal: Option<Arc<StateTilt>>) -> Result<()> {
+        self.state_tilt = proposal;
+        Ok(())
+    }
+
+    fn draw_states(&self) -> &[[f64; NXI]] {
+        &self.draw_states
     }
 }

@@ -483,7 +483,11 @@ fn kernel_options(
             }
             "proposal" => {
                 let v: String = value.extract().map_err(|_| {
-                    arg_err(py, &key, "must be 'tail_bins', 'mixture' or 'threshold'")
+                    arg_err(
+                        py,
+                        &key,
+                        "must be 'mixture', 'tail_bins', 'state_tilt' or 'threshold'",
+                    )
                 })?;
                 k.threshold = v == "threshold";
                 if !k.threshold {
@@ -491,7 +495,7 @@ fn kernel_options(
                         arg_err(
                             py,
                             &key,
-                            format!("must be 'tail_bins', 'mixture' or 'threshold', got {v:?}"),
+                            format!("must be 'mixture', 'tail_bins', 'state_tilt' or 'threshold', got {v:?}"),
                         )
                     })?;
                 }
