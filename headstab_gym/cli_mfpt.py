@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from headstab_gym import cli_types as ct
-from headstab_gym.mfpt import METHODS, MfptResult, mfpt
+from headstab_gym.mfpt import METHODS, PROPOSALS, WALKER_PROPOSAL, MfptResult, mfpt
 
 
 def parse_sigmas(text: str) -> list[float]:
@@ -81,12 +81,21 @@ def run_mfpt(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         max_wall_s=args.max_wall_s,
         progress=not args.quiet,
+        **_proposal_option(args),
     )
     _print(r)
     if args.json:
         Path(args.json).write_text(json.dumps(r.to_dict(), indent=2))
         print(f"wrote {args.json}")
     return 0
+
+
+def _proposal_option(args: argparse.Namespace) -> dict[str, str]:
+    """``proposal=`` for ``mfpt()`` when ``--proposal`` was given (the estimator's default
+    otherwise); the direct and mesh methods draw no importance samples, so they get none."""
+    if args.proposal is None or args.method in ("direct", "mesh"):
+        return {}
+    return {"proposal": args.proposal}
 
 
 def _plot(rows: list[dict[str, Any]], path: Path) -> None:
@@ -156,6 +165,13 @@ def curve_key(t: dict[str, Any], sigma: float, args: argparse.Namespace) -> dict
         "episodes": args.episodes,
         "max_steps": args.max_steps,
         "max_wall_s": float(args.max_wall_s),
+        # the proposal in effect (the default named, so that a change of default recomputes);
+        # the direct and mesh methods sample none
+        **(
+            {}
+            if args.method in ("direct", "mesh")
+            else {"proposal": args.proposal or f"default ({WALKER_PROPOSAL} for A and B)"}
+        ),
     }
 
 
@@ -220,6 +236,7 @@ def run_curve(args: argparse.Namespace) -> int:
                 max_steps=key["max_steps"],
                 max_wall_s=key["max_wall_s"],
                 progress=not args.quiet,
+                **_proposal_option(args),
             )
             d = r.to_dict()
             d["method_requested"] = args.method
@@ -317,6 +334,12 @@ def _estimator_options(p: argparse.ArgumentParser, rel_ci_default: float) -> Non
         type=ct.positive_float,
         default=600.0,
         help="time budget (s) of one estimate: the rare-event sample grows until it is spent",
+    )
+    p.add_argument(
+        "--proposal",
+        choices=PROPOSALS,
+        default=None,
+        help="importance-sampling proposal (default: state_tilt for A and B, mixture otherwise)",
     )
 
 

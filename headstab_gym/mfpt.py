@@ -40,6 +40,17 @@ from headstab_gym._core import FALL_REASONS
 from headstab_gym.export import NativePolicy
 
 METHODS = ("auto", "direct", "renewal", "rare", "mesh")
+#: Importance-sampling proposals (the ``proposal`` option).
+PROPOSALS = ("mixture", "tail_bins", "state_tilt", "threshold")
+#: The proposal of the built-in walkers' importance sampling (``"rare"`` and ``"auto"``) when
+#: no ``proposal`` option is given: the state tilt (kick means linear in the pre-impact state).
+#: Policies and neck laws keep the core's default, the mixture (their processes do not show the
+#: proposal their states). Measured on Model B (closing note of issue 10, docs/MODEL.md section
+#: 9): calibrated like the mixture at sigma 0.02 and 0.0175 (18/20 and 20/20 intervals covering
+#: direct Monte Carlo, against 20/20 and 19/20), and at sigma 0.01 five seeds pairwise
+#: overlapping (1.37e8-1.61e8) where the mixture's five spread from 1.33e8 to 2.56e8 with two
+#: disjoint intervals.
+WALKER_PROPOSAL = "state_tilt"
 #: Largest terrain texture (rad) accepted (the core's bound).
 MAX_SIGMA = 0.5
 
@@ -402,10 +413,13 @@ def mfpt(
         excursions start: the kernel's entrance distribution, sampled by that many chains of
         that many excursions; importance sampling and splitting default to 2000 and 3,
         ``"renewal"`` to 0 generations, the paper's restart at the limit cycle); for
-        importance sampling ``proposal``: ``"mixture"`` (the default, the cross-entropy
-        Gaussian mixture), ``"tail_bins"`` (the cross-entropy log-tail histogram) or
-        ``"threshold"`` (the state-dependent fall-threshold proposal, built-in walkers only,
-        with ``kick_weight``, ``kick_margin`` and ``kick_horizon``).
+        importance sampling ``proposal``: ``"mixture"`` (the cross-entropy Gaussian mixture,
+        the default for policies and neck laws), ``"tail_bins"`` (the cross-entropy log-tail
+        histogram), ``"state_tilt"`` (the mixture with kick means linear in the pre-impact
+        state, near and far from the cycle, fitted by cross-entropy; built-in walkers only, and
+        their default: ``WALKER_PROPOSAL``) or ``"threshold"``
+        (the state-dependent fall-threshold proposal, built-in walkers only, with
+        ``kick_weight``, ``kick_margin`` and ``kick_horizon``).
     :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
     """
     if method not in METHODS:
@@ -435,6 +449,8 @@ def mfpt(
     if rare_method not in ("is", "ams"):
         raise ValueError(f"rare_method must be 'is' or 'ams', got {rare_method!r}")
     core_target, name = _resolve(target)
+    if isinstance(core_target, str) and method in ("rare", "auto") and rare_method == "is":
+        options.setdefault("proposal", WALKER_PROPOSAL)
     falls_needed = math.ceil((1.96 / rel_ci) ** 2)
     if core_target is None:
         if method not in ("auto", "direct"):

@@ -1,10 +1,11 @@
 """Calibration of the rare-event intervals on Model B, where direct Monte Carlo can check them.
 
-Selected by ``-m calibration`` (13 minutes on 2 cores at the last measurement, so CI leaves it
-out; the closing notes of issue 10 record its measured runs). At each texture a direct estimate
-with an interval several times tighter than a rare-event one is the reference; then ``SEEDS``
-independent runs of ``mfpt(..., "rare")`` (importance sampling from the kernel's entrance
-distribution) must cover it with their 95 % intervals in 85-100 % of the runs: with 20 runs that
+Selected by ``-m calibration`` (about 13 minutes on 2 cores per proposal at the last
+measurement, so CI leaves it out; the closing notes of issue 10 record its measured runs). At
+each texture a direct estimate with an interval several times tighter than a rare-event one is
+the reference; then ``SEEDS`` independent runs of ``mfpt(..., "rare")`` (importance sampling
+from the kernel's entrance distribution, under the default mixture proposal and under the state
+tilt) must cover it with their 95 % intervals in 85-100 % of the runs: with 20 runs that
 is 17 or more (a correct 95 % interval passes with probability 0.98; one covering 75 % of the
 time passes with probability 0.23, one covering 60 % with 0.016). The run-to-run spread of the
 estimates must also match their stated widths (the intervals are not padded): the standard
@@ -13,23 +14,35 @@ deviation of the log estimates lies within a factor 2 of the mean stated log hal
 
 from __future__ import annotations
 
+import functools
 import math
 import statistics
 
 import pytest
 
-from headstab_gym.mfpt import mfpt
+from headstab_gym.mfpt import MfptResult, mfpt
 
 pytestmark = pytest.mark.calibration
 
 SEEDS = 20
 
 
+@functools.cache
+def _reference(sigma: float, episodes: int) -> MfptResult:
+    return mfpt("B", sigma, "direct", episodes=episodes, seed=99, max_steps=1_000_000)
+
+
+@pytest.mark.parametrize("proposal", ["mixture", "state_tilt"])
 @pytest.mark.parametrize(("sigma", "episodes"), [(0.02, 6000), (0.0175, 4000)])
-def test_rare_event_intervals_cover_the_direct_value(sigma: float, episodes: int) -> None:
-    ref = mfpt("B", sigma, "direct", episodes=episodes, seed=99, max_steps=1_000_000)
+def test_rare_event_intervals_cover_the_direct_value(
+    sigma: float, episodes: int, proposal: str
+) -> None:
+    ref = _reference(sigma, episodes)
     assert ref.censored == 0, ref
-    runs = [mfpt("B", sigma, "rare", seed=1000 + s, max_wall_s=60.0) for s in range(SEEDS)]
+    runs = [
+        mfpt("B", sigma, "rare", seed=1000 + s, max_wall_s=60.0, proposal=proposal)
+        for s in range(SEEDS)
+    ]
     # the reference is much tighter than a single rare-event run
     assert ref.relative_ci < 0.5 * statistics.median(r.relative_ci for r in runs)
     covered = sum(r.ci95[0] <= ref.estimate <= r.ci95[1] for r in runs)
@@ -38,9 +51,9 @@ def test_rare_event_intervals_cover_the_direct_value(sigma: float, episodes: int
     spread = statistics.stdev(logs)
     mean = statistics.mean(r.estimate for r in runs)
     summary = (
-        f"sigma {sigma}: direct {ref.estimate:.1f} {ref.ci95}; rare mean {mean:.1f}, covered "
-        f"{covered}/{SEEDS}, log sd {spread:.3f} vs stated {stated:.3f}; reliable "
-        f"{sum(r.reliable for r in runs)}/{SEEDS}"
+        f"{proposal}, sigma {sigma}: direct {ref.estimate:.1f} {ref.ci95}; rare mean "
+        f"{mean:.1f}, covered {covered}/{SEEDS}, log sd {spread:.3f} vs stated {stated:.3f}; "
+        f"reliable {sum(r.reliable for r in runs)}/{SEEDS}"
     )
     print(summary)
     assert covered >= 17, summary

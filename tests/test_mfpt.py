@@ -261,3 +261,16 @@ def test_tail_bin_proposal_agrees_with_direct_monte_carlo() -> None:
     assert "tail_bins" not in tb.method and any("log-tail" in n for n in tb.notes)
     with pytest.raises(InvalidArgumentError, match="proposal"):
         mfpt("A", 0.01, "rare", proposal="gaussian", excursions=100)
+
+
+def test_state_tilt_proposal_agrees_with_direct_monte_carlo() -> None:
+    """Importance sampling under the state tilt (kick means linear in the pre-impact state)
+    against a second method, direct Monte Carlo on Model A at sigma 0.01 (MFPT about 49): the
+    two intervals overlap; both regimes stay defensive (nominal share >= 0.9 near the cycle,
+    >= 0.5 far from it)."""
+    st = mfpt("A", 0.01, "rare", proposal="state_tilt", excursions=10_000, seed=3)
+    direct = mfpt("A", 0.01, "direct", episodes=3000, seed=3)
+    assert st.ci95[0] < direct.ci95[1] and direct.ci95[0] < st.ci95[1], (st, direct)
+    d = st.diagnostics
+    assert d["state_near_base"] >= 0.9 - 1e-12 and d["state_far_base"] >= 0.5 - 1e-12
+    assert any("state tilt" in n for n in st.notes)

@@ -181,3 +181,21 @@ def test_a_point_given_twice_is_computed_once(tmp_path, monkeypatch) -> None:
     assert main(_args(out, models="A,A", sigmas="0.05,0.05")) == 0
     assert count.calls == [("A", 0.05)]
     assert len(_json(out)) == 1 and len(_csv(out)) == 1
+
+
+def test_a_proposal_reaches_the_estimator_and_is_part_of_the_key(tmp_path) -> None:
+    """``--proposal`` is passed to importance sampling (its note names the state tilt) and is
+    part of the resume key; the direct method, which samples no proposal, gets none and keeps
+    the key older checkpoints hold."""
+    out = tmp_path / "c"
+    args = _args(out, "--proposal", "state_tilt", sigmas="0.05")
+    args[args.index("direct")] = "rare"
+    assert main(args) == 0
+    (row,) = _json(out)
+    assert row["key"]["proposal"] == "state_tilt"
+    assert any("state tilt" in n for n in row["notes"])
+    assert main(_args(out, "--proposal", "state_tilt", sigmas="0.05")) == 0
+    direct = [r for r in _json(out) if r["key"]["method"] == "direct"]
+    assert len(direct) == 1 and "proposal" not in direct[0]["key"]
+    with pytest.raises(SystemExit):
+        main(_args(out, "--proposal", "gaussian"))
