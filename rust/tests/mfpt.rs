@@ -9,8 +9,8 @@ mod common;
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::{
     direct, kernel::DEFAULT_RANK_TOL, mfpt_ams, rare_is, renewal, walker_kernel, AmsOptions,
-    Ar1Process, DirectOptions, GeometricProcess, IsOptions, Kernel, MfptResult, RenewalOptions,
-    StepOutcome, StepProcess, Stream, Tilt, WalkerProcess,
+    Ar1Process, DirectOptions, GeometricProcess, IsOptions, IsProposal, Kernel, MfptResult,
+    RenewalOptions, StepOutcome, StepProcess, Stream, Tilt, WalkerProcess,
 };
 use headstab::{HeadstabError, Model, Walker};
 
@@ -559,6 +559,21 @@ fn bad_inputs_are_invalid_arguments() {
     assert_arg(
         rare_is(&Deterministic { steps: 0 }, &XI0, &k, &IsOptions::default()),
         "tilt",
+    );
+    // the state tilt needs a process that shows its states: refused, naming the option
+    let g = GeometricProcess::new(0.05).unwrap();
+    let unit = Kernel::new(vec![0], vec![0.0], &[vec![1.0]], 1.0, 0.0, "unit").unwrap();
+    assert_arg(
+        rare_is(
+            &g,
+            &XI0,
+            &unit,
+            &IsOptions {
+                proposal: IsProposal::StateTilt,
+                ..Default::default()
+            },
+        ),
+        "proposal",
     );
     assert_arg(
         Kernel::new(vec![0], vec![0.0], &[vec![1.0]], 0.0, 0.0, "x"),

@@ -325,6 +325,10 @@ fn is_estimate<P: StepProcess>(
             format!("must be in (0, 1), got {}", opts.elite),
         ));
     }
+    if proposal.is_none() && opts.proposal == IsProposal::StateTilt {
+        // refuse a process that cannot show its states before any excursion is run
+        proto.clone().set_state_tilt(None)?;
+    }
     let pool = EntrancePool::build(
         proto,
         xi_l,
