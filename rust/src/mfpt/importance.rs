@@ -146,6 +146,7 @@ fn weighted_excursion<P: StepProcess>(
     kernel: &Kernel,
     stream: Stream,
     opts: &IsOptions,
+    keep_draws: bool,
 ) -> Result<WeightedExcursion> {
     let mut p = proto.clone();
     p.reset(start, stream)?;
@@ -162,8 +163,17 @@ fn weighted_excursion<P: StepProcess>(
     Ok(WeightedExcursion {
         ex,
         log_w: p.log_weight(),
-        draws: p.noise_draws().to_vec(),
-        states: p.draw_states().to_vec(),
+        // the pilots' draws feed the fits; the final excursions need only their weights
+        draws: if keep_draws {
+            p.noise_draws().to_vec()
+        } else {
+            Vec::new()
+        },
+        states: if keep_draws {
+            p.draw_states().to_vec()
+        } else {
+            Vec::new()
+        },
     })
 }
 
@@ -173,6 +183,7 @@ fn batch<P: StepProcess>(
     kernel: &Kernel,
     opts: &IsOptions,
     n: u64,
+    keep_draws: bool,
     path: impl Fn(u64) -> Vec<u64> + Sync,
 ) -> Result<Vec<WeightedExcursion>> {
     (0..n)
@@ -184,6 +195,7 @@ fn batch<P: StepProcess>(
                 kernel,
                 Stream::derive(opts.seed, &path(i)),
                 opts,
+                keep_draws,
             )
         })
         .collect()
@@ -351,7 +363,7 @@ fn is_estimate<P: StepProcess>(
     let mut inflation = 1.0f64;
     let mut bins: Option<SharedTailBins> = None;
     for k in 0..opts.ce_iters {
-        let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, |i| {
+        let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
             vec![TAG_CE, k, i]
         })?;
         ce_done += 1;
@@ -429,7 +441,7 @@ fn is_estimate<P: StepProcess>(
         let mut st = Arc::new(StateTilt::from_tilt(&tilt, kernel)?);
         proc_.set_state_tilt(Some(st.clone()))?;
         for u in 0..opts.ce_updates {
-            let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, |i| {
+            let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
                 vec![TAG_STATE, u, i]
             })?;
             ce_done += 1;
@@ -465,7 +477,7 @@ fn is_estimate<P: StepProcess>(
         proc_ = proto.clone();
         proc_.set_threshold_proposal(Some(p.clone()))?;
     }
-    let fin = batch(&proc_, &pool, kernel, opts, opts.excursions, |i| {
+    let fin = batch(&proc_, &pool, kernel, opts, opts.excursions, false, |i| {
         vec![TAG_IS, i]
     })?;
     let mut reasons = empty_reasons();

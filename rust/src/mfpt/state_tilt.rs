@@ -263,6 +263,8 @@ impl StateTilt {
                         reg.kicks[c].weight = 0.0;
                         continue;
                     }
+                    // the weight is updated even if the regression below fails
+                    reg.kicks[c].weight = (1.0 - base) * mass[c + 1] / kick_mass;
                     let mut a = DMatrix::from_row_slice(nf, nf, &xtx[c]);
                     for i in 1..nf {
                         a[(i, i)] += RIDGE * mass[c + 1];
@@ -277,7 +279,7 @@ impl StateTilt {
                         ss += r[c + 1] * (e - m) * (e - m);
                     }
                     reg.kicks[c] = LinearKick {
-                        weight: (1.0 - base) * mass[c + 1] / kick_mass,
+                        weight: reg.kicks[c].weight,
                         coef: beta.iter().cloned().collect(),
                         scale: (ss / mass[c + 1]).max(MIN_SCALE * MIN_SCALE).sqrt(),
                     };
