@@ -93,9 +93,16 @@ def run_mfpt(args: argparse.Namespace) -> int:
 def _proposal_option(args: argparse.Namespace) -> dict[str, str]:
     """``proposal=`` for ``mfpt()`` when ``--proposal`` was given (the estimator's default
     otherwise); the direct and mesh methods draw no importance samples, so they get none."""
-    if args.proposal is None or args.method in ("direct", "mesh"):
+    if args.proposal is None or _samples_no_proposal(args):
         return {}
     return {"proposal": args.proposal}
+
+
+def _samples_no_proposal(args: argparse.Namespace) -> bool:
+    return args.method in ("direct", "mesh")
+
+
+_DEFAULT_PROPOSAL_KEY = f"default ({WALKER_PROPOSAL} for A and B)"
 
 
 def _plot(rows: list[dict[str, Any]], path: Path) -> None:
@@ -165,12 +172,10 @@ def curve_key(t: dict[str, Any], sigma: float, args: argparse.Namespace) -> dict
         "episodes": args.episodes,
         "max_steps": args.max_steps,
         "max_wall_s": float(args.max_wall_s),
-        # the proposal in effect (the default named, so that a change of default recomputes);
-        # the direct and mesh methods sample none
+        # the proposal in effect (the default named, so that a change of default recomputes)
         **(
-            {}
-            if args.method in ("direct", "mesh")
-            else {"proposal": args.proposal or f"default ({WALKER_PROPOSAL} for A and B)"}
+            _proposal_option(args)
+            or ({} if _samples_no_proposal(args) else {"proposal": _DEFAULT_PROPOSAL_KEY})
         ),
     }
 

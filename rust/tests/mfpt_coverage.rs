@@ -287,36 +287,28 @@ fn ams_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
     mfpt_ams(p, &XI0, k, &opts).unwrap()
 }
 
-fn is_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
+/// Importance sampling on the AR(1) chain under `proposal`.
+fn is_ar1_with(p: &Ar1Process, k: &Kernel, seed: u64, proposal: IsProposal) -> MfptResult {
     let opts = IsOptions {
         pilot: 1000,
         excursions: 5000,
         seed,
+        proposal,
         ..Default::default()
     };
     rare_is(p, &XI0, k, &opts).unwrap()
+}
+
+fn is_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
+    is_ar1_with(p, k, seed, IsProposal::Mixture)
 }
 
 fn is_tail_bins_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
-    let opts = IsOptions {
-        pilot: 1000,
-        excursions: 5000,
-        seed,
-        proposal: IsProposal::TailBins,
-        ..Default::default()
-    };
-    rare_is(p, &XI0, k, &opts).unwrap()
+    is_ar1_with(p, k, seed, IsProposal::TailBins)
 }
 
 fn is_state_tilt_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
-    let opts = IsOptions {
-        pilot: 1000,
-        excursions: 5000,
-        seed,
-        proposal: IsProposal::StateTilt,
-        ..Default::default()
-    };
-    rare_is(p, &XI0, k, &opts).unwrap()
+    is_ar1_with(p, k, seed, IsProposal::StateTilt)
 }
 
 fn renewal_geo(g: &GeometricProcess, k: &Kernel, seed: u64) -> MfptResult {

@@ -51,7 +51,7 @@ const TAG_STATE: u64 = 0x7374_6174;
 const INFLATE: f64 = 1.3;
 /// Smallest weight of the nominal component in the fitted mixture (likelihood ratio of a
 /// nominal draw <= 1 / MIN_BASE).
-const MIN_BASE: f64 = 0.9;
+pub(crate) const MIN_BASE: f64 = 0.9;
 /// Nominal weight of the equal-mass start of the tail-bin proposal.
 const BINS_START_BASE: f64 = 0.95;
 
@@ -203,12 +203,7 @@ fn batch<P: StepProcess>(
 
 /// Cross-entropy fit (weighted EM) of a defensive mixture `base N(0,1) + kick+ + kick-` to the
 /// draws of the falling excursions, weighted by their likelihood ratios.
-fn fit_mixture(elite: &[&WeightedExcursion], start: Option<Tilt>) -> Tilt {
-    let lw_max = elite
-        .iter()
-        .map(|w| w.log_w)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let wts: Vec<f64> = elite.iter().map(|w| (w.log_w - lw_max).exp()).collect();
+fn fit_mixture(elite: &[&WeightedExcursion], wts: &[f64], start: Option<Tilt>) -> Tilt {
     let mean_n = elite.iter().map(|w| w.draws.len() as f64).sum::<f64>() / elite.len() as f64;
     let mut t = start.unwrap_or_else(|| {
         let a = (1.0 / mean_n.max(1.0)).min(0.5);
@@ -285,6 +280,26 @@ fn fit_mixture(elite: &[&WeightedExcursion], start: Option<Tilt>) -> Tilt {
 
 fn is_fall(w: &WeightedExcursion) -> bool {
     matches!(w.ex.end, ExcursionEnd::Fall(_))
+}
+
+/// The falling excursions of a pilot and their likelihood ratios relative to the largest (the
+/// cross-entropy elite and weights).
+fn elite(pilot: &[WeightedExcursion]) -> (Vec<&WeightedExcursion>, Vec<f64>) {
+    let falls: Vec<&WeightedExcursion> = pilot.iter().filter(|w| is_fall(w)).collect();
+    let lw_max = falls
+        .iter()
+        .map(|w| w.log_w)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let wts = falls.iter().map(|w| (w.log_w - lw_max).exp()).collect();
+    (falls, wts)
+}
+
+/// Add a batch's steps and censored excursions to the run's tally.
+fn count(batch: &[WeightedExcursion], total_steps: &mut u64, censored: &mut u64) {
+    for w in batch {
+        *total_steps += w.ex.steps;
+        *censored += (w.ex.end == ExcursionEnd::Censored) as u64;
+    }
 }
 
 /// Rare-event MFPT estimate by cross-entropy importance sampling (module docs). `proto` must
@@ -367,10 +382,7 @@ fn is_estimate<P: StepProcess>(
             vec![TAG_CE, k, i]
         })?;
         ce_done += 1;
-        for w in &pilot {
-            total_steps += w.ex.steps;
-            censored += (w.ex.end == ExcursionEnd::Censored) as u64;
-        }
+        count(&pilot, &mut total_steps, &mut censored);
         if k == 0 {
             let ret: Vec<f64> = pilot
                 .iter()
@@ -397,19 +409,17 @@ fn is_estimate<P: StepProcess>(
             if falls < 10 {
                 continue; // too few falls to fit: another pilot under the same proposal
             }
-            let elite: Vec<(f64, &[f64])> = {
-                let lw_max = pilot
-                    .iter()
-                    .filter(|w| is_fall(w))
-                    .map(|w| w.log_w)
-                    .fold(f64::NEG_INFINITY, f64::max);
-                pilot
-                    .iter()
-                    .filter(|w| is_fall(w))
-                    .map(|w| ((w.log_w - lw_max).exp(), w.draws.as_slice()))
-                    .collect()
-            };
-            let b = Arc::new(bins.as_deref().expect("set at k = 0").fit(&elite, MIN_BASE));
+            let (falls, wts) = elite(&pilot);
+            let samples: Vec<(f64, &[f64])> = wts
+                .iter()
+                .zip(&falls)
+                .map(|(&w, ex)| (w, ex.draws.as_slice()))
+                .collect();
+            let b = Arc::new(
+                bins.as_deref()
+                    .expect("set at k = 0")
+                    .fit(&samples, MIN_BASE),
+            );
             proc_.set_tail_bins(Some(b.clone()))?;
             bins = Some(b);
             ce_phase += 1;
@@ -427,8 +437,8 @@ fn is_estimate<P: StepProcess>(
             continue;
         }
         // Cross-entropy phase: the elite are the falls; fit the defensive mixture by EM.
-        let elite: Vec<&WeightedExcursion> = pilot.iter().filter(|w| is_fall(w)).collect();
-        tilt = fit_mixture(&elite, if ce_phase == 0 { None } else { Some(tilt) });
+        let (falls, wts) = elite(&pilot);
+        tilt = fit_mixture(&falls, &wts, if ce_phase == 0 { None } else { Some(tilt) });
         proc_.set_tilt(tilt)?;
         ce_phase += 1;
         if ce_phase >= opts.ce_updates {
@@ -445,28 +455,16 @@ fn is_estimate<P: StepProcess>(
                 vec![TAG_STATE, u, i]
             })?;
             ce_done += 1;
-            for w in &pilot {
-                total_steps += w.ex.steps;
-                censored += (w.ex.end == ExcursionEnd::Censored) as u64;
-            }
-            let elite: Vec<&WeightedExcursion> = pilot.iter().filter(|w| is_fall(w)).collect();
-            last_fall_frac = elite.len() as f64 / pilot.len() as f64;
-            if elite.len() < 10 {
+            count(&pilot, &mut total_steps, &mut censored);
+            let (falls, wts) = elite(&pilot);
+            last_fall_frac = falls.len() as f64 / pilot.len() as f64;
+            if falls.len() < 10 {
                 continue; // too few falls to fit: another pilot under the same proposal
             }
-            let lw_max = elite
+            let samples: Vec<_> = wts
                 .iter()
-                .map(|w| w.log_w)
-                .fold(f64::NEG_INFINITY, f64::max);
-            let samples: Vec<_> = elite
-                .iter()
-                .map(|w| {
-                    (
-                        (w.log_w - lw_max).exp(),
-                        w.states.as_slice(),
-                        w.draws.as_slice(),
-                    )
-                })
+                .zip(&falls)
+                .map(|(&w, ex)| (w, ex.states.as_slice(), ex.draws.as_slice()))
                 .collect();
             st = Arc::new(st.fit(&samples)?);
             proc_.set_state_tilt(Some(st.clone()))?;

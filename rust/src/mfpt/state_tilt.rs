@@ -52,8 +52,8 @@ use crate::section::NXI;
 /// A state is far from the cycle when its kernel distance exceeds this many kernel thresholds
 /// `d0`.
 pub const FAR_KERNELS: f64 = 4.0;
-/// Smallest nominal share near the cycle (the cross-entropy mixture's bound).
-pub const MIN_BASE_NEAR: f64 = 0.9;
+/// Smallest nominal share near the cycle: the cross-entropy mixture's bound.
+pub const MIN_BASE_NEAR: f64 = super::importance::MIN_BASE;
 /// Smallest nominal share far from the cycle.
 pub const MIN_BASE_FAR: f64 = 0.5;
 /// Ridge penalty on the slope coefficients, relative to the responsibility mass of the kick.
