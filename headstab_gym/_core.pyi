@@ -15,6 +15,8 @@ SWEEP_GAINS: list[str]
 SWEEP_V_REF_SPLIT: float
 IS_DEFAULT_EXCURSIONS: int
 IS_DEFAULT_PILOT: int
+IS_MIN_ESS: float
+IS_MAX_PARETO_K: float
 
 class HeadstabError(Exception): ...
 

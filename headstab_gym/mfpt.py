@@ -48,8 +48,8 @@ PROPOSALS = ("mixture", "tail_bins", "state_tilt", "threshold")
 #: proposal their states). Measured on Model B (closing note of issue 10, docs/MODEL.md section
 #: 9): calibrated like the mixture at sigma 0.02 and 0.0175 (18/20 and 20/20 intervals covering
 #: direct Monte Carlo, against 20/20 and 19/20), and at sigma 0.01 five seeds pairwise
-#: overlapping (1.37e8-1.61e8) where the mixture's five spread from 1.33e8 to 2.56e8 with two
-#: disjoint intervals.
+#: overlapping (1.37e8-1.61e8, when each doubling still reran the pilot) where the mixture's
+#: five spread from 1.33e8 to 2.56e8 with two disjoint intervals.
 WALKER_PROPOSAL = "state_tilt"
 #: Largest terrain texture (rad) accepted (the core's bound).
 MAX_SIGMA = 0.5
@@ -89,21 +89,13 @@ def _count(name: str, v: Any, low: int = 1) -> int:
     return x
 
 
-#: Importance-sampling estimates with fewer effective falls than this are flagged unreliable.
-#: Measured on Model B: the calibrated runs (sigma 0.02 and 0.0175, 40 seeds, 38 of their
-#: intervals covering direct Monte Carlo) had 161 to 847 effective falls; at sigma 0.01 two
-#: unbiased proposals read 6.6e8 and 2.9e9 with 51 and 39 (earlier runs 1.1e8 to 3.0e8 with 6
-#: to 77): there the weights are heavy-tailed and the intervals narrower than the spread.
-MIN_ESS = 100.0
+#: Importance-sampling estimates with fewer effective falls than this are flagged unreliable
+#: (the core's ``importance::MIN_ESS``, where the measurements behind it are recorded).
+MIN_ESS: float = _core.IS_MIN_ESS
 #: Importance-sampling estimates whose fall weights have a Pareto tail index
 #: (``diagnostics["pareto_k"]``, Vehtari et al.'s PSIS diagnostic) at or above this are flagged
-#: unreliable: above 0.5 the weights have no finite variance and the interval's standard error
-#: understates the spread; 0.7 is PSIS's threshold of practical convergence. Measured on Model B
-#: (``benchmarks/rare_seeds.py``, five seeds each): sigma 0.02 read 0.37-0.56 (all five
-#: intervals overlapping, and 38 of 40 calibration intervals covering direct Monte Carlo); sigma
-#: 0.0125 read 0.51-0.75; sigma 0.01 read 0.61-0.94, where two seeds' intervals were disjoint
-#: although both had ESS above ``MIN_ESS``: both read k >= 0.8 and are flagged by this rule.
-MAX_PARETO_K = 0.7
+#: unreliable (the core's ``importance::MAX_PARETO_K``, with its measurements).
+MAX_PARETO_K: float = _core.IS_MAX_PARETO_K
 
 
 @dataclass(frozen=True)
@@ -397,11 +389,13 @@ def mfpt(
     :param max_steps: cap per direct episode; capped episodes are censored, never dropped.
     :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
     :param rare_method: ``"is"`` (importance sampling) or ``"ams"`` (multilevel splitting).
-    :param max_wall_s: the rare-event sample doubles (``"auto"``: at most three times;
-        ``"rare"`` with importance sampling and no ``excursions`` option: without limit) until
+    :param max_wall_s: the rare-event sample doubles (``"rare"`` without an ``excursions``
+        option, and ``"auto"`` from it; splitting under ``"auto"``: at most three times) until
         the interval is reliable and within ``rel_ci``, or the next doubling would end past this
-        budget (s); for a policy or neck law (never sent to the rare-event estimators, whose
-        kernel is the paper PD's) it is the budget of the direct episodes.
+        budget (s); importance sampling grows its final sample in place (one pilot, the proposal
+        refitted on the falls so far before each doubling), splitting reruns; for a policy or
+        neck law (never sent to the rare-event estimators, whose kernel is the paper PD's) it is
+        the budget of the direct episodes.
     :param budget_s: ``"direct"`` without ``episodes``: run episodes until the falls needed for
         ``rel_ci`` were seen or this many seconds passed (at most ``100 * falls needed``
         episodes); the estimate then rests on the episodes run (reported in ``episodes``).
@@ -419,7 +413,9 @@ def mfpt(
         state, near and far from the cycle, fitted by cross-entropy; built-in walkers only, and
         their default: ``WALKER_PROPOSAL``) or ``"threshold"``
         (the state-dependent fall-threshold proposal, built-in walkers only, with
-        ``kick_weight``, ``kick_margin`` and ``kick_horizon``).
+        ``kick_weight``, ``kick_margin`` and ``kick_horizon``); ``grow_rel_ci``,
+        ``grow_max_wall_s`` and ``grow_max_doublings`` grow importance sampling's final sample
+        in place from ``excursions`` (what ``"rare"`` sets from ``rel_ci`` and ``max_wall_s``).
     :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
     """
     if method not in METHODS:
@@ -544,7 +540,9 @@ def mfpt(
         progress,
         rel_ci,
         max_wall_s,
-        rounds=3,
+        # splitting reruns its whole sample: at most three times; importance sampling grows in
+        # place, bounded by max_wall_s alone
+        rounds=None if rare_method == "is" else 3,
     )
     notes = [*res.notes, "auto: wall time includes the pilot and every rare-event attempt"]
     return replace(res, notes=notes, wall_time_s=time.perf_counter() - t_auto)
@@ -600,16 +598,33 @@ def _rare_grown(
     rounds: int | None = None,
 ) -> MfptResult:
     """A rare-event estimate whose sample doubles (``excursions`` from the given value or the
-    core's ``IS_DEFAULT_EXCURSIONS``, and importance sampling's ``pilot`` from
-    ``IS_DEFAULT_PILOT``) until the interval is reliable and within ``rel_ci``, the next run
-    (about twice the last) would end past ``max_wall_s``, or ``rounds`` doublings were made
-    (``None``: no limit). Each run is a complete, independent estimate (the same seed, a larger
-    sample); the last one is returned, with the wall time of all of them."""
+    core's ``IS_DEFAULT_EXCURSIONS``) until the interval is reliable and within ``rel_ci``, the
+    next doubling would end past ``max_wall_s``, or ``rounds`` doublings were made (``None``: no
+    limit). Importance sampling grows its final sample in place, in the core
+    (``grow_rel_ci``, ``grow_max_wall_s``, ``grow_max_doublings``): the pilot runs once, the
+    proposal is refitted on the falls so far before each doubling, and it stops only when the
+    weight diagnostics were reliable at the last two sizes (a heavy tail's large weights are
+    rare; stopping at the first size that looks light favours samples that have not drawn
+    them). Splitting reruns, each run a
+    complete, independent estimate (the same seed, a larger sample); the last one is returned,
+    with the wall time of all of them."""
     t0 = time.perf_counter()
     opts = dict(options)
     opts.setdefault("excursions", _core.IS_DEFAULT_EXCURSIONS)
     if rare_method == "is":
-        opts.setdefault("pilot", _core.IS_DEFAULT_PILOT)
+        opts["grow_rel_ci"] = rel_ci
+        opts["grow_max_wall_s"] = max_wall_s
+        if rounds is not None:
+            opts["grow_max_doublings"] = rounds
+        res = _rare_or_renewal(core_target, name, sigma, seed, "rare", "is", params, opts, progress)
+        if res.relative_ci > rel_ci or not res.reliable:
+            notes = [
+                *res.notes,
+                f"rare: requested relative CI {rel_ci:g} with a reliable weight diagnostic not "
+                f"reached within max_wall_s = {max_wall_s:g} s",
+            ]
+            res = replace(res, notes=notes)
+        return replace(res, wall_time_s=time.perf_counter() - t0)
     label = f"MFPT {name} sigma={sigma:g} ({rare_method})"
     bar = _progress(None if rounds is None else rounds + 1, label, progress, unit="run")
     res = _rare_or_renewal(
@@ -624,8 +639,6 @@ def _rare_grown(
         if (rounds is not None and runs > rounds) or spent + 2.0 * res.wall_time_s > max_wall_s:
             break
         opts["excursions"] = int(opts["excursions"]) * 2
-        if rare_method == "is":
-            opts["pilot"] = int(opts["pilot"]) * 2
         res = _rare_or_renewal(
             core_target, name, sigma, seed, "rare", rare_method, params, opts, progress
         )

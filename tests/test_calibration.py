@@ -1,6 +1,6 @@
 """Calibration of the rare-event intervals on Model B, where direct Monte Carlo can check them.
 
-Selected by ``-m calibration`` (about 13 minutes on 2 cores per proposal at the last
+Selected by ``-m calibration`` (about 18 minutes on 2 cores per proposal at the last
 measurement, so CI leaves it out; the closing notes of issue 10 record its measured runs). At
 each texture a direct estimate with an interval several times tighter than a rare-event one is
 the reference; then ``SEEDS`` independent runs of ``mfpt(..., "rare")`` (importance sampling
@@ -33,7 +33,10 @@ def _reference(sigma: float, episodes: int) -> MfptResult:
 
 
 @pytest.mark.parametrize("proposal", ["mixture", "state_tilt"])
-@pytest.mark.parametrize(("sigma", "episodes"), [(0.02, 6000), (0.0175, 4000)])
+# sigma 0.02 needs the larger reference since the rare-event runs grow in place (half-widths
+# near 0.06): with 6000 episodes it read 439.0 [427.9, 450.2], 2 of its sds below a 16,000-episode
+# run (453.0 [446.0, 460.0], seed 7), and 16 of 20 state-tilt intervals covered it (mean 454.4)
+@pytest.mark.parametrize(("sigma", "episodes"), [(0.02, 16000), (0.0175, 4000)])
 def test_rare_event_intervals_cover_the_direct_value(
     sigma: float, episodes: int, proposal: str
 ) -> None:

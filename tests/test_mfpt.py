@@ -231,21 +231,30 @@ def test_the_python_package_parses_no_core_json() -> None:
     assert "json.loads" not in src and "import json" not in src
 
 
-def test_rare_doubles_its_sample_until_the_interval_is_met():
-    """``"rare"`` without ``excursions``: importance sampling from 10,000 excursions, doubled
-    until the interval is reliable and within ``rel_ci``. On Model A at sigma 0.03 one run gives
-    a relative half-width near 0.020, so asking for 0.016 takes a second run of twice the sample
-    (half-width / sqrt 2, near 0.014); an explicit ``excursions`` runs exactly once."""
+def test_rare_grows_its_sample_in_place_until_the_interval_is_met():
+    """``"rare"`` without ``excursions``: importance sampling from 10,000 final excursions,
+    doubled in place (the pilot run once, the proposal refitted on the falls so far) until the
+    interval is reliable and within ``rel_ci``. On Model A at sigma 0.03 one run gives a
+    relative half-width near 0.020, so asking for 0.016 takes one doubling (half-width about
+    0.020 / sqrt 2): 10,000 more final excursions, 1,000 more untilted ones for the mean return
+    length ``n_l`` (whose error would otherwise bound the width) and no second cross-entropy
+    pilot. An explicit ``excursions`` runs exactly that sample."""
     grown = mfpt("A", 0.03, "rare", rel_ci=0.016, max_wall_s=600.0, seed=1)
     once = mfpt("A", 0.03, "rare", excursions=10_000, seed=1)
     assert once.relative_ci > 0.016 and grown.relative_ci <= 0.016 and grown.reliable
-    assert grown.episodes > once.episodes
-    assert any("2 run(s)" in n for n in grown.notes), grown.notes
-    assert not any("run(s)" in n for n in once.notes)
-    # a budget too small for a second run: the first run's result, said to miss the target
+    assert grown.diagnostics["doublings"] == 1
+    # the final sample doubled (10,000 more) and n_l's untilted one (1,000 more); no new pilot
+    assert grown.episodes - once.episodes == 11_000
+    assert 0.55 < grown.relative_ci / once.relative_ci < 0.9  # about 1 / sqrt 2
+    assert grown.ci95[0] < once.ci95[1] and once.ci95[0] < grown.ci95[1]
+    assert any("grown in place" in n and "reached" in n for n in grown.notes), grown.notes
+    assert "doublings" not in once.diagnostics
+    # a budget too small for a doubling: the first sample's result, said to miss the target
     short = mfpt("A", 0.03, "rare", rel_ci=0.001, max_wall_s=1e-3, seed=1)
-    assert short.estimate == once.estimate
+    assert short.estimate == once.estimate and short.diagnostics["doublings"] == 0
     assert any("not reached" in n for n in short.notes), short.notes
+    with pytest.raises(ValueError, match="max_wall_s"):
+        mfpt("A", 0.03, "rare", excursions=100, grow_max_wall_s=-1.0, grow_rel_ci=0.1)
 
 
 def test_tail_bin_proposal_agrees_with_direct_monte_carlo() -> None:

@@ -29,8 +29,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use headstab::mfpt::{
-    direct, mfpt_ams, rare_is, renewal, AmsOptions, Ar1Process, DirectOptions, GeometricProcess,
-    IsOptions, IsProposal, Kernel, MfptResult, RenewalOptions,
+    direct, importance, mfpt_ams, rare_is, renewal, AmsOptions, Ar1Process, DirectOptions,
+    GeometricProcess, IsGrowth, IsOptions, IsProposal, Kernel, MfptResult, RenewalOptions,
 };
 use std::time::Instant;
 
@@ -288,16 +288,38 @@ fn ams_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
 }
 
 /// Importance sampling on the AR(1) chain under `proposal`.
-fn is_ar1_with(p: &Ar1Process, k: &Kernel, seed: u64, proposal: IsProposal) -> MfptResult {
-    let opts = IsOptions {
+/// The AR(1) importance-sampling configuration: 1000 pilots, 5000 final excursions.
+fn is_ar1_options(seed: u64, proposal: IsProposal) -> IsOptions {
+    IsOptions {
         pilot: 1000,
         excursions: 5000,
         seed,
         proposal,
         ..Default::default()
+    }
+}
+
+fn is_ar1_with(p: &Ar1Process, k: &Kernel, seed: u64, proposal: IsProposal) -> MfptResult {
+    rare_is(p, &XI0, k, &is_ar1_options(seed, proposal)).unwrap()
+}
+
+/// Growth in place ([`IsGrowth`]) from 1000 final excursions to a relative half-width of 0.06,
+/// the state tilt refitted before each doubling: most runs need two or three doublings.
+fn is_grown_ar1(p: &Ar1Process, k: &Kernel, seed: u64, proposal: IsProposal) -> MfptResult {
+    let opts = IsOptions {
+        excursions: 1000,
+        grow: Some(IsGrowth {
+            rel_ci: GROWN_REL_CI,
+            max_wall_s: f64::INFINITY,
+            max_doublings: 8,
+        }),
+        ..is_ar1_options(seed, proposal)
     };
     rare_is(p, &XI0, k, &opts).unwrap()
 }
+
+/// The target of [`is_grown_ar1`].
+const GROWN_REL_CI: f64 = 0.06;
 
 fn is_ar1(p: &Ar1Process, k: &Kernel, seed: u64) -> MfptResult {
     is_ar1_with(p, k, seed, IsProposal::Mixture)
@@ -416,6 +438,36 @@ fn the_state_tilt_beats_the_mixture_where_the_optimal_kick_is_linear_in_the_stat
         tilt < 0.8 * mixture,
         "state tilt {tilt} vs mixture {mixture}"
     );
+}
+
+/// Growing in place stops on the interval it reports, an optional stopping rule that could
+/// bias the interval; the pooled sample mixes proposals refitted along the way. Coverage of the
+/// exact MFPT over 200 seeds tests both, and every run must end at its target (reliable, and
+/// within `GROWN_REL_CI`) after at least one doubling.
+#[test]
+fn is_grown_in_place_covers_ar1_and_reaches_its_target() {
+    let (p, k, m0, _) = ar1();
+    for proposal in [IsProposal::StateTilt, IsProposal::Mixture] {
+        let name = format!("IS grown in place, {proposal:?}, AR(1)");
+        let c = coverage(&name, m0, SEEDS, |s| {
+            let r = is_grown_ar1(&p, &k, s, proposal);
+            let d = &r.diagnostics;
+            assert!(d["doublings"] >= 1.0, "seed {s}: {d:?}");
+            assert!(
+                r.relative_ci() <= GROWN_REL_CI
+                    && importance::reliable(d["ess_falls"], d["pareto_k"]),
+                "seed {s}: target not reached: {:?}",
+                r.notes
+            );
+            assert_eq!(
+                d["final_excursions"],
+                1000.0 * 2f64.powf(d["doublings"]),
+                "seed {s}: the sample doubles"
+            );
+            r
+        });
+        assert_band(&name, c, SEEDS, BAND);
+    }
 }
 
 #[test]

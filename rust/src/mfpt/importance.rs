@@ -21,25 +21,30 @@
 //! after the untilted first pilot iteration (no inflation phase). [`IsProposal::StateTilt`]
 //! runs the mixture's pilot, then `ce_updates` more iterations fitting the state tilt of
 //! [`super::state_tilt`] (kick means linear in the pre-impact state) from the fitted mixture,
-//! and draws the final excursions under it. The diagnostics report the
+//! and draws the final excursions under it. With [`IsOptions::grow`] the final sample grows in
+//! place until the interval is precise and [`reliable`] at two successive sizes: it doubles on the next stream indices,
+//! the mixture or state tilt refitted before each doubling on the falls drawn so far, and
+//! `n_l`'s untilted sample doubles with it; `p_hat` pools every final excursion (adaptive
+//! importance sampling: each term is unbiased given those before it). The diagnostics report the
 //! effective number of falls, the Pareto tail index of their weights
 //! ([`super::stats::pareto_k`]) and the largest weight's share.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
+use std::time::Instant;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
-use super::state_tilt::StateTilt;
+use super::state_tilt::{FitSample, StateTilt};
 use super::stats::{clustered_se, mean_var, pareto_k};
 use super::tail_bins::{SharedTailBins, TailBins};
 use super::threshold::ThresholdProposal;
 use super::{
-    empty_reasons, renewal_mfpt, EstimatorRun, Kernel, Kick, MfptResult, StepProcess, Stream,
-    Tally, Tilt,
+    empty_reasons, relative_half_width, renewal_mfpt, EstimatorRun, Kernel, Kick, MfptResult,
+    StepProcess, Stream, Tally, Tilt,
 };
 use crate::error::{HeadstabError, Result};
 use crate::section::NXI;
@@ -80,6 +85,72 @@ pub struct IsOptions {
     /// The family the cross-entropy pilot fits (module docs).
     #[serde(default)]
     pub proposal: IsProposal,
+    /// Grow the final sample in place until the estimate is precise and reliable ([`IsGrowth`]);
+    /// `None`: exactly `excursions` final excursions.
+    #[serde(default)]
+    pub grow: Option<IsGrowth>,
+}
+
+/// Growth of the final sample in place: after the first `excursions` final excursions, until the
+/// estimate's relative half-width is within `rel_ci` and its weights' diagnostics are
+/// [`reliable`] both at its size and at half of it, the final sample doubles (new excursions on the next stream indices `(seed, TAG_IS, i)`, so a grown run equals
+/// a fixed run of the same size up to the proposal); before each doubling the proposal (mixture
+/// or state tilt) is refitted by cross-entropy on the falls drawn so far (pilot and final, the
+/// latest [`MAX_FIT_FALLS`]). `p_hat` pools every final excursion, each weighted by the
+/// likelihood ratio of the proposal it was drawn under: each term is unbiased given the
+/// excursions before it (adaptive importance sampling), so the pool is too.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IsGrowth {
+    /// Target relative half-width of the 95 % interval (> 0).
+    pub rel_ci: f64,
+    /// Wall-clock budget of the whole estimate (s, > 0): a doubling expected to end past it
+    /// (it costs about what the final sample so far cost) is not started.
+    pub max_wall_s: f64,
+    /// Most doublings.
+    pub max_doublings: u64,
+}
+
+/// Importance-sampling estimates with fewer effective falls than this are not [`reliable`].
+/// Measured on Model B: the calibrated runs (sigma 0.02 and 0.0175, 40 seeds, 38 of their
+/// intervals covering direct Monte Carlo) had 161 to 847 effective falls; at sigma 0.01 two
+/// unbiased proposals read 6.6e8 and 2.9e9 with 51 and 39 (earlier runs 1.1e8 to 3.0e8 with 6
+/// to 77): there the weights are heavy-tailed and the intervals narrower than the spread.
+pub const MIN_ESS: f64 = 100.0;
+/// Importance-sampling estimates whose fall weights have a Pareto tail index
+/// (`diagnostics["pareto_k"]`, Vehtari et al.'s PSIS diagnostic, [`super::stats::pareto_k`]) at
+/// or above this are not [`reliable`]: above 0.5 the weights have no finite variance and the
+/// interval's standard error understates the spread; 0.7 is PSIS's threshold of practical
+/// convergence. Measured on Model B (`benchmarks/rare_seeds.py`, five seeds each): sigma 0.02
+/// read 0.37-0.56 (all five intervals overlapping, and 38 of 40 calibration intervals covering
+/// direct Monte Carlo); sigma 0.0125 read 0.51-0.75; sigma 0.01 read 0.61-0.94, where two seeds'
+/// intervals were disjoint although both had ESS above [`MIN_ESS`]: both read k >= 0.8.
+pub const MAX_PARETO_K: f64 = 0.7;
+/// Falls kept for the refits of [`IsGrowth`] (the latest; about 70 MB of draws and states).
+pub const MAX_FIT_FALLS: usize = 20_000;
+
+/// Whether an importance-sampling estimate's weight diagnostics (`ess_falls`, `pareto_k`) let
+/// its interval be trusted: at least [`MIN_ESS`] effective falls and a Pareto tail index below
+/// [`MAX_PARETO_K`] (NaN, too few falls to fit, is not).
+pub fn reliable(ess_falls: f64, pareto_k: f64) -> bool {
+    ess_falls >= MIN_ESS && pareto_k < MAX_PARETO_K
+}
+
+impl IsGrowth {
+    fn check(&self) -> Result<()> {
+        if self.rel_ci.is_nan() || self.rel_ci <= 0.0 {
+            return Err(HeadstabError::arg(
+                "rel_ci",
+                format!("must be > 0, got {}", self.rel_ci),
+            ));
+        }
+        if self.max_wall_s.is_nan() || self.max_wall_s <= 0.0 {
+            return Err(HeadstabError::arg(
+                "max_wall_s",
+                format!("must be > 0, got {}", self.max_wall_s),
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// The change of measure importance sampling fits on its pilot excursions.
@@ -127,6 +198,7 @@ impl Default for IsOptions {
             require_exit: true,
             entrance: EntranceOptions::default(),
             proposal: IsProposal::default(),
+            grow: None,
         }
     }
 }
@@ -160,10 +232,12 @@ fn weighted_excursion<P: StepProcess>(
         opts.max_excursion_steps,
         |_, _| {},
     )?;
+    // the falls' draws feed the fits (the pilots', and the final ones' when growing); every
+    // other excursion needs only its weight and length
+    let keep_draws = keep_draws && matches!(ex.end, ExcursionEnd::Fall(_));
     Ok(WeightedExcursion {
         ex,
         log_w: p.log_weight(),
-        // the pilots' draws feed the fits; the final excursions need only their weights
         draws: if keep_draws {
             p.noise_draws().to_vec()
         } else {
@@ -186,7 +260,22 @@ fn batch<P: StepProcess>(
     keep_draws: bool,
     path: impl Fn(u64) -> Vec<u64> + Sync,
 ) -> Result<Vec<WeightedExcursion>> {
-    (0..n)
+    batch_range(proto, pool, kernel, opts, 0, n, keep_draws, path)
+}
+
+/// Excursions `from..from + n` (excursion `i` on stream `path(i)`, from pool entry `i`).
+#[allow(clippy::too_many_arguments)]
+fn batch_range<P: StepProcess>(
+    proto: &P,
+    pool: &EntrancePool,
+    kernel: &Kernel,
+    opts: &IsOptions,
+    from: u64,
+    n: u64,
+    keep_draws: bool,
+    path: impl Fn(u64) -> Vec<u64> + Sync,
+) -> Result<Vec<WeightedExcursion>> {
+    (from..from + n)
         .into_par_iter()
         .map(|i| {
             weighted_excursion(
@@ -198,6 +287,118 @@ fn batch<P: StepProcess>(
                 keep_draws,
             )
         })
+        .collect()
+}
+
+/// The falling excursions (with their draws and states) kept for refits: the latest
+/// [`MAX_FIT_FALLS`].
+#[derive(Default)]
+struct FitPool {
+    falls: Vec<WeightedExcursion>,
+}
+
+impl FitPool {
+    fn keep(&mut self, batch: Vec<WeightedExcursion>) {
+        self.falls.extend(batch.into_iter().filter(is_fall));
+        let extra = self.falls.len().saturating_sub(MAX_FIT_FALLS);
+        self.falls.drain(..extra);
+    }
+}
+
+/// The untilted excursions `n_l` is measured on: their number and the lengths of the returns.
+#[derive(Default)]
+struct Returns {
+    n: u64,
+    lengths: Vec<f64>,
+}
+
+impl Returns {
+    fn add(&mut self, batch: &[WeightedExcursion]) {
+        self.n += batch.len() as u64;
+        self.lengths.extend(
+            batch
+                .iter()
+                .filter(|w| w.ex.end == ExcursionEnd::Return)
+                .map(|w| w.ex.steps as f64),
+        );
+    }
+
+    /// `(n_l, its standard error)`.
+    fn mean_se(&self) -> (f64, f64) {
+        let (m, v) = mean_var(&self.lengths);
+        (m, (v / self.lengths.len().max(1) as f64).sqrt())
+    }
+}
+
+/// The final excursions' tally: every excursion's weighted fall indicator `W F`.
+#[derive(Default)]
+struct FinalSample {
+    wf: Vec<f64>,
+    /// `sum W F` and `sum W F L`.
+    swf: f64,
+    swfl: f64,
+    falls: u64,
+    reasons: BTreeMap<String, u64>,
+}
+
+impl FinalSample {
+    fn new() -> Self {
+        FinalSample {
+            reasons: empty_reasons(),
+            ..FinalSample::default()
+        }
+    }
+
+    fn n(&self) -> u64 {
+        self.wf.len() as u64
+    }
+
+    fn add(&mut self, batch: &[WeightedExcursion], total_steps: &mut u64, censored: &mut u64) {
+        count(batch, total_steps, censored);
+        for w in batch {
+            let f = if let ExcursionEnd::Fall(fl) = w.ex.end {
+                self.falls += 1;
+                *self
+                    .reasons
+                    .entry(fl.reason.name().to_string())
+                    .or_default() += 1;
+                w.log_w.exp()
+            } else {
+                0.0
+            };
+            self.swf += f;
+            self.swfl += f * w.ex.steps as f64;
+            self.wf.push(f);
+        }
+    }
+
+    /// `(p_f, its clustered standard error, n_f, effective falls, Pareto k)`.
+    fn stats(&self, pool: &EntrancePool) -> (f64, f64, f64, f64, f64) {
+        let (p, _) = mean_var(&self.wf);
+        let se_p = clustered_se(&self.wf, pool.clusters(self.wf.len()));
+        let (n_f, ess) = if self.swf > 0.0 {
+            let s2 = self.wf.iter().map(|x| x * x).sum::<f64>();
+            (self.swfl / self.swf, self.swf * self.swf / s2)
+        } else {
+            (0.0, 0.0)
+        };
+        (p, se_p, n_f, ess, pareto_k(&self.wf))
+    }
+
+    fn max_weight_share(&self) -> f64 {
+        if self.swf > 0.0 {
+            self.wf.iter().cloned().fold(0.0, f64::max) / self.swf
+        } else {
+            f64::NAN
+        }
+    }
+}
+
+/// The falls' `(weight, states, draws)` for [`StateTilt::fit`].
+fn state_samples<'a>(falls: &[&'a WeightedExcursion], wts: &[f64]) -> Vec<FitSample<'a>> {
+    wts.iter()
+        .zip(falls)
+        .map(|(&w, ex)| (w, ex.states.as_slice(), ex.draws.as_slice()))
         .collect()
 }
 
@@ -346,6 +547,10 @@ fn is_estimate<P: StepProcess>(
             ("max_excursion_steps", opts.max_excursion_steps, 1),
         ],
     )?;
+    let t_start = Instant::now();
+    if let Some(g) = &opts.grow {
+        g.check()?;
+    }
     if !(opts.elite > 0.0 && opts.elite < 1.0) {
         return Err(HeadstabError::arg(
             "elite",
@@ -372,11 +577,15 @@ fn is_estimate<P: StepProcess>(
     proc_.set_tilt(tilt)?;
     let mut n_l = f64::NAN;
     let mut se_nl = 0.0;
+    // the untilted first pilot iteration's returns (n_l), grown with the final sample
+    let mut returns = Returns::default();
     let mut ce_done = 0u64;
     let mut last_fall_frac = 0.0;
     let mut ce_phase = 0u64;
     let mut inflation = 1.0f64;
     let mut bins: Option<SharedTailBins> = None;
+    // the falls the growth's refits fit on (the cross-entropy pilots', then the final ones)
+    let mut fit_pool = FitPool::default();
     for k in 0..opts.ce_iters {
         let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
             vec![TAG_CE, k, i]
@@ -384,14 +593,8 @@ fn is_estimate<P: StepProcess>(
         ce_done += 1;
         count(&pilot, &mut total_steps, &mut censored);
         if k == 0 {
-            let ret: Vec<f64> = pilot
-                .iter()
-                .filter(|w| w.ex.end == ExcursionEnd::Return)
-                .map(|w| w.ex.steps as f64)
-                .collect();
-            let (m, v) = mean_var(&ret);
-            n_l = m;
-            se_nl = (v / ret.len().max(1) as f64).sqrt();
+            returns.add(&pilot);
+            (n_l, se_nl) = returns.mean_se();
         }
         let falls = pilot.iter().filter(|w| is_fall(w)).count();
         last_fall_frac = falls as f64 / pilot.len() as f64;
@@ -440,6 +643,7 @@ fn is_estimate<P: StepProcess>(
         let (falls, wts) = elite(&pilot);
         tilt = fit_mixture(&falls, &wts, if ce_phase == 0 { None } else { Some(tilt) });
         proc_.set_tilt(tilt)?;
+        fit_pool.keep(pilot);
         ce_phase += 1;
         if ce_phase >= opts.ce_updates {
             break;
@@ -450,6 +654,7 @@ fn is_estimate<P: StepProcess>(
         // from the fitted mixture, `ce_updates` cross-entropy updates of the state tilt
         let mut st = Arc::new(StateTilt::from_tilt(&tilt, kernel)?);
         proc_.set_state_tilt(Some(st.clone()))?;
+        fit_pool = FitPool::default(); // the mixture's draws carry no states
         for u in 0..opts.ce_updates {
             let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
                 vec![TAG_STATE, u, i]
@@ -458,16 +663,11 @@ fn is_estimate<P: StepProcess>(
             count(&pilot, &mut total_steps, &mut censored);
             let (falls, wts) = elite(&pilot);
             last_fall_frac = falls.len() as f64 / pilot.len() as f64;
-            if falls.len() < 10 {
-                continue; // too few falls to fit: another pilot under the same proposal
-            }
-            let samples: Vec<_> = wts
-                .iter()
-                .zip(&falls)
-                .map(|(&w, ex)| (w, ex.states.as_slice(), ex.draws.as_slice()))
-                .collect();
-            st = Arc::new(st.fit(&samples)?);
-            proc_.set_state_tilt(Some(st.clone()))?;
+            if falls.len() >= 10 {
+                st = Arc::new(st.fit(&state_samples(&falls, &wts))?);
+                proc_.set_state_tilt(Some(st.clone()))?;
+            } // else too few falls to fit: another pilot under the same proposal
+            fit_pool.keep(pilot);
         }
         state_tilt = Some(st);
     }
@@ -475,35 +675,84 @@ fn is_estimate<P: StepProcess>(
         proc_ = proto.clone();
         proc_.set_threshold_proposal(Some(p.clone()))?;
     }
-    let fin = batch(&proc_, &pool, kernel, opts, opts.excursions, false, |i| {
-        vec![TAG_IS, i]
-    })?;
-    let mut reasons = empty_reasons();
-    let mut wf = Vec::with_capacity(fin.len());
-    let (mut swf, mut swfl) = (0.0, 0.0);
-    let mut falls = 0u64;
-    for w in &fin {
-        total_steps += w.ex.steps;
-        censored += (w.ex.end == ExcursionEnd::Censored) as u64;
-        let f = if let ExcursionEnd::Fall(fl) = w.ex.end {
-            falls += 1;
-            *reasons.entry(fl.reason.name().to_string()).or_default() += 1;
-            w.log_w.exp()
-        } else {
-            0.0
+    // Final excursions: `excursions`, then (growth) doublings, each after a refit on the falls.
+    let refit = opts.grow.is_some() && bins.is_none() && proposal.is_none();
+    let mut fin = FinalSample::new();
+    let mut chunk = opts.excursions;
+    let mut doublings = 0u64;
+    let mut refit_failures = 0u64;
+    let mut t_final = 0.0f64;
+    let mut tail_ok_before = false;
+    let growth_note = loop {
+        let t_chunk = Instant::now();
+        let b = batch_range(&proc_, &pool, kernel, opts, fin.n(), chunk, refit, |i| {
+            vec![TAG_IS, i]
+        })?;
+        fin.add(&b, &mut total_steps, &mut censored);
+        if refit {
+            fit_pool.keep(b);
+        }
+        t_final += t_chunk.elapsed().as_secs_f64();
+        let Some(g) = &opts.grow else { break None };
+        let (p, se_p, n_f, ess, k) = fin.stats(&pool);
+        let (est, ci, _) = renewal_mfpt((p, se_p, 1.0), (n_l, se_nl), (n_f, 0.0));
+        let rel = relative_half_width(est, ci);
+        // the weights' tail must look light at this size and at the one before (half the
+        // sample): a heavy tail's large weights are rare, and stopping at the first size whose
+        // diagnostics pass favours the samples that have not drawn them yet (read high)
+        let tail_ok = reliable(ess, k);
+        if rel <= g.rel_ci && tail_ok && tail_ok_before {
+            break Some("reached");
+        }
+        tail_ok_before = tail_ok;
+        if doublings >= g.max_doublings {
+            break Some("stopped at max_doublings");
+        }
+        if t_start.elapsed().as_secs_f64() + t_final > g.max_wall_s {
+            break Some("stopped: the next doubling would end past max_wall_s");
+        }
+        if refit && fit_pool.falls.len() >= 10 {
+            let (falls, wts) = elite(&fit_pool.falls);
+            if let Some(st) = &state_tilt {
+                match st.fit(&state_samples(&falls, &wts)) {
+                    Ok(next) => {
+                        let next = Arc::new(next);
+                        proc_.set_state_tilt(Some(next.clone()))?;
+                        state_tilt = Some(next);
+                    }
+                    Err(_) => refit_failures += 1,
+                }
+            } else {
+                tilt = fit_mixture(&falls, &wts, Some(tilt));
+                proc_.set_tilt(tilt)?;
+            }
+        }
+        // n_l's sample doubles too (untilted, continuing the first pilot iteration's streams):
+        // its standard error would otherwise bound the interval's width
+        let untilted = {
+            let mut u = proto.clone();
+            u.set_tilt(Tilt::IDENTITY)?;
+            u
         };
-        swf += f;
-        swfl += f * w.ex.steps as f64;
-        wf.push(f);
-    }
-    let (p, _) = mean_var(&wf);
-    let se_p = clustered_se(&wf, pool.clusters(wf.len()));
-    let n_f = if swf > 0.0 { swfl / swf } else { 0.0 };
-    let ess = if swf > 0.0 {
-        swf * swf / wf.iter().map(|x| x * x).sum::<f64>()
-    } else {
-        0.0
+        let more = batch_range(
+            &untilted,
+            &pool,
+            kernel,
+            opts,
+            returns.n,
+            returns.n,
+            false,
+            |i| vec![TAG_CE, 0, i],
+        )?;
+        count(&more, &mut total_steps, &mut censored);
+        returns.add(&more);
+        (n_l, se_nl) = returns.mean_se();
+        chunk = fin.n();
+        doublings += 1;
     };
+    let (p, se_p, n_f, ess, k) = fin.stats(&pool);
+    let reasons = fin.reasons.clone();
+    let falls = fin.falls;
     let (estimate, ci, r) = renewal_mfpt((p, se_p, 1.0), (n_l, se_nl), (n_f, 0.0));
     let mut diag = BTreeMap::new();
     diag.insert("p_f".into(), p);
@@ -554,22 +803,18 @@ fn is_estimate<P: StepProcess>(
     }
     diag.insert("ce_iterations".into(), ce_done as f64);
     diag.insert("pilot_fall_fraction_last".into(), last_fall_frac);
-    diag.insert(
-        "fall_fraction_tilted".into(),
-        falls as f64 / fin.len() as f64,
-    );
+    diag.insert("fall_fraction_tilted".into(), falls as f64 / fin.n() as f64);
     diag.insert("ess_falls".into(), ess);
     // the tail of the falls' weights (stats::pareto_k): above 0.5 their variance is infinite
     // and the interval's standard error understates the spread
-    diag.insert("pareto_k".into(), pareto_k(&wf));
-    diag.insert(
-        "max_weight_share".into(),
-        if swf > 0.0 {
-            wf.iter().cloned().fold(0.0, f64::max) / swf
-        } else {
-            f64::NAN
-        },
-    );
+    diag.insert("pareto_k".into(), k);
+    diag.insert("max_weight_share".into(), fin.max_weight_share());
+    diag.insert("final_excursions".into(), fin.n() as f64);
+    diag.insert("n_l_excursions".into(), returns.n as f64);
+    if opts.grow.is_some() {
+        diag.insert("doublings".into(), doublings as f64);
+        diag.insert("refit_failures".into(), refit_failures as f64);
+    }
     diag.insert("d0".into(), kernel.d0);
     diag.insert("entrance_states".into(), pool.len() as f64);
     diag.insert("entrance_generations".into(), pool.generations as f64);
@@ -583,7 +828,7 @@ fn is_estimate<P: StepProcess>(
         },
         (estimate, ci),
         Tally {
-            episodes: opts.pilot * ce_done + opts.excursions,
+            episodes: opts.pilot * ce_done + (returns.n - opts.pilot) + fin.n(),
             falls,
             censored,
             total_steps,
@@ -611,6 +856,20 @@ fn is_estimate<P: StepProcess>(
                     .into()
             },
             "MFPT = r n_l + n_f; 95% CI log-normal, delta method".into(),
-        ],
+        ]
+        .into_iter()
+        .chain(growth_note.map(|why| {
+            format!(
+                "final sample grown in place: {} excursions after {doublings} doubling(s){}; \
+                 {why}",
+                fin.n(),
+                if refit {
+                    ", the proposal refitted on the falls so far before each"
+                } else {
+                    ""
+                }
+            )
+        }))
+        .collect(),
     ))
 }

@@ -84,7 +84,7 @@ pub use ams::{mfpt_ams, AmsOptions};
 pub use chains::{Ar1Process, GeometricProcess};
 pub use direct::{direct, DirectOptions};
 pub use entrance::{EntranceOptions, EntrancePool};
-pub use importance::{rare_is, rare_is_threshold, IsOptions, IsProposal};
+pub use importance::{rare_is, rare_is_threshold, IsGrowth, IsOptions, IsProposal};
 pub use kernel::{walker_kernel, Kernel};
 pub use mesh::{mfpt_mesh, MeshOptions};
 pub use process::{StepOutcome, StepProcess, Stream, WalkerProcess};
@@ -125,10 +125,15 @@ pub struct MfptResult {
     pub notes: Vec<String>,
 }
 
+/// Relative half-width `(hi - lo) / (2 estimate)` of an interval `ci95` around `estimate`.
+pub(crate) fn relative_half_width(estimate: f64, ci95: (f64, f64)) -> f64 {
+    (ci95.1 - ci95.0) / (2.0 * estimate)
+}
+
 impl MfptResult {
     /// Relative half-width of the interval, (hi - lo) / (2 estimate).
     pub fn relative_ci(&self) -> f64 {
-        (self.ci95.1 - self.ci95.0) / (2.0 * self.estimate)
+        relative_half_width(self.estimate, self.ci95)
     }
 
     /// Equal in everything but the wall time (the determinism check).

@@ -20,8 +20,8 @@ use crate::events::{Fall, FallReason};
 use crate::mfpt::direct::{run_one, summarize, Episode};
 use crate::mfpt::kernel::{linearized_covariance, DEFAULT_Q, DEFAULT_RANK_TOL};
 use crate::mfpt::{
-    mfpt_ams, rare_is, rare_is_threshold, renewal, threshold, walker_kernel, AmsOptions, IsOptions,
-    IsProposal, MfptResult, RenewalOptions, Stream, ThresholdProposal, WalkerProcess,
+    mfpt_ams, rare_is, rare_is_threshold, renewal, threshold, walker_kernel, AmsOptions, IsGrowth,
+    IsOptions, IsProposal, MfptResult, RenewalOptions, Stream, ThresholdProposal, WalkerProcess,
 };
 use crate::model::Model;
 use crate::params::WalkerParams;
@@ -510,6 +510,18 @@ fn kernel_options(
             "ce_iters" => k.is.ce_iters = int(&value)?,
             "ce_updates" => k.is.ce_updates = int(&value)?,
             "elite" => k.is.elite = float(&value)?,
+            "grow_rel_ci" | "grow_max_wall_s" | "grow_max_doublings" => {
+                let g = k.is.grow.get_or_insert(IsGrowth {
+                    rel_ci: f64::INFINITY,
+                    max_wall_s: f64::INFINITY,
+                    max_doublings: u64::MAX,
+                });
+                match key.as_str() {
+                    "grow_rel_ci" => g.rel_ci = float(&value)?,
+                    "grow_max_wall_s" => g.max_wall_s = float(&value)?,
+                    _ => g.max_doublings = int(&value)?,
+                }
+            }
             _ => {
                 return Err(arg_err(
                     py,
@@ -517,7 +529,7 @@ fn kernel_options(
                     "unknown option (q, rank_tol, excursions, max_excursion_steps, require_exit, \
                      entrance_states, entrance_generations, particles, runs, max_iter, pilot, \
                      ce_iters, ce_updates, elite, proposal, kick_weight, kick_margin, \
-                     kick_horizon)",
+                     kick_horizon, grow_rel_ci, grow_max_wall_s, grow_max_doublings)",
                 ))
             }
         }
@@ -722,5 +734,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let is = IsOptions::default();
     m.add("IS_DEFAULT_EXCURSIONS", is.excursions)?;
     m.add("IS_DEFAULT_PILOT", is.pilot)?;
+    m.add("IS_MIN_ESS", crate::mfpt::importance::MIN_ESS)?;
+    m.add("IS_MAX_PARETO_K", crate::mfpt::importance::MAX_PARETO_K)?;
     Ok(())
 }
