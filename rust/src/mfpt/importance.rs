@@ -683,6 +683,8 @@ fn is_estimate<P: StepProcess>(
     let mut refit_failures = 0u64;
     let mut t_final = 0.0f64;
     let mut tail_ok_before = false;
+    let mut untilted = proto.clone(); // the process of n_l's excursions
+    untilted.set_tilt(Tilt::IDENTITY)?;
     let growth_note = loop {
         let t_chunk = Instant::now();
         let b = batch_range(&proc_, &pool, kernel, opts, fin.n(), chunk, refit, |i| {
@@ -729,11 +731,6 @@ fn is_estimate<P: StepProcess>(
         }
         // n_l's sample doubles too (untilted, continuing the first pilot iteration's streams):
         // its standard error would otherwise bound the interval's width
-        let untilted = {
-            let mut u = proto.clone();
-            u.set_tilt(Tilt::IDENTITY)?;
-            u
-        };
         let more = batch_range(
             &untilted,
             &pool,
