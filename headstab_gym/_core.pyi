@@ -17,6 +17,7 @@ IS_DEFAULT_EXCURSIONS: int
 IS_DEFAULT_PILOT: int
 IS_MIN_ESS: float
 IS_MAX_PARETO_K: float
+IS_DEFAULT_REPLICATES: int
 
 class HeadstabError(Exception): ...
 

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from headstab_gym import _core
 from headstab_gym import cli_types as ct
 from headstab_gym.mfpt import METHODS, PROPOSALS, WALKER_PROPOSAL, MfptResult, mfpt
 
@@ -177,6 +178,8 @@ def curve_key(t: dict[str, Any], sigma: float, args: argparse.Namespace) -> dict
             _proposal_option(args)
             or ({} if _samples_no_proposal(args) else {"proposal": _DEFAULT_PROPOSAL_KEY})
         ),
+        # a grown importance-sampling point's independent replicates
+        **({} if _samples_no_proposal(args) else {"replicates": _core.IS_DEFAULT_REPLICATES}),
     }
 
 

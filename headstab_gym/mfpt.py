@@ -136,9 +136,14 @@ class MfptResult:
     @property
     def reliable(self) -> bool:
         """False when the estimator's own diagnostics say its interval is not trustworthy:
-        importance sampling with fewer than ``MIN_ESS`` effective falls or with heavy-tailed
-        weights (Pareto tail index ``pareto_k`` >= ``MAX_PARETO_K``), or splitting whose runs
-        went extinct."""
+        importance sampling with fewer than ``MIN_ESS`` effective falls, with heavy-tailed
+        weights (Pareto tail index ``pareto_k`` >= ``MAX_PARETO_K``), and for a grown run
+        also one whose weights (pooled and in every replicate) were not reliable at the last
+        two sizes (``tail_reliable``) or whose independent replicates disagree
+        (``replicates_agree``); or splitting whose runs went extinct."""
+        d = self.diagnostics
+        if d.get("replicates_agree", 1.0) < 1.0 or d.get("tail_reliable", 1.0) < 1.0:
+            return False
         ess = self.diagnostics.get("ess_falls")
         if ess is not None and ess < MIN_ESS:
             return False
@@ -415,7 +420,9 @@ def mfpt(
         (the state-dependent fall-threshold proposal, built-in walkers only, with
         ``kick_weight``, ``kick_margin`` and ``kick_horizon``); ``grow_rel_ci``,
         ``grow_max_wall_s`` and ``grow_max_doublings`` grow importance sampling's final sample
-        in place from ``excursions`` (what ``"rare"`` sets from ``rel_ci`` and ``max_wall_s``).
+        in place from ``excursions`` (what ``"rare"`` sets from ``rel_ci`` and ``max_wall_s``),
+        in ``grow_replicates`` independent replicates (default the core's
+        ``IS_DEFAULT_REPLICATES``, 2) that must agree before the run stops.
     :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
     """
     if method not in METHODS:
@@ -605,7 +612,9 @@ def _rare_grown(
     proposal is refitted on the falls so far before each doubling, and it stops only when the
     weight diagnostics were reliable at the last two sizes (a heavy tail's large weights are
     rare; stopping at the first size that looks light favours samples that have not drawn
-    them). Splitting reruns, each run a
+    them) and its independent replicates (``grow_replicates``) agree (a proposal fitted where
+    it seldom samples a fall path reads high with light-looking weights). Splitting reruns,
+    each run a
     complete, independent estimate (the same seed, a larger sample); the last one is returned,
     with the wall time of all of them."""
     t0 = time.perf_counter()

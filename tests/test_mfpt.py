@@ -238,8 +238,9 @@ def test_rare_grows_its_sample_in_place_until_the_interval_is_met():
     relative half-width near 0.020, so asking for 0.016 takes one doubling (half-width about
     0.020 / sqrt 2): 10,000 more final excursions, 1,000 more untilted ones for the mean return
     length ``n_l`` (whose error would otherwise bound the width) and no second cross-entropy
-    pilot. An explicit ``excursions`` runs exactly that sample."""
-    grown = mfpt("A", 0.03, "rare", rel_ci=0.016, max_wall_s=600.0, seed=1)
+    pilot. An explicit ``excursions`` runs exactly that sample. (One replicate here; the
+    default two are tested below.)"""
+    grown = mfpt("A", 0.03, "rare", rel_ci=0.016, max_wall_s=600.0, seed=1, grow_replicates=1)
     once = mfpt("A", 0.03, "rare", excursions=10_000, seed=1)
     assert once.relative_ci > 0.016 and grown.relative_ci <= 0.016 and grown.reliable
     assert grown.diagnostics["doublings"] == 1
@@ -250,11 +251,40 @@ def test_rare_grows_its_sample_in_place_until_the_interval_is_met():
     assert any("grown in place" in n and "reached" in n for n in grown.notes), grown.notes
     assert "doublings" not in once.diagnostics
     # a budget too small for a doubling: the first sample's result, said to miss the target
-    short = mfpt("A", 0.03, "rare", rel_ci=0.001, max_wall_s=1e-3, seed=1)
+    short = mfpt("A", 0.03, "rare", rel_ci=0.001, max_wall_s=1e-3, seed=1, grow_replicates=1)
     assert short.estimate == once.estimate and short.diagnostics["doublings"] == 0
     assert any("not reached" in n for n in short.notes), short.notes
+    # one size cannot show reliable weights at two sizes: the run is flagged
+    assert short.diagnostics["tail_reliable"] == 0 and not short.reliable
+    assert grown.diagnostics["tail_reliable"] == 1
     with pytest.raises(ValueError, match="max_wall_s"):
         mfpt("A", 0.03, "rare", excursions=100, grow_max_wall_s=-1.0, grow_rel_ci=0.1)
+
+
+def test_rare_grows_two_independent_replicates_that_must_agree():
+    """By default a grown importance-sampling run is two replicates fitted apart (replicate 0
+    on the run's seed, replicate 1 on a derived one), doubling together; ``p_f`` pools them and
+    the run stops only when Cochran's heterogeneity of their ``ln p_f`` is below its 95 %
+    critical value (3.84). Replicate 0 is the one-replicate run of the same seed and size; the
+    pooled interval is narrower than it and overlaps it; zero replicates are refused."""
+    two = mfpt("A", 0.03, "rare", rel_ci=0.05, seed=2)
+    d = two.diagnostics
+    # one doubling: the weight diagnostics must be reliable at two successive sizes
+    assert d["replicates"] == 2 and d["doublings"] == 1 and two.reliable
+    assert d["final_excursions"] == 2 * 20_000
+    assert d["replicates_agree"] == 1 and d["replicate_q"] <= d["replicate_q_critical"]
+    assert d["tail_reliable"] == 1
+    assert abs(d["replicate_q_critical"] - 1.959964**2) < 1e-4
+    one = mfpt("A", 0.03, "rare", rel_ci=0.05, seed=2, grow_replicates=1)
+    assert one.diagnostics["doublings"] == 1 and one.diagnostics["final_excursions"] == 20_000
+    assert d["replicate0_p_f"] == one.diagnostics["p_f"]
+    # the pool of two equal samples: the mean of their p_f, with about 1/sqrt 2 the error
+    assert abs(d["p_f"] - 0.5 * (d["replicate0_p_f"] + d["replicate1_p_f"])) < 1e-12 * d["p_f"]
+    assert 0.55 < two.relative_ci / one.relative_ci < 0.9
+    assert two.ci95[0] < one.ci95[1] and one.ci95[0] < two.ci95[1]
+    assert any("2 independent replicates" in n for n in two.notes), two.notes
+    with pytest.raises(InvalidArgumentError, match="replicates"):
+        mfpt("A", 0.03, "rare", rel_ci=0.05, grow_replicates=0)
 
 
 def test_tail_bin_proposal_agrees_with_direct_monte_carlo() -> None:

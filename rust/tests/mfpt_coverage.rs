@@ -305,13 +305,21 @@ fn is_ar1_with(p: &Ar1Process, k: &Kernel, seed: u64, proposal: IsProposal) -> M
 
 /// Growth in place ([`IsGrowth`]) from 1000 final excursions to a relative half-width of 0.06,
 /// the state tilt refitted before each doubling: most runs need two or three doublings.
-fn is_grown_ar1(p: &Ar1Process, k: &Kernel, seed: u64, proposal: IsProposal) -> MfptResult {
+/// With `replicates` > 1, that many independent replicates double together.
+fn is_grown_ar1(
+    p: &Ar1Process,
+    k: &Kernel,
+    seed: u64,
+    proposal: IsProposal,
+    replicates: u64,
+) -> MfptResult {
     let opts = IsOptions {
         excursions: 1000,
         grow: Some(IsGrowth {
             rel_ci: GROWN_REL_CI,
             max_wall_s: f64::INFINITY,
             max_doublings: 8,
+            replicates,
         }),
         ..is_ar1_options(seed, proposal)
     };
@@ -446,28 +454,74 @@ fn the_state_tilt_beats_the_mixture_where_the_optimal_kick_is_linear_in_the_stat
 /// within `GROWN_REL_CI`) after at least one doubling.
 #[test]
 fn is_grown_in_place_covers_ar1_and_reaches_its_target() {
-    let (p, k, m0, _) = ar1();
     for proposal in [IsProposal::StateTilt, IsProposal::Mixture] {
-        let name = format!("IS grown in place, {proposal:?}, AR(1)");
-        let c = coverage(&name, m0, SEEDS, |s| {
-            let r = is_grown_ar1(&p, &k, s, proposal);
-            let d = &r.diagnostics;
-            assert!(d["doublings"] >= 1.0, "seed {s}: {d:?}");
-            assert!(
-                r.relative_ci() <= GROWN_REL_CI
-                    && importance::reliable(d["ess_falls"], d["pareto_k"]),
-                "seed {s}: target not reached: {:?}",
-                r.notes
-            );
-            assert_eq!(
-                d["final_excursions"],
-                1000.0 * 2f64.powf(d["doublings"]),
-                "seed {s}: the sample doubles"
-            );
-            r
-        });
-        assert_band(&name, c, SEEDS, BAND);
+        grown_coverage(proposal, 1);
     }
+}
+
+/// Two replicates grown together: the pool covers, and a run that ends within its target
+/// ends with the replicates agreeing.
+#[test]
+#[ignore = "slow: 200 grown importance-sampling runs of two replicates (release, ~30 s)"]
+fn is_grown_replicates_cover_ar1_and_agree() {
+    grown_coverage(IsProposal::StateTilt, 2);
+}
+
+/// The size of the replicates' agreement test: two unbiased replicates of a fixed size (no
+/// doubling) disagree at the 95 % level in about 5 % of the runs. Over 200 seeds the count of
+/// disagreeing runs (binomial, mean 10, sd 3.1) must lie in [2, 22]: a test that flags far more
+/// would stop good runs from ending, one that flags none could not see a bad replicate.
+#[test]
+#[ignore = "slow: 200 importance-sampling runs of two replicates (release, ~15 s)"]
+fn replicates_disagree_at_the_rate_of_their_test() {
+    let (p, k, _, _) = ar1();
+    let disagree = (0..SEEDS)
+        .filter(|&s| {
+            let opts = IsOptions {
+                excursions: 1000,
+                grow: Some(IsGrowth {
+                    rel_ci: f64::INFINITY,
+                    max_wall_s: f64::INFINITY,
+                    max_doublings: 0,
+                    replicates: 2,
+                }),
+                ..is_ar1_options(s, IsProposal::StateTilt)
+            };
+            let d = rare_is(&p, &XI0, &k, &opts).unwrap().diagnostics;
+            assert_eq!(
+                d["replicates_agree"] == 1.0,
+                d["replicate_q"] <= 1.959964f64.powi(2)
+            );
+            d["replicates_agree"] == 0.0
+        })
+        .count();
+    println!("two fixed-size replicates: {disagree}/{SEEDS} disagree at the 95 % level");
+    assert!((2..=22).contains(&disagree), "{disagree}/{SEEDS} disagree");
+}
+
+fn grown_coverage(proposal: IsProposal, replicates: u64) {
+    let (p, k, m0, _) = ar1();
+    let name = format!("IS grown in place, {proposal:?}, {replicates} replicate(s), AR(1)");
+    let c = coverage(&name, m0, SEEDS, |s| {
+        let r = is_grown_ar1(&p, &k, s, proposal, replicates);
+        let d = &r.diagnostics;
+        assert!(d["doublings"] >= 1.0, "seed {s}: {d:?}");
+        assert!(
+            r.relative_ci() <= GROWN_REL_CI
+                && importance::reliable(d["ess_falls"], d["pareto_k"])
+                && d["replicates_agree"] == 1.0,
+            "seed {s}: target not reached: {:?}",
+            r.notes
+        );
+        assert!(d["replicate_q"] <= d["replicate_q_critical"], "{d:?}");
+        assert_eq!(
+            d["final_excursions"],
+            replicates as f64 * 1000.0 * 2f64.powf(d["doublings"]),
+            "seed {s}: the sample doubles"
+        );
+        r
+    });
+    assert_band(&name, c, SEEDS, BAND);
 }
 
 #[test]

@@ -25,7 +25,10 @@
 //! place until the interval is precise and [`reliable`] at two successive sizes: it doubles on the next stream indices,
 //! the mixture or state tilt refitted before each doubling on the falls drawn so far, and
 //! `n_l`'s untilted sample doubles with it; `p_hat` pools every final excursion (adaptive
-//! importance sampling: each term is unbiased given those before it). The diagnostics report the
+//! importance sampling: each term is unbiased given those before it). A grown run is
+//! [`IsGrowth::replicates`] independent replicates (each its own pilot, refits and final
+//! sample, on its own seed, all from the run's entrance pool), doubling together: `p_hat` pools them, and the run stops
+//! only when they also agree (Cochran's heterogeneity test). The diagnostics report the
 //! effective number of falls, the Pareto tail index of their weights
 //! ([`super::stats::pareto_k`]) and the largest weight's share.
 
@@ -39,12 +42,12 @@ use serde::{Deserialize, Serialize};
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
 use super::state_tilt::{FitSample, StateTilt};
-use super::stats::{clustered_se, mean_var, pareto_k};
+use super::stats::{chi2_quantile, clustered_se, mean_var, normal_quantile, pareto_k};
 use super::tail_bins::{SharedTailBins, TailBins};
 use super::threshold::ThresholdProposal;
 use super::{
-    empty_reasons, relative_half_width, renewal_mfpt, EstimatorRun, Kernel, Kick, MfptResult,
-    StepProcess, Stream, Tally, Tilt,
+    check_count, empty_reasons, relative_half_width, renewal_mfpt, EstimatorRun, Kernel, Kick,
+    MfptResult, StepProcess, Stream, Tally, Tilt,
 };
 use crate::error::{HeadstabError, Result};
 use crate::section::NXI;
@@ -52,6 +55,7 @@ use crate::section::NXI;
 const TAG_CE: u64 = 0x6365_6365;
 const TAG_IS: u64 = 0x6973_6973;
 const TAG_STATE: u64 = 0x7374_6174;
+const TAG_REPLICATE: u64 = 0x7265_706C;
 /// Scale factor of the inflation phase.
 const INFLATE: f64 = 1.3;
 /// Smallest weight of the nominal component in the fitted mixture (likelihood ratio of a
@@ -93,7 +97,8 @@ pub struct IsOptions {
 
 /// Growth of the final sample in place: after the first `excursions` final excursions, until the
 /// estimate's relative half-width is within `rel_ci` and its weights' diagnostics are
-/// [`reliable`] both at its size and at half of it, the final sample doubles (new excursions on the next stream indices `(seed, TAG_IS, i)`, so a grown run equals
+/// [`reliable`] (pooled, and in every replicate) both at its size and at half of it, the final
+/// sample doubles (new excursions on the next stream indices `(seed, TAG_IS, i)`, so a grown run equals
 /// a fixed run of the same size up to the proposal); before each doubling the proposal (mixture
 /// or state tilt) is refitted by cross-entropy on the falls drawn so far (pilot and final, the
 /// latest [`MAX_FIT_FALLS`]). `p_hat` pools every final excursion, each weighted by the
@@ -108,6 +113,24 @@ pub struct IsGrowth {
     pub max_wall_s: f64,
     /// Most doublings.
     pub max_doublings: u64,
+    /// Independent replicates (>= 1; [`DEFAULT_REPLICATES`] from Python): each runs its own
+    /// pilot, refits and final sample on its own seed (replicate 0 on the run's seed), all from
+    /// the run's entrance pool, doubling together; `p_f` pools them, and the run stops only when
+    /// they agree (Cochran's heterogeneity of their `ln p_f` below its 95 % chi-square critical
+    /// value) and every one's weights look light at two sizes. A proposal whose fit settled
+    /// where it seldom samples a fall path reads high, with light-looking weights: no weight
+    /// diagnostic sees it, but a replicate fitted apart can.
+    #[serde(default = "default_replicates")]
+    pub replicates: u64,
+}
+
+/// The replicates of a grown importance-sampling run ([`IsGrowth::replicates`]) when none are
+/// named.
+pub const DEFAULT_REPLICATES: u64 = 2;
+
+/// Options serialized before replicates existed ran one.
+fn default_replicates() -> u64 {
+    1
 }
 
 /// Importance-sampling estimates with fewer effective falls than this are not [`reliable`].
@@ -149,7 +172,7 @@ impl IsGrowth {
                 format!("must be > 0, got {}", self.max_wall_s),
             ));
         }
-        Ok(())
+        check_count("replicates", self.replicates, 1)
     }
 }
 
@@ -322,12 +345,6 @@ impl Returns {
                 .map(|w| w.ex.steps as f64),
         );
     }
-
-    /// `(n_l, its standard error)`.
-    fn mean_se(&self) -> (f64, f64) {
-        let (m, v) = mean_var(&self.lengths);
-        (m, (v / self.lengths.len().max(1) as f64).sqrt())
-    }
 }
 
 /// The final excursions' tally: every excursion's weighted fall indicator `W F`.
@@ -383,14 +400,6 @@ impl FinalSample {
             (0.0, 0.0)
         };
         (p, se_p, n_f, ess, pareto_k(&self.wf))
-    }
-
-    fn max_weight_share(&self) -> f64 {
-        if self.swf > 0.0 {
-            self.wf.iter().cloned().fold(0.0, f64::max) / self.swf
-        } else {
-            f64::NAN
-        }
     }
 }
 
@@ -528,6 +537,335 @@ pub fn rare_is_threshold<P: StepProcess>(
     is_estimate(proto, xi_l, kernel, opts, Some(proposal))
 }
 
+/// One independent replicate of the estimate (seed `opts.seed`) on the run's entrance pool:
+/// its cross-entropy pilot and fitted proposal, its final sample and the untilted sample of
+/// `n_l`.
+struct Replicate<P: StepProcess> {
+    opts: IsOptions,
+    pool: EntrancePool,
+    proc_: P,
+    tilt: Tilt,
+    state_tilt: Option<Arc<StateTilt>>,
+    bins: Option<SharedTailBins>,
+    /// The falls the growth's refits fit on (the cross-entropy pilots', then the final ones).
+    fit_pool: FitPool,
+    /// The untilted first pilot iteration's returns (`n_l`), grown with the final sample.
+    returns: Returns,
+    fin: FinalSample,
+    ce_done: u64,
+    last_fall_frac: f64,
+    total_steps: u64,
+    censored: u64,
+    refit_failures: u64,
+}
+
+impl<P: StepProcess> Replicate<P> {
+    /// The cross-entropy pilot of the replicate seeded `opts.seed`, its excursions started
+    /// from `pool`.
+    fn pilot(
+        proto: &P,
+        pool: EntrancePool,
+        kernel: &Kernel,
+        opts: IsOptions,
+        proposal: Option<&Arc<ThresholdProposal>>,
+    ) -> Result<Self> {
+        let opts = &opts;
+        let mut total_steps = 0;
+        let mut censored = 0u64;
+        let mut tilt = Tilt::IDENTITY;
+        let mut proc_ = proto.clone();
+        proc_.set_tilt(tilt)?;
+        let mut returns = Returns::default();
+        let mut ce_done = 0u64;
+        let mut last_fall_frac = 0.0;
+        let mut ce_phase = 0u64;
+        let mut inflation = 1.0f64;
+        let mut bins: Option<SharedTailBins> = None;
+        let mut fit_pool = FitPool::default();
+        for k in 0..opts.ce_iters {
+            let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
+                vec![TAG_CE, k, i]
+            })?;
+            ce_done += 1;
+            count(&pilot, &mut total_steps, &mut censored);
+            if k == 0 {
+                returns.add(&pilot);
+            }
+            let falls = pilot.iter().filter(|w| is_fall(w)).count();
+            last_fall_frac = falls as f64 / pilot.len() as f64;
+            if proposal.is_some() {
+                break;
+            }
+            if opts.proposal == IsProposal::TailBins {
+                if k == 0 {
+                    // the untilted first iteration gave n_l; start with equal bin masses
+                    let b = Arc::new(TailBins::uniform_for_sigma(proto.sigma(), BINS_START_BASE)?);
+                    proc_.set_tail_bins(Some(b.clone()))?;
+                    bins = Some(b);
+                    continue;
+                }
+                if falls < 10 {
+                    continue; // too few falls to fit: another pilot under the same proposal
+                }
+                let (falls, wts) = elite(&pilot);
+                let samples: Vec<(f64, &[f64])> = wts
+                    .iter()
+                    .zip(&falls)
+                    .map(|(&w, ex)| (w, ex.draws.as_slice()))
+                    .collect();
+                let b = Arc::new(
+                    bins.as_deref()
+                        .expect("set at k = 0")
+                        .fit(&samples, MIN_BASE),
+                );
+                proc_.set_tail_bins(Some(b.clone()))?;
+                bins = Some(b);
+                ce_phase += 1;
+                if ce_phase >= opts.ce_updates {
+                    break;
+                }
+                continue;
+            }
+            let min_falls = ((opts.elite * opts.pilot as f64) as usize).max(10);
+            if falls < min_falls {
+                // Inflation phase: widen the slope draws (sigma continuation) until falls are
+                // common.
+                inflation *= INFLATE;
+                tilt = Tilt::gaussian(0.0, inflation);
+                proc_.set_tilt(tilt)?;
+                continue;
+            }
+            // Cross-entropy phase: the elite are the falls; fit the defensive mixture by EM.
+            let (falls, wts) = elite(&pilot);
+            tilt = fit_mixture(&falls, &wts, if ce_phase == 0 { None } else { Some(tilt) });
+            proc_.set_tilt(tilt)?;
+            fit_pool.keep(pilot);
+            ce_phase += 1;
+            if ce_phase >= opts.ce_updates {
+                break;
+            }
+        }
+        let mut state_tilt: Option<Arc<StateTilt>> = None;
+        if proposal.is_none() && opts.proposal == IsProposal::StateTilt {
+            // from the fitted mixture, `ce_updates` cross-entropy updates of the state tilt
+            let mut st = Arc::new(StateTilt::from_tilt(&tilt, kernel)?);
+            proc_.set_state_tilt(Some(st.clone()))?;
+            fit_pool = FitPool::default(); // the mixture's draws carry no states
+            for u in 0..opts.ce_updates {
+                let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
+                    vec![TAG_STATE, u, i]
+                })?;
+                ce_done += 1;
+                count(&pilot, &mut total_steps, &mut censored);
+                let (falls, wts) = elite(&pilot);
+                last_fall_frac = falls.len() as f64 / pilot.len() as f64;
+                if falls.len() >= 10 {
+                    st = Arc::new(st.fit(&state_samples(&falls, &wts))?);
+                    proc_.set_state_tilt(Some(st.clone()))?;
+                } // else too few falls to fit: another pilot under the same proposal
+                fit_pool.keep(pilot);
+            }
+            state_tilt = Some(st);
+        }
+        if let Some(p) = proposal {
+            proc_ = proto.clone();
+            proc_.set_threshold_proposal(Some(p.clone()))?;
+        }
+        Ok(Replicate {
+            opts: *opts,
+            pool,
+            proc_,
+            tilt,
+            state_tilt,
+            bins,
+            fit_pool,
+            returns,
+            fin: FinalSample::new(),
+            ce_done,
+            last_fall_frac,
+            total_steps,
+            censored,
+            refit_failures: 0,
+        })
+    }
+
+    /// `chunk` more final excursions, on the next stream indices `(seed, TAG_IS, i)`; with
+    /// `refit`, their falls join the fit pool.
+    fn draw(&mut self, kernel: &Kernel, chunk: u64, refit: bool) -> Result<()> {
+        let b = batch_range(
+            &self.proc_,
+            &self.pool,
+            kernel,
+            &self.opts,
+            self.fin.n(),
+            chunk,
+            refit,
+            |i| vec![TAG_IS, i],
+        )?;
+        self.fin.add(&b, &mut self.total_steps, &mut self.censored);
+        if refit {
+            self.fit_pool.keep(b);
+        }
+        Ok(())
+    }
+
+    /// Refit the proposal (state tilt or mixture) by cross-entropy on the falls so far.
+    fn refit(&mut self) -> Result<()> {
+        if self.fit_pool.falls.len() < 10 {
+            return Ok(());
+        }
+        let (falls, wts) = elite(&self.fit_pool.falls);
+        if let Some(st) = &self.state_tilt {
+            match st.fit(&state_samples(&falls, &wts)) {
+                Ok(next) => {
+                    let next = Arc::new(next);
+                    self.proc_.set_state_tilt(Some(next.clone()))?;
+                    self.state_tilt = Some(next);
+                }
+                Err(_) => self.refit_failures += 1,
+            }
+        } else {
+            self.tilt = fit_mixture(&falls, &wts, Some(self.tilt));
+            self.proc_.set_tilt(self.tilt)?;
+        }
+        Ok(())
+    }
+
+    /// Double `n_l`'s untilted sample (`untilted`, continuing the first pilot iteration's
+    /// streams): its standard error would otherwise bound the interval's width.
+    fn grow_returns(&mut self, untilted: &P, kernel: &Kernel) -> Result<()> {
+        let more = batch_range(
+            untilted,
+            &self.pool,
+            kernel,
+            &self.opts,
+            self.returns.n,
+            self.returns.n,
+            false,
+            |i| vec![TAG_CE, 0, i],
+        )?;
+        count(&more, &mut self.total_steps, &mut self.censored);
+        self.returns.add(&more);
+        Ok(())
+    }
+
+    /// Excursions run (pilots, `n_l`'s growth and the final sample).
+    fn episodes(&self) -> u64 {
+        self.opts.pilot * self.ce_done + (self.returns.n - self.opts.pilot) + self.fin.n()
+    }
+}
+
+/// The seed of replicate `r` of a run seeded `seed` (replicate 0 is the run itself).
+fn replicate_seed(seed: u64, r: u64) -> u64 {
+    if r == 0 {
+        seed
+    } else {
+        Stream::derive(seed, &[TAG_REPLICATE, r]).seed
+    }
+}
+
+/// The replicates' pooled estimate.
+struct Pooled {
+    /// `p_f`, its standard error, `n_f`, the effective number of falls, the weights' Pareto k.
+    p: f64,
+    se_p: f64,
+    n_f: f64,
+    ess: f64,
+    k: f64,
+    /// `n_l` and its standard error.
+    n_l: f64,
+    se_nl: f64,
+    /// Cochran's heterogeneity statistic of the replicates' `ln p_f` (0 for one replicate;
+    /// infinite when one has no fall) and its 95 % critical value (chi-square, `R - 1` degrees
+    /// of freedom).
+    q: f64,
+    q_critical: f64,
+    /// Whether every replicate's own weight diagnostics are [`reliable`] (pooling can hide one
+    /// replicate's heavy tail: measured, a replicate at `pareto_k` 0.79 pooled to 0.69).
+    every_replicate_reliable: bool,
+}
+
+impl Pooled {
+    /// Pool the replicates: `p_f` is the excursion-weighted mean of theirs (each unbiased, so
+    /// the pool is), with the standard error of independent terms; `n_f`, the effective falls
+    /// and the Pareto k come from all final excursions together, `n_l` from all untilted ones.
+    fn of<P: StepProcess>(reps: &[Replicate<P>]) -> Pooled {
+        let n: f64 = reps.iter().map(|r| r.fin.n() as f64).sum();
+        let mut p = 0.0;
+        let mut var = 0.0;
+        let (mut swf, mut swfl, mut s2) = (0.0, 0.0, 0.0);
+        let mut wf = Vec::new();
+        let mut lengths = Vec::new();
+        let mut ln_p = Vec::with_capacity(reps.len());
+        let mut every_replicate_reliable = true;
+        for r in reps {
+            let (p_r, se_r, _, ess_r, k_r) = r.fin.stats(&r.pool);
+            every_replicate_reliable &= reliable(ess_r, k_r);
+            let share = r.fin.n() as f64 / n;
+            p += share * p_r;
+            var += (share * se_r).powi(2);
+            swf += r.fin.swf;
+            swfl += r.fin.swfl;
+            s2 += r.fin.wf.iter().map(|x| x * x).sum::<f64>();
+            wf.extend_from_slice(&r.fin.wf);
+            lengths.extend_from_slice(&r.returns.lengths);
+            ln_p.push((p_r.ln(), (se_r / p_r).powi(2)));
+        }
+        let (n_f, ess) = if swf > 0.0 {
+            (swfl / swf, swf * swf / s2)
+        } else {
+            (0.0, 0.0)
+        };
+        let (m, v) = mean_var(&lengths);
+        let q = if reps.len() < 2 {
+            0.0
+        } else if ln_p.iter().all(|(z, v)| z.is_finite() && *v > 0.0) {
+            let w: f64 = ln_p.iter().map(|(_, v)| 1.0 / v).sum();
+            let mean = ln_p.iter().map(|(z, v)| z / v).sum::<f64>() / w;
+            ln_p.iter().map(|(z, v)| (z - mean).powi(2) / v).sum()
+        } else {
+            f64::INFINITY
+        };
+        Pooled {
+            p,
+            se_p: var.sqrt(),
+            n_f,
+            ess,
+            k: pareto_k(&wf),
+            n_l: m,
+            se_nl: (v / lengths.len().max(1) as f64).sqrt(),
+            q,
+            q_critical: q_critical(reps.len()),
+            every_replicate_reliable,
+        }
+    }
+
+    /// Whether the weights' diagnostics are [`reliable`], pooled and in every replicate.
+    fn tail_ok(&self) -> bool {
+        reliable(self.ess, self.k) && self.every_replicate_reliable
+    }
+
+    /// Whether the replicates agree: their heterogeneity is below its 95 % critical value.
+    fn agree(&self) -> bool {
+        self.q <= self.q_critical
+    }
+}
+
+/// The 95 % critical value of Cochran's Q for `replicates` estimates (chi-square with
+/// `replicates - 1` degrees of freedom; exact for one degree).
+fn q_critical(replicates: usize) -> f64 {
+    match replicates {
+        0 | 1 => 0.0,
+        2 => normal_quantile(0.975).powi(2),
+        r => chi2_quantile((r - 1) as f64, 0.95),
+    }
+}
+
+/// Whether the weight diagnostics were reliable at the last two sizes of a grown sample.
+fn two_sizes_reliable(tails: &[bool]) -> bool {
+    tails.len() >= 2 && tails[tails.len() - 2..].iter().all(|&t| t)
+}
+
 fn is_estimate<P: StepProcess>(
     proto: &P,
     xi_l: &[f64; NXI],
@@ -570,187 +908,91 @@ fn is_estimate<P: StepProcess>(
         opts.require_exit,
         opts.max_excursion_steps,
     )?;
-    let mut total_steps = pool.steps;
-    let mut censored = 0u64;
-    let mut tilt = Tilt::IDENTITY;
-    let mut proc_ = proto.clone();
-    proc_.set_tilt(tilt)?;
-    let mut n_l = f64::NAN;
-    let mut se_nl = 0.0;
-    // the untilted first pilot iteration's returns (n_l), grown with the final sample
-    let mut returns = Returns::default();
-    let mut ce_done = 0u64;
-    let mut last_fall_frac = 0.0;
-    let mut ce_phase = 0u64;
-    let mut inflation = 1.0f64;
-    let mut bins: Option<SharedTailBins> = None;
-    // the falls the growth's refits fit on (the cross-entropy pilots', then the final ones)
-    let mut fit_pool = FitPool::default();
-    for k in 0..opts.ce_iters {
-        let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
-            vec![TAG_CE, k, i]
-        })?;
-        ce_done += 1;
-        count(&pilot, &mut total_steps, &mut censored);
-        if k == 0 {
-            returns.add(&pilot);
-            (n_l, se_nl) = returns.mean_se();
-        }
-        let falls = pilot.iter().filter(|w| is_fall(w)).count();
-        last_fall_frac = falls as f64 / pilot.len() as f64;
-        if proposal.is_some() {
-            break;
-        }
-        if opts.proposal == IsProposal::TailBins {
-            if k == 0 {
-                // the untilted first iteration gave n_l; start with equal bin masses
-                let b = Arc::new(TailBins::uniform_for_sigma(proto.sigma(), BINS_START_BASE)?);
-                proc_.set_tail_bins(Some(b.clone()))?;
-                bins = Some(b);
-                continue;
-            }
-            if falls < 10 {
-                continue; // too few falls to fit: another pilot under the same proposal
-            }
-            let (falls, wts) = elite(&pilot);
-            let samples: Vec<(f64, &[f64])> = wts
-                .iter()
-                .zip(&falls)
-                .map(|(&w, ex)| (w, ex.draws.as_slice()))
-                .collect();
-            let b = Arc::new(
-                bins.as_deref()
-                    .expect("set at k = 0")
-                    .fit(&samples, MIN_BASE),
-            );
-            proc_.set_tail_bins(Some(b.clone()))?;
-            bins = Some(b);
-            ce_phase += 1;
-            if ce_phase >= opts.ce_updates {
-                break;
-            }
-            continue;
-        }
-        let min_falls = ((opts.elite * opts.pilot as f64) as usize).max(10);
-        if falls < min_falls {
-            // Inflation phase: widen the slope draws (sigma continuation) until falls are common.
-            inflation *= INFLATE;
-            tilt = Tilt::gaussian(0.0, inflation);
-            proc_.set_tilt(tilt)?;
-            continue;
-        }
-        // Cross-entropy phase: the elite are the falls; fit the defensive mixture by EM.
-        let (falls, wts) = elite(&pilot);
-        tilt = fit_mixture(&falls, &wts, if ce_phase == 0 { None } else { Some(tilt) });
-        proc_.set_tilt(tilt)?;
-        fit_pool.keep(pilot);
-        ce_phase += 1;
-        if ce_phase >= opts.ce_updates {
-            break;
-        }
-    }
-    let mut state_tilt: Option<Arc<StateTilt>> = None;
-    if proposal.is_none() && opts.proposal == IsProposal::StateTilt {
-        // from the fitted mixture, `ce_updates` cross-entropy updates of the state tilt
-        let mut st = Arc::new(StateTilt::from_tilt(&tilt, kernel)?);
-        proc_.set_state_tilt(Some(st.clone()))?;
-        fit_pool = FitPool::default(); // the mixture's draws carry no states
-        for u in 0..opts.ce_updates {
-            let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
-                vec![TAG_STATE, u, i]
-            })?;
-            ce_done += 1;
-            count(&pilot, &mut total_steps, &mut censored);
-            let (falls, wts) = elite(&pilot);
-            last_fall_frac = falls.len() as f64 / pilot.len() as f64;
-            if falls.len() >= 10 {
-                st = Arc::new(st.fit(&state_samples(&falls, &wts))?);
-                proc_.set_state_tilt(Some(st.clone()))?;
-            } // else too few falls to fit: another pilot under the same proposal
-            fit_pool.keep(pilot);
-        }
-        state_tilt = Some(st);
-    }
-    if let Some(p) = &proposal {
-        proc_ = proto.clone();
-        proc_.set_threshold_proposal(Some(p.clone()))?;
-    }
-    // Final excursions: `excursions`, then (growth) doublings, each after a refit on the falls.
-    let refit = opts.grow.is_some() && bins.is_none() && proposal.is_none();
-    let mut fin = FinalSample::new();
+    let pool_steps = pool.steps;
+    // the replicates share the entrance pool (its randomness is in each one's clustered
+    // standard error): they differ in their pilots, fits and samples, what their agreement tests
+    let replicates = opts.grow.map_or(1, |g| g.replicates);
+    let mut reps = (0..replicates)
+        .map(|r| {
+            let ropts = IsOptions {
+                seed: replicate_seed(opts.seed, r),
+                ..*opts
+            };
+            Replicate::pilot(proto, pool.clone(), kernel, ropts, proposal.as_ref())
+        })
+        .collect::<Result<Vec<_>>>()?;
+    // Final excursions: `excursions` per replicate, then (growth) doublings, each after a refit
+    // on the falls.
+    let refit = opts.grow.is_some() && reps[0].bins.is_none() && proposal.is_none();
     let mut chunk = opts.excursions;
     let mut doublings = 0u64;
-    let mut refit_failures = 0u64;
     let mut t_final = 0.0f64;
-    let mut tail_ok_before = false;
     let mut untilted = proto.clone(); // the process of n_l's excursions
     untilted.set_tilt(Tilt::IDENTITY)?;
+    // whether the weights' diagnostics were reliable at each size so far
+    let mut tails: Vec<bool> = Vec::new();
     let growth_note = loop {
         let t_chunk = Instant::now();
-        let b = batch_range(&proc_, &pool, kernel, opts, fin.n(), chunk, refit, |i| {
-            vec![TAG_IS, i]
-        })?;
-        fin.add(&b, &mut total_steps, &mut censored);
-        if refit {
-            fit_pool.keep(b);
+        for rep in reps.iter_mut() {
+            rep.draw(kernel, chunk, refit)?;
         }
         t_final += t_chunk.elapsed().as_secs_f64();
         let Some(g) = &opts.grow else { break None };
-        let (p, se_p, n_f, ess, k) = fin.stats(&pool);
-        let (est, ci, _) = renewal_mfpt((p, se_p, 1.0), (n_l, se_nl), (n_f, 0.0));
+        let pooled = Pooled::of(&reps);
+        let (est, ci, _) = renewal_mfpt(
+            (pooled.p, pooled.se_p, 1.0),
+            (pooled.n_l, pooled.se_nl),
+            (pooled.n_f, 0.0),
+        );
         let rel = relative_half_width(est, ci);
         // the weights' tail must look light at this size and at the one before (half the
         // sample): a heavy tail's large weights are rare, and stopping at the first size whose
-        // diagnostics pass favours the samples that have not drawn them yet (read high)
-        let tail_ok = reliable(ess, k);
-        if rel <= g.rel_ci && tail_ok && tail_ok_before {
+        // diagnostics pass favours the samples that have not drawn them yet (read high); the
+        // replicates, fitted apart, must agree
+        tails.push(pooled.tail_ok());
+        if rel <= g.rel_ci && two_sizes_reliable(&tails) && pooled.agree() {
             break Some("reached");
         }
-        tail_ok_before = tail_ok;
         if doublings >= g.max_doublings {
             break Some("stopped at max_doublings");
         }
         if t_start.elapsed().as_secs_f64() + t_final > g.max_wall_s {
             break Some("stopped: the next doubling would end past max_wall_s");
         }
-        if refit && fit_pool.falls.len() >= 10 {
-            let (falls, wts) = elite(&fit_pool.falls);
-            if let Some(st) = &state_tilt {
-                match st.fit(&state_samples(&falls, &wts)) {
-                    Ok(next) => {
-                        let next = Arc::new(next);
-                        proc_.set_state_tilt(Some(next.clone()))?;
-                        state_tilt = Some(next);
-                    }
-                    Err(_) => refit_failures += 1,
-                }
-            } else {
-                tilt = fit_mixture(&falls, &wts, Some(tilt));
-                proc_.set_tilt(tilt)?;
+        for rep in reps.iter_mut() {
+            if refit {
+                rep.refit()?;
             }
+            rep.grow_returns(&untilted, kernel)?;
         }
-        // n_l's sample doubles too (untilted, continuing the first pilot iteration's streams):
-        // its standard error would otherwise bound the interval's width
-        let more = batch_range(
-            &untilted,
-            &pool,
-            kernel,
-            opts,
-            returns.n,
-            returns.n,
-            false,
-            |i| vec![TAG_CE, 0, i],
-        )?;
-        count(&more, &mut total_steps, &mut censored);
-        returns.add(&more);
-        (n_l, se_nl) = returns.mean_se();
-        chunk = fin.n();
+        chunk = reps[0].fin.n();
         doublings += 1;
     };
-    let (p, se_p, n_f, ess, k) = fin.stats(&pool);
-    let reasons = fin.reasons.clone();
-    let falls = fin.falls;
+    let pooled = Pooled::of(&reps);
+    let (p, se_p, n_f, ess, k) = (pooled.p, pooled.se_p, pooled.n_f, pooled.ess, pooled.k);
+    let (n_l, se_nl) = (pooled.n_l, pooled.se_nl);
+    let mut reasons = empty_reasons();
+    let (mut falls, mut censored, mut total_steps, mut episodes) = (0u64, 0u64, pool_steps, 0u64);
+    for rep in &reps {
+        for (why, c) in &rep.fin.reasons {
+            *reasons.entry(why.clone()).or_default() += c;
+        }
+        falls += rep.fin.falls;
+        censored += rep.censored;
+        total_steps += rep.total_steps;
+        episodes += rep.episodes();
+    }
+    let final_n: u64 = reps.iter().map(|r| r.fin.n()).sum();
+    let returns_n: u64 = reps.iter().map(|r| r.returns.n).sum();
+    let refit_failures: u64 = reps.iter().map(|r| r.refit_failures).sum();
+    let max_weight_share = reps
+        .iter()
+        .map(|r| r.fin.wf.iter().cloned().fold(0.0, f64::max))
+        .fold(0.0, f64::max)
+        / reps.iter().map(|r| r.fin.swf).sum::<f64>();
     let (estimate, ci, r) = renewal_mfpt((p, se_p, 1.0), (n_l, se_nl), (n_f, 0.0));
+    // the proposal's parameters are replicate 0's
+    let rep0 = &reps[0];
     let mut diag = BTreeMap::new();
     diag.insert("p_f".into(), p);
     diag.insert("p_f_se".into(), se_p);
@@ -770,7 +1012,7 @@ fn is_estimate<P: StepProcess>(
             p.at_cycle.down.unwrap_or(f64::NAN),
         );
         diag.insert("threshold_hazard_at_cycle".into(), p.hazard_at_cycle());
-    } else if let Some(st) = &state_tilt {
+    } else if let Some(st) = &rep0.state_tilt {
         let coef = st.largest_slope_coefficients();
         for (g, name) in ["near", "far"].iter().enumerate() {
             let r = &st.regimes[g];
@@ -783,7 +1025,7 @@ fn is_estimate<P: StepProcess>(
             diag.insert(format!("state_{name}_largest_coefficient"), coef[g]);
         }
         diag.insert("state_far_distance".into(), st.far_distance);
-    } else if let Some(b) = &bins {
+    } else if let Some(b) = &rep0.bins {
         let (up, down) = b.kick_masses();
         diag.insert("bins_base".into(), b.base);
         diag.insert("bins_kick_up".into(), up);
@@ -791,6 +1033,7 @@ fn is_estimate<P: StepProcess>(
         diag.insert("bins_heaviest_std".into(), b.heaviest_bin());
         diag.insert("bins_count".into(), b.up.len() as f64);
     } else {
+        let tilt = rep0.tilt;
         diag.insert("tilt_base".into(), tilt.base);
         for (c, k) in tilt.kicks.iter().enumerate() {
             diag.insert(format!("tilt_kick{c}_weight"), k.weight);
@@ -798,24 +1041,44 @@ fn is_estimate<P: StepProcess>(
             diag.insert(format!("tilt_kick{c}_scale"), k.scale);
         }
     }
-    diag.insert("ce_iterations".into(), ce_done as f64);
-    diag.insert("pilot_fall_fraction_last".into(), last_fall_frac);
-    diag.insert("fall_fraction_tilted".into(), falls as f64 / fin.n() as f64);
+    diag.insert("ce_iterations".into(), rep0.ce_done as f64);
+    diag.insert("pilot_fall_fraction_last".into(), rep0.last_fall_frac);
+    diag.insert("fall_fraction_tilted".into(), falls as f64 / final_n as f64);
     diag.insert("ess_falls".into(), ess);
     // the tail of the falls' weights (stats::pareto_k): above 0.5 their variance is infinite
     // and the interval's standard error understates the spread
     diag.insert("pareto_k".into(), k);
-    diag.insert("max_weight_share".into(), fin.max_weight_share());
-    diag.insert("final_excursions".into(), fin.n() as f64);
-    diag.insert("n_l_excursions".into(), returns.n as f64);
+    diag.insert("max_weight_share".into(), max_weight_share);
+    diag.insert("final_excursions".into(), final_n as f64);
+    diag.insert("n_l_excursions".into(), returns_n as f64);
     if opts.grow.is_some() {
         diag.insert("doublings".into(), doublings as f64);
         diag.insert("refit_failures".into(), refit_failures as f64);
+        diag.insert("replicates".into(), replicates as f64);
+        diag.insert("replicate_q".into(), pooled.q);
+        diag.insert("replicate_q_critical".into(), pooled.q_critical);
+        diag.insert("replicates_agree".into(), pooled.agree() as u8 as f64);
+        // the stopping rule's verdict on the weights (pooled and per replicate, at the last
+        // two sizes): what `reliable` means for a grown run
+        diag.insert(
+            "tail_reliable".into(),
+            two_sizes_reliable(&tails) as u8 as f64,
+        );
+        for (i, rep) in reps.iter().enumerate() {
+            let (p_r, se_r, _, ess_r, k_r) = rep.fin.stats(&rep.pool);
+            diag.insert(format!("replicate{i}_p_f"), p_r);
+            diag.insert(format!("replicate{i}_p_f_rel_se"), se_r / p_r);
+            diag.insert(format!("replicate{i}_ess_falls"), ess_r);
+            diag.insert(format!("replicate{i}_pareto_k"), k_r);
+        }
     }
     diag.insert("d0".into(), kernel.d0);
-    diag.insert("entrance_states".into(), pool.len() as f64);
-    diag.insert("entrance_generations".into(), pool.generations as f64);
-    diag.insert("entrance_mean_distance".into(), pool.mean_distance(kernel));
+    diag.insert("entrance_states".into(), rep0.pool.len() as f64);
+    diag.insert("entrance_generations".into(), rep0.pool.generations as f64);
+    diag.insert(
+        "entrance_mean_distance".into(),
+        rep0.pool.mean_distance(kernel),
+    );
     diag.insert("entrance_falls".into(), pool.falls as f64);
     Ok(run.finish(
         if proposal.is_some() {
@@ -825,7 +1088,7 @@ fn is_estimate<P: StepProcess>(
         },
         (estimate, ci),
         Tally {
-            episodes: opts.pilot * ce_done + (returns.n - opts.pilot) + fin.n(),
+            episodes,
             falls,
             censored,
             total_steps,
@@ -834,16 +1097,16 @@ fn is_estimate<P: StepProcess>(
         diag,
         vec![
             format!("kernel: {}", kernel.source),
-            entrance_note(&pool),
+            entrance_note(&rep0.pool),
             if proposal.is_some() {
                 "p_f by importance sampling of the standardised slopes under the state-dependent \
                  fall-threshold proposal; falls counted under it"
                     .into()
-            } else if state_tilt.is_some() {
+            } else if rep0.state_tilt.is_some() {
                 "p_f by importance sampling of the standardised slopes under the state tilt \
                  (kick means linear in the pre-impact state) fitted by cross-entropy"
                     .into()
-            } else if bins.is_some() {
+            } else if rep0.bins.is_some() {
                 "p_f by importance sampling of the standardised slopes under the log-tail \
                  histogram fitted by cross-entropy; falls counted under it"
                     .into()
@@ -857,9 +1120,24 @@ fn is_estimate<P: StepProcess>(
         .into_iter()
         .chain(growth_note.map(|why| {
             format!(
-                "final sample grown in place: {} excursions after {doublings} doubling(s){}; \
+                "final sample grown in place: {} excursions{} after {doublings} doubling(s){}; \
                  {why}",
-                fin.n(),
+                final_n,
+                if replicates > 1 {
+                    format!(
+                        " in {replicates} independent replicates (heterogeneity Q {:.2}, 95 % \
+                         critical {:.2}: {})",
+                        pooled.q,
+                        pooled.q_critical,
+                        if pooled.agree() {
+                            "they agree"
+                        } else {
+                            "they disagree"
+                        }
+                    )
+                } else {
+                    String::new()
+                },
                 if refit {
                     ", the proposal refitted on the falls so far before each"
                 } else {

@@ -18,6 +18,7 @@ use crate::control::NeckDrive;
 use crate::error::{HeadstabError, Result};
 use crate::events::{Fall, FallReason};
 use crate::mfpt::direct::{run_one, summarize, Episode};
+use crate::mfpt::importance::DEFAULT_REPLICATES;
 use crate::mfpt::kernel::{linearized_covariance, DEFAULT_Q, DEFAULT_RANK_TOL};
 use crate::mfpt::{
     mfpt_ams, rare_is, rare_is_threshold, renewal, threshold, walker_kernel, AmsOptions, IsGrowth,
@@ -510,15 +511,17 @@ fn kernel_options(
             "ce_iters" => k.is.ce_iters = int(&value)?,
             "ce_updates" => k.is.ce_updates = int(&value)?,
             "elite" => k.is.elite = float(&value)?,
-            "grow_rel_ci" | "grow_max_wall_s" | "grow_max_doublings" => {
+            "grow_rel_ci" | "grow_max_wall_s" | "grow_max_doublings" | "grow_replicates" => {
                 let g = k.is.grow.get_or_insert(IsGrowth {
                     rel_ci: f64::INFINITY,
                     max_wall_s: f64::INFINITY,
                     max_doublings: u64::MAX,
+                    replicates: DEFAULT_REPLICATES,
                 });
                 match key.as_str() {
                     "grow_rel_ci" => g.rel_ci = float(&value)?,
                     "grow_max_wall_s" => g.max_wall_s = float(&value)?,
+                    "grow_replicates" => g.replicates = int(&value)?,
                     _ => g.max_doublings = int(&value)?,
                 }
             }
@@ -529,7 +532,8 @@ fn kernel_options(
                     "unknown option (q, rank_tol, excursions, max_excursion_steps, require_exit, \
                      entrance_states, entrance_generations, particles, runs, max_iter, pilot, \
                      ce_iters, ce_updates, elite, proposal, kick_weight, kick_margin, \
-                     kick_horizon, grow_rel_ci, grow_max_wall_s, grow_max_doublings)",
+                     kick_horizon, grow_rel_ci, grow_max_wall_s, grow_max_doublings, \
+                     grow_replicates)",
                 ))
             }
         }
@@ -736,5 +740,6 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("IS_DEFAULT_PILOT", is.pilot)?;
     m.add("IS_MIN_ESS", crate::mfpt::importance::MIN_ESS)?;
     m.add("IS_MAX_PARETO_K", crate::mfpt::importance::MAX_PARETO_K)?;
+    m.add("IS_DEFAULT_REPLICATES", DEFAULT_REPLICATES)?;
     Ok(())
 }
