@@ -42,7 +42,7 @@ use serde::{Deserialize, Serialize};
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
 use super::state_tilt::{FitSample, StateTilt};
-use super::stats::{chi2_quantile, clustered_se, mean_var, normal_quantile, pareto_k};
+use super::stats::{chi2_quantile, clustered_se, mean_var, pareto_k};
 use super::tail_bins::{SharedTailBins, TailBins};
 use super::threshold::ThresholdProposal;
 use super::{
@@ -780,9 +780,8 @@ struct Pooled {
     /// of freedom).
     q: f64,
     q_critical: f64,
-    /// Whether every replicate's own weight diagnostics are [`reliable`] (pooling can hide one
-    /// replicate's heavy tail: measured, a replicate at `pareto_k` 0.79 pooled to 0.69).
-    every_replicate_reliable: bool,
+    /// Each replicate's own `(p_f, its standard error, effective falls, Pareto k)`.
+    each: Vec<(f64, f64, f64, f64)>,
 }
 
 impl Pooled {
@@ -797,10 +796,10 @@ impl Pooled {
         let mut wf = Vec::new();
         let mut lengths = Vec::new();
         let mut ln_p = Vec::with_capacity(reps.len());
-        let mut every_replicate_reliable = true;
+        let mut each = Vec::with_capacity(reps.len());
         for r in reps {
             let (p_r, se_r, _, ess_r, k_r) = r.fin.stats(&r.pool);
-            every_replicate_reliable &= reliable(ess_r, k_r);
+            each.push((p_r, se_r, ess_r, k_r));
             let share = r.fin.n() as f64 / n;
             p += share * p_r;
             var += (share * se_r).powi(2);
@@ -836,13 +835,15 @@ impl Pooled {
             se_nl: (v / lengths.len().max(1) as f64).sqrt(),
             q,
             q_critical: q_critical(reps.len()),
-            every_replicate_reliable,
+            each,
         }
     }
 
-    /// Whether the weights' diagnostics are [`reliable`], pooled and in every replicate.
+    /// Whether the weights' diagnostics are [`reliable`], pooled and in every replicate
+    /// (pooling can hide one replicate's heavy tail: measured, a replicate at `pareto_k` 0.79
+    /// pooled to 0.69).
     fn tail_ok(&self) -> bool {
-        reliable(self.ess, self.k) && self.every_replicate_reliable
+        reliable(self.ess, self.k) && self.each.iter().all(|&(_, _, e, k)| reliable(e, k))
     }
 
     /// Whether the replicates agree: their heterogeneity is below its 95 % critical value.
@@ -852,12 +853,12 @@ impl Pooled {
 }
 
 /// The 95 % critical value of Cochran's Q for `replicates` estimates (chi-square with
-/// `replicates - 1` degrees of freedom; exact for one degree).
+/// `replicates - 1` degrees of freedom).
 fn q_critical(replicates: usize) -> f64 {
-    match replicates {
-        0 | 1 => 0.0,
-        2 => normal_quantile(0.975).powi(2),
-        r => chi2_quantile((r - 1) as f64, 0.95),
+    if replicates < 2 {
+        0.0
+    } else {
+        chi2_quantile((replicates - 1) as f64, 0.95)
     }
 }
 
@@ -1064,8 +1065,7 @@ fn is_estimate<P: StepProcess>(
             "tail_reliable".into(),
             two_sizes_reliable(&tails) as u8 as f64,
         );
-        for (i, rep) in reps.iter().enumerate() {
-            let (p_r, se_r, _, ess_r, k_r) = rep.fin.stats(&rep.pool);
+        for (i, &(p_r, se_r, ess_r, k_r)) in pooled.each.iter().enumerate() {
             diag.insert(format!("replicate{i}_p_f"), p_r);
             diag.insert(format!("replicate{i}_p_f_rel_se"), se_r / p_r);
             diag.insert(format!("replicate{i}_ess_falls"), ess_r);

@@ -55,8 +55,12 @@ pub fn normal_quantile(p: f64) -> f64 {
     }
 }
 
-/// Chi-square quantile with `k` degrees of freedom: exact for k = 2, Wilson-Hilferty otherwise.
+/// Chi-square quantile with `k` degrees of freedom: exact for k = 1 (a squared normal) and
+/// k = 2, Wilson-Hilferty otherwise.
 pub fn chi2_quantile(k: f64, p: f64) -> f64 {
+    if (k - 1.0).abs() < 1e-12 {
+        return normal_quantile(0.5 + 0.5 * p).powi(2);
+    }
     if (k - 2.0).abs() < 1e-12 {
         return -2.0 * (1.0 - p).ln();
     }
@@ -337,6 +341,8 @@ mod tests {
     fn chi2_quantile_matches_tables() {
         // (k, p, table value, relative tolerance)
         let cases = [
+            (1.0, 0.95, 3.841, 2e-4),
+            (1.0, 0.99, 6.635, 2e-4),
             (2.0, 0.975, 7.378, 2e-4),
             (2.0, 0.025, 0.050_64, 2e-3),
             (10.0, 0.975, 20.483, 5e-4),
