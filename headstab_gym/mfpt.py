@@ -396,9 +396,12 @@ def mfpt(
     :param rare_method: ``"is"`` (importance sampling) or ``"ams"`` (multilevel splitting).
     :param max_wall_s: the rare-event sample doubles (``"rare"`` without an ``excursions``
         option, and ``"auto"`` from it; splitting under ``"auto"``: at most three times) until
-        the interval is reliable and within ``rel_ci``, or the next doubling would end past this
-        budget (s); importance sampling grows its final sample in place (one pilot, the proposal
-        refitted on the falls so far before each doubling), splitting reruns; for a policy or
+        the interval is reliable and within ``rel_ci``, or this budget (s) is spent;
+        importance sampling grows its final sample in place (one pilot, stopped at half the
+        budget, the proposal refitted on the falls so far before each doubling, a doubling
+        drawn in slices none of which starts when it would end past the budget: the run ends
+        near it, past it by at most its entrance pool and first 10,000 final excursions),
+        splitting reruns while the next run fits in the budget; for a policy or
         neck law (never sent to the rare-event estimators, whose kernel is the paper PD's) it is
         the budget of the direct episodes.
     :param budget_s: ``"direct"`` without ``episodes``: run episodes until the falls needed for
@@ -605,8 +608,8 @@ def _rare_grown(
     rounds: int | None = None,
 ) -> MfptResult:
     """A rare-event estimate whose sample doubles (``excursions`` from the given value or the
-    core's ``IS_DEFAULT_EXCURSIONS``) until the interval is reliable and within ``rel_ci``, the
-    next doubling would end past ``max_wall_s``, or ``rounds`` doublings were made (``None``: no
+    core's ``IS_DEFAULT_EXCURSIONS``) until the interval is reliable and within ``rel_ci``,
+    ``max_wall_s`` is spent, or ``rounds`` doublings were made (``None``: no
     limit). Importance sampling grows its final sample in place, in the core
     (``grow_rel_ci``, ``grow_max_wall_s``, ``grow_max_doublings``): the pilot runs once, the
     proposal is refitted on the falls so far before each doubling, and it stops only when the

@@ -250,9 +250,20 @@ def test_rare_grows_its_sample_in_place_until_the_interval_is_met():
     assert grown.ci95[0] < once.ci95[1] and once.ci95[0] < grown.ci95[1]
     assert any("grown in place" in n and "reached" in n for n in grown.notes), grown.notes
     assert "doublings" not in once.diagnostics
-    # a budget too small for a doubling: the first sample's result, said to miss the target
-    short = mfpt("A", 0.03, "rare", rel_ci=0.001, max_wall_s=1e-3, seed=1, grow_replicates=1)
-    assert short.estimate == once.estimate and short.diagnostics["doublings"] == 0
+    # a budget spent before the pilots start: the cross-entropy pilot stops after its untilted
+    # first iteration (it gives n_l, and here already a mixture fit: most of its excursions
+    # fall), so the state tilt is never fitted (its state coefficients stay 0) and the first
+    # final sample, drawn whole under that mixture, must still agree with direct Monte Carlo;
+    # no doubling, and the run says it missed its target
+    short = mfpt("A", 0.03, "rare", rel_ci=0.001, max_wall_s=1e-6, seed=1, grow_replicates=1)
+    d = short.diagnostics
+    assert d["doublings"] == 0 and d["ce_iterations"] == 1 and d["pilots_cut"] == 1
+    assert once.diagnostics["ce_iterations"] > 1 and d["final_excursions"] == 10_000
+    assert d["state_near_largest_coefficient"] == 0.0
+    assert once.diagnostics["state_near_largest_coefficient"] != 0.0
+    direct = mfpt("A", 0.03, "direct", episodes=400, seed=1)
+    assert short.ci95[0] < direct.ci95[1] and direct.ci95[0] < short.ci95[1], (short, direct)
+    assert any("stopped at its share of max_wall_s" in n for n in short.notes), short.notes
     assert any("not reached" in n for n in short.notes), short.notes
     # one size cannot show reliable weights at two sizes: the run is flagged
     assert short.diagnostics["tail_reliable"] == 0 and not short.reliable

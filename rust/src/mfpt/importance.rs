@@ -34,7 +34,7 @@
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -108,8 +108,11 @@ pub struct IsOptions {
 pub struct IsGrowth {
     /// Target relative half-width of the 95 % interval (> 0).
     pub rel_ci: f64,
-    /// Wall-clock budget of the whole estimate (s, > 0): a doubling expected to end past it
-    /// (it costs about what the final sample so far cost) is not started.
+    /// Wall-clock budget of the whole estimate (s, > 0), counted from its start: the
+    /// cross-entropy pilots stop at [`PILOT_BUDGET_SHARE`] of it, and a doubling is drawn in
+    /// [`GROWTH_SLICES`] slices, none started past it (the cut doubling's excursions are kept).
+    /// The entrance pool and the first `excursions` final excursions are always drawn whole,
+    /// so a run ends past its budget by at most those, one refit and one slice.
     pub max_wall_s: f64,
     /// Most doublings.
     pub max_doublings: u64,
@@ -148,6 +151,17 @@ pub const MIN_ESS: f64 = 100.0;
 /// direct Monte Carlo); sigma 0.0125 read 0.51-0.75; sigma 0.01 read 0.61-0.94, where two seeds'
 /// intervals were disjoint although both had ESS above [`MIN_ESS`]: both read k >= 0.8.
 pub const MAX_PARETO_K: f64 = 0.7;
+/// Share of a grown run's [`IsGrowth::max_wall_s`] its cross-entropy pilots may take, all
+/// replicates together (replicate `r` of `R` ends its pilot by `(r + 1) / R` of it, counted from
+/// the start of the run): a pilot iteration expected to end past that is not started, and the
+/// replicate draws its final sample under the proposal fitted so far (diagnostic
+/// `pilots_cut`). The rest of the budget is the final sample's. Where falls are rarest (Model B
+/// at sigma 0.005, two replicates) the pilots took 29 s of a 120 s budget; the final sample's
+/// doublings took the rest, and more.
+pub const PILOT_BUDGET_SHARE: f64 = 0.5;
+/// Slices of a doubling of [`IsGrowth`]'s final sample: one starts only before the run's
+/// deadline (`max_wall_s`), so a run ends within about a slice past its budget.
+pub const GROWTH_SLICES: u64 = 8;
 /// Falls kept for the refits of [`IsGrowth`] (the latest; about 70 MB of draws and states).
 pub const MAX_FIT_FALLS: usize = 20_000;
 
@@ -553,6 +567,8 @@ struct Replicate<P: StepProcess> {
     returns: Returns,
     fin: FinalSample,
     ce_done: u64,
+    /// Whether the pilot stopped at its share of a grown run's budget.
+    pilot_cut: bool,
     last_fall_frac: f64,
     total_steps: u64,
     censored: u64,
@@ -562,14 +578,22 @@ struct Replicate<P: StepProcess> {
 impl<P: StepProcess> Replicate<P> {
     /// The cross-entropy pilot of the replicate seeded `opts.seed`, its excursions started
     /// from `pool`.
+    /// With a `deadline` (a grown run's share of its budget, [`PILOT_BUDGET_SHARE`]), no
+    /// iteration after the first starts when it would end past it (it is expected to cost what
+    /// the one before did): the pilot stops with the proposal it has (`pilot_cut`).
     fn pilot(
         proto: &P,
         pool: EntrancePool,
         kernel: &Kernel,
         opts: IsOptions,
         proposal: Option<&Arc<ThresholdProposal>>,
+        deadline: Option<Instant>,
     ) -> Result<Self> {
         let opts = &opts;
+        let mut last_iteration = Duration::ZERO;
+        let mut pilot_cut = false;
+        // whether the next iteration, costing what the last one did, would end past the deadline
+        let past = |last: std::time::Duration| deadline.is_some_and(|d| Instant::now() + last > d);
         let mut total_steps = 0;
         let mut censored = 0u64;
         let mut tilt = Tilt::IDENTITY;
@@ -583,9 +607,15 @@ impl<P: StepProcess> Replicate<P> {
         let mut bins: Option<SharedTailBins> = None;
         let mut fit_pool = FitPool::default();
         for k in 0..opts.ce_iters {
+            if k > 0 && past(last_iteration) {
+                pilot_cut = true;
+                break;
+            }
+            let t_iteration = Instant::now();
             let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
                 vec![TAG_CE, k, i]
             })?;
+            last_iteration = t_iteration.elapsed();
             ce_done += 1;
             count(&pilot, &mut total_steps, &mut censored);
             if k == 0 {
@@ -652,9 +682,15 @@ impl<P: StepProcess> Replicate<P> {
             proc_.set_state_tilt(Some(st.clone()))?;
             fit_pool = FitPool::default(); // the mixture's draws carry no states
             for u in 0..opts.ce_updates {
+                if past(last_iteration) {
+                    pilot_cut = true;
+                    break;
+                }
+                let t_iteration = Instant::now();
                 let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
                     vec![TAG_STATE, u, i]
                 })?;
+                last_iteration = t_iteration.elapsed();
                 ce_done += 1;
                 count(&pilot, &mut total_steps, &mut censored);
                 let (falls, wts) = elite(&pilot);
@@ -682,6 +718,7 @@ impl<P: StepProcess> Replicate<P> {
             returns,
             fin: FinalSample::new(),
             ce_done,
+            pilot_cut,
             last_fall_frac,
             total_steps,
             censored,
@@ -862,6 +899,12 @@ fn q_critical(replicates: usize) -> f64 {
     }
 }
 
+/// `seconds` (> 0) after `t`; `None` (no deadline) where that is beyond what an [`Instant`]
+/// holds (an infinite budget).
+fn deadline_after(t: Instant, seconds: f64) -> Option<Instant> {
+    t.checked_add(Duration::try_from_secs_f64(seconds).ok()?)
+}
+
 /// Whether the weight diagnostics were reliable at the last two sizes of a grown sample.
 fn two_sizes_reliable(tails: &[bool]) -> bool {
     tails.len() >= 2 && tails[tails.len() - 2..].iter().all(|&t| t)
@@ -910,6 +953,7 @@ fn is_estimate<P: StepProcess>(
         opts.max_excursion_steps,
     )?;
     let pool_steps = pool.steps;
+    let entrance_wall_s = t_start.elapsed().as_secs_f64();
     // the replicates share the entrance pool (its randomness is in each one's clustered
     // standard error): they differ in their pilots, fits and samples, what their agreement tests
     let replicates = opts.grow.map_or(1, |g| g.replicates);
@@ -919,25 +963,66 @@ fn is_estimate<P: StepProcess>(
                 seed: replicate_seed(opts.seed, r),
                 ..*opts
             };
-            Replicate::pilot(proto, pool.clone(), kernel, ropts, proposal.as_ref())
+            // replicate r's pilot ends by its cumulative share of the pilots' budget
+            let deadline = opts.grow.and_then(|g| {
+                let share = PILOT_BUDGET_SHARE * (r + 1) as f64 / replicates as f64;
+                deadline_after(t_start, g.max_wall_s * share)
+            });
+            Replicate::pilot(
+                proto,
+                pool.clone(),
+                kernel,
+                ropts,
+                proposal.as_ref(),
+                deadline,
+            )
         })
         .collect::<Result<Vec<_>>>()?;
+    let pilot_wall_s = t_start.elapsed().as_secs_f64() - entrance_wall_s;
+    let pilots_cut = reps.iter().filter(|r| r.pilot_cut).count();
     // Final excursions: `excursions` per replicate, then (growth) doublings, each after a refit
     // on the falls.
     let refit = opts.grow.is_some() && reps[0].bins.is_none() && proposal.is_none();
     let mut chunk = opts.excursions;
     let mut doublings = 0u64;
-    let mut t_final = 0.0f64;
     let mut untilted = proto.clone(); // the process of n_l's excursions
     untilted.set_tilt(Tilt::IDENTITY)?;
     // whether the weights' diagnostics were reliable at each size so far
     let mut tails: Vec<bool> = Vec::new();
+    let deadline = opts
+        .grow
+        .and_then(|g| deadline_after(t_start, g.max_wall_s));
+    // the cost of an excursion (all replicates) in the last slice, and of the last refit and
+    // n_l's growth: what the next ones are expected to cost
+    let (mut per_excursion, mut last_overhead) = (0.0f64, Duration::ZERO);
+    let mut overhead_s = 0.0f64;
+    let past = |cost: Duration| deadline.is_some_and(|d| Instant::now() + cost > d);
     let growth_note = loop {
-        let t_chunk = Instant::now();
-        for rep in reps.iter_mut() {
-            rep.draw(kernel, chunk, refit)?;
+        // the first size is drawn whole; a doubling in slices (the replicates in turn, so
+        // their sizes stay equal), the last one started before the deadline: a refitted
+        // proposal's excursions can cost more than the ones before, so no doubling's cost is
+        // known in advance
+        let target = reps[0].fin.n() + chunk;
+        let slice = if doublings == 0 {
+            chunk
+        } else {
+            chunk.div_ceil(GROWTH_SLICES)
+        };
+        let mut cut = false;
+        while reps[0].fin.n() < target {
+            let n = slice.min(target - reps[0].fin.n());
+            // a doubling's first slice was budgeted before its refit: each size is a new one
+            let started = reps[0].fin.n() > target - chunk;
+            if started && past(Duration::from_secs_f64(per_excursion * n as f64)) {
+                cut = true;
+                break;
+            }
+            let t_slice = Instant::now();
+            for rep in reps.iter_mut() {
+                rep.draw(kernel, n, refit)?;
+            }
+            per_excursion = t_slice.elapsed().as_secs_f64() / n as f64;
         }
-        t_final += t_chunk.elapsed().as_secs_f64();
         let Some(g) = &opts.grow else { break None };
         let pooled = Pooled::of(&reps);
         let (est, ci, _) = renewal_mfpt(
@@ -946,27 +1031,39 @@ fn is_estimate<P: StepProcess>(
             (pooled.n_f, 0.0),
         );
         let rel = relative_half_width(est, ci);
-        // the weights' tail must look light at this size and at the one before (half the
-        // sample): a heavy tail's large weights are rare, and stopping at the first size whose
-        // diagnostics pass favours the samples that have not drawn them yet (read high); the
-        // replicates, fitted apart, must agree
+        // the weights' tail must look light at this size and at the one before: a heavy
+        // tail's large weights are rare, and stopping at the first size whose diagnostics pass
+        // favours the samples that have not drawn them yet (read high); the replicates, fitted
+        // apart, must agree
         tails.push(pooled.tail_ok());
         if rel <= g.rel_ci && two_sizes_reliable(&tails) && pooled.agree() {
-            break Some("reached");
+            break Some("reached".to_string());
+        }
+        if cut {
+            break Some(format!(
+                "stopped at max_wall_s during doubling {doublings}, at {} of its {chunk} \
+                 excursions a replicate",
+                chunk - (target - reps[0].fin.n())
+            ));
         }
         if doublings >= g.max_doublings {
-            break Some("stopped at max_doublings");
+            break Some("stopped at max_doublings".to_string());
         }
-        if t_start.elapsed().as_secs_f64() + t_final > g.max_wall_s {
-            break Some("stopped: the next doubling would end past max_wall_s");
+        // the next doubling's first slice must end within the budget (after the refit)
+        chunk = reps[0].fin.n();
+        let first_slice = chunk.div_ceil(GROWTH_SLICES) as f64;
+        if past(last_overhead + Duration::from_secs_f64(per_excursion * first_slice)) {
+            break Some("stopped: the next doubling would start past max_wall_s".to_string());
         }
+        let t_overhead = Instant::now();
         for rep in reps.iter_mut() {
             if refit {
                 rep.refit()?;
             }
             rep.grow_returns(&untilted, kernel)?;
         }
-        chunk = reps[0].fin.n();
+        last_overhead = t_overhead.elapsed();
+        overhead_s += last_overhead.as_secs_f64();
         doublings += 1;
     };
     let pooled = Pooled::of(&reps);
@@ -1043,6 +1140,15 @@ fn is_estimate<P: StepProcess>(
         }
     }
     diag.insert("ce_iterations".into(), rep0.ce_done as f64);
+    // where the wall time went (s): the entrance pool, the pilots (all replicates), the refits
+    // with n_l's growth, the rest (the final sample)
+    diag.insert("entrance_wall_s".into(), entrance_wall_s);
+    diag.insert("pilot_wall_s".into(), pilot_wall_s);
+    diag.insert("refit_wall_s".into(), overhead_s);
+    diag.insert(
+        "final_wall_s".into(),
+        t_start.elapsed().as_secs_f64() - entrance_wall_s - pilot_wall_s - overhead_s,
+    );
     diag.insert("pilot_fall_fraction_last".into(), rep0.last_fall_frac);
     diag.insert("fall_fraction_tilted".into(), falls as f64 / final_n as f64);
     diag.insert("ess_falls".into(), ess);
@@ -1054,6 +1160,8 @@ fn is_estimate<P: StepProcess>(
     diag.insert("n_l_excursions".into(), returns_n as f64);
     if opts.grow.is_some() {
         diag.insert("doublings".into(), doublings as f64);
+        // replicates whose pilot stopped at its share of the budget (PILOT_BUDGET_SHARE)
+        diag.insert("pilots_cut".into(), pilots_cut as f64);
         diag.insert("refit_failures".into(), refit_failures as f64);
         diag.insert("replicates".into(), replicates as f64);
         diag.insert("replicate_q".into(), pooled.q);
@@ -1118,6 +1226,13 @@ fn is_estimate<P: StepProcess>(
             "MFPT = r n_l + n_f; 95% CI log-normal, delta method".into(),
         ]
         .into_iter()
+        .chain((pilots_cut > 0).then(|| {
+            format!(
+                "the cross-entropy pilot of {pilots_cut} of {replicates} replicate(s) stopped at \
+                 its share of max_wall_s ({:.0} %), its proposal fitted on fewer iterations",
+                100.0 * PILOT_BUDGET_SHARE
+            )
+        }))
         .chain(growth_note.map(|why| {
             format!(
                 "final sample grown in place: {} excursions{} after {doublings} doubling(s){}; \

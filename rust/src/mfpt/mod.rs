@@ -136,11 +136,16 @@ impl MfptResult {
         relative_half_width(self.estimate, self.ci95)
     }
 
-    /// Equal in everything but the wall time (the determinism check).
+    /// Equal in everything but the wall times (`wall_time_s` and the diagnostics named
+    /// `*_wall_s`): the determinism check.
     pub fn same_as(&self, other: &MfptResult) -> bool {
-        let mut a = self.clone();
-        a.wall_time_s = other.wall_time_s;
-        a == *other
+        let untimed = |r: &MfptResult| {
+            let mut r = r.clone();
+            r.wall_time_s = 0.0;
+            r.diagnostics.retain(|k, _| !k.ends_with("_wall_s"));
+            r
+        };
+        untimed(self) == untimed(other)
     }
 
     /// Whether `value` lies in the 95 % interval.
