@@ -613,11 +613,11 @@ def _rare_grown(
     limit). Importance sampling grows its final sample in place, in the core
     (``grow_rel_ci``, ``grow_max_wall_s``, ``grow_max_doublings``): the pilot runs once, the
     proposal is refitted on the falls so far before each doubling, and it stops only when the
-    weight diagnostics were reliable at the last two sizes (a heavy tail's large weights are
-    rare; stopping at the first size that looks light favours samples that have not drawn
-    them) and its independent replicates (``grow_replicates``) agree (a proposal fitted where
-    it seldom samples a fall path reads high with light-looking weights). Splitting reruns,
-    each run a
+    weight diagnostics were reliable at its size and at one at most half of it (a heavy tail's
+    large weights are rare; stopping at the first size that looks light favours samples that
+    have not drawn them) and its independent replicates (``grow_replicates``) agree (a
+    proposal fitted where it seldom samples a fall path reads high with light-looking
+    weights). Splitting reruns, each run a
     complete, independent estimate (the same seed, a larger sample); the last one is returned,
     with the wall time of all of them."""
     t0 = time.perf_counter()

@@ -22,8 +22,9 @@
 //! runs the mixture's pilot, then `ce_updates` more iterations fitting the state tilt of
 //! [`super::state_tilt`] (kick means linear in the pre-impact state) from the fitted mixture,
 //! and draws the final excursions under it. With [`IsOptions::grow`] the final sample grows in
-//! place until the interval is precise and [`reliable`] at two successive sizes: it doubles on the next stream indices,
-//! the mixture or state tilt refitted before each doubling on the falls drawn so far, and
+//! place until the interval is precise and [`reliable`] at two sizes a factor 2 apart: it
+//! doubles on the next stream indices (in slices, within `max_wall_s`), the mixture or state
+//! tilt refitted before each doubling on the falls drawn so far, and
 //! `n_l`'s untilted sample doubles with it; `p_hat` pools every final excursion (adaptive
 //! importance sampling: each term is unbiased given those before it). A grown run is
 //! [`IsGrowth::replicates`] independent replicates (each its own pilot, refits and final
@@ -110,9 +111,10 @@ pub struct IsGrowth {
     pub rel_ci: f64,
     /// Wall-clock budget of the whole estimate (s, > 0), counted from its start: the
     /// cross-entropy pilots stop at [`PILOT_BUDGET_SHARE`] of it, and a doubling is drawn in
-    /// [`GROWTH_SLICES`] slices, none started past it (the cut doubling's excursions are kept).
-    /// The entrance pool and the first `excursions` final excursions are always drawn whole,
-    /// so a run ends past its budget by at most those, one refit and one slice.
+    /// [`GROWTH_SLICES`] slices, none started that would end past it (the cut doubling's
+    /// excursions are kept). The entrance pool, the first pilot iteration and the first
+    /// `excursions` final excursions are always drawn whole; beyond those a run overruns only
+    /// where a slice costs more than the one before it.
     pub max_wall_s: f64,
     /// Most doublings.
     pub max_doublings: u64,
@@ -159,8 +161,9 @@ pub const MAX_PARETO_K: f64 = 0.7;
 /// at sigma 0.005, two replicates) the pilots took 29 s of a 120 s budget; the final sample's
 /// doublings took the rest, and more.
 pub const PILOT_BUDGET_SHARE: f64 = 0.5;
-/// Slices of a doubling of [`IsGrowth`]'s final sample: one starts only before the run's
-/// deadline (`max_wall_s`), so a run ends within about a slice past its budget.
+/// Slices of a doubling of [`IsGrowth`]'s final sample: none starts when, at the last slice's
+/// cost per excursion, it would end past the run's budget (`max_wall_s`), and the doubling's
+/// first is budgeted with the refit before it; a cut doubling's excursions are kept.
 pub const GROWTH_SLICES: u64 = 8;
 /// Falls kept for the refits of [`IsGrowth`] (the latest; about 70 MB of draws and states).
 pub const MAX_FIT_FALLS: usize = 20_000;
@@ -578,6 +581,7 @@ struct Replicate<P: StepProcess> {
 impl<P: StepProcess> Replicate<P> {
     /// The cross-entropy pilot of the replicate seeded `opts.seed`, its excursions started
     /// from `pool`.
+    ///
     /// With a `deadline` (a grown run's share of its budget, [`PILOT_BUDGET_SHARE`]), no
     /// iteration after the first starts when it would end past it (it is expected to cost what
     /// the one before did): the pilot stops with the proposal it has (`pilot_cut`).
@@ -593,7 +597,7 @@ impl<P: StepProcess> Replicate<P> {
         let mut last_iteration = Duration::ZERO;
         let mut pilot_cut = false;
         // whether the next iteration, costing what the last one did, would end past the deadline
-        let past = |last: std::time::Duration| deadline.is_some_and(|d| Instant::now() + last > d);
+        let past = |last: Duration| deadline.is_some_and(|d| Instant::now() + last > d);
         let mut total_steps = 0;
         let mut censored = 0u64;
         let mut tilt = Tilt::IDENTITY;
@@ -905,9 +909,19 @@ fn deadline_after(t: Instant, seconds: f64) -> Option<Instant> {
     t.checked_add(Duration::try_from_secs_f64(seconds).ok()?)
 }
 
-/// Whether the weight diagnostics were reliable at the last two sizes of a grown sample.
-fn two_sizes_reliable(tails: &[bool]) -> bool {
-    tails.len() >= 2 && tails[tails.len() - 2..].iter().all(|&t| t)
+/// Whether the weight diagnostics of a grown sample (`(excursions a replicate, reliable)` at
+/// each size so far) were reliable at its last size and at the latest size at most half of it:
+/// the size before it, unless the last doubling was cut by the budget, whose size is within a
+/// factor 2 of the one before and would test the same weights twice.
+fn two_sizes_reliable(tails: &[(u64, bool)]) -> bool {
+    let Some(&(n, last)) = tails.last() else {
+        return false;
+    };
+    last && tails
+        .iter()
+        .rev()
+        .find(|&&(m, _)| 2 * m <= n)
+        .is_some_and(|&(_, t)| t)
 }
 
 fn is_estimate<P: StepProcess>(
@@ -988,7 +1002,7 @@ fn is_estimate<P: StepProcess>(
     let mut untilted = proto.clone(); // the process of n_l's excursions
     untilted.set_tilt(Tilt::IDENTITY)?;
     // whether the weights' diagnostics were reliable at each size so far
-    let mut tails: Vec<bool> = Vec::new();
+    let mut tails: Vec<(u64, bool)> = Vec::new();
     let deadline = opts
         .grow
         .and_then(|g| deadline_after(t_start, g.max_wall_s));
@@ -1035,16 +1049,20 @@ fn is_estimate<P: StepProcess>(
         // tail's large weights are rare, and stopping at the first size whose diagnostics pass
         // favours the samples that have not drawn them yet (read high); the replicates, fitted
         // apart, must agree
-        tails.push(pooled.tail_ok());
+        tails.push((reps[0].fin.n(), pooled.tail_ok()));
+        let partial = format!(
+            "during doubling {doublings}, at {} of its {chunk} excursions a replicate",
+            chunk - (target - reps[0].fin.n())
+        );
         if rel <= g.rel_ci && two_sizes_reliable(&tails) && pooled.agree() {
-            break Some("reached".to_string());
+            break Some(if cut {
+                format!("reached at max_wall_s {partial}")
+            } else {
+                "reached".to_string()
+            });
         }
         if cut {
-            break Some(format!(
-                "stopped at max_wall_s during doubling {doublings}, at {} of its {chunk} \
-                 excursions a replicate",
-                chunk - (target - reps[0].fin.n())
-            ));
+            break Some(format!("stopped at max_wall_s {partial}"));
         }
         if doublings >= g.max_doublings {
             break Some("stopped at max_doublings".to_string());
@@ -1262,4 +1280,24 @@ fn is_estimate<P: StepProcess>(
         }))
         .collect(),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_sizes_means_a_size_and_one_at_most_half_of_it() {
+        // whole doublings: the size before
+        assert!(two_sizes_reliable(&[(10, true), (20, true)]));
+        assert!(!two_sizes_reliable(&[(10, false), (20, true)]));
+        assert!(!two_sizes_reliable(&[(10, true), (20, false)]));
+        assert!(!two_sizes_reliable(&[(10, true)]));
+        assert!(!two_sizes_reliable(&[]));
+        // a doubling cut at 45 of 80 (after 80): 80 is more than half of 125, so 40 decides
+        assert!(!two_sizes_reliable(&[(40, false), (80, true), (125, true)]));
+        assert!(two_sizes_reliable(&[(40, true), (80, false), (125, true)]));
+        // cut so early that no size is at most half of it: nothing to compare with
+        assert!(!two_sizes_reliable(&[(80, true), (85, true)]));
+    }
 }
