@@ -1013,9 +1013,9 @@ fn is_estimate<P: StepProcess>(
     let past = |cost: Duration| deadline.is_some_and(|d| Instant::now() + cost > d);
     let growth_note = loop {
         // the first size is drawn whole; a doubling in slices (the replicates in turn, so
-        // their sizes stay equal), the last one started before the deadline: a refitted
-        // proposal's excursions can cost more than the ones before, so no doubling's cost is
-        // known in advance
+        // their sizes stay equal), none started that would end past the deadline at the last
+        // slice's cost: a refitted proposal's excursions can cost more than the ones before,
+        // so no doubling's cost is known in advance
         let target = reps[0].fin.n() + chunk;
         let slice = if doublings == 0 {
             chunk
@@ -1045,10 +1045,10 @@ fn is_estimate<P: StepProcess>(
             (pooled.n_f, 0.0),
         );
         let rel = relative_half_width(est, ci);
-        // the weights' tail must look light at this size and at the one before: a heavy
-        // tail's large weights are rare, and stopping at the first size whose diagnostics pass
-        // favours the samples that have not drawn them yet (read high); the replicates, fitted
-        // apart, must agree
+        // the weights' tail must look light at this size and at one at most half of it: a
+        // heavy tail's large weights are rare, and stopping at the first size whose
+        // diagnostics pass favours the samples that have not drawn them yet (read high); the
+        // replicates, fitted apart, must agree
         tails.push((reps[0].fin.n(), pooled.tail_ok()));
         let partial = format!(
             "during doubling {doublings}, at {} of its {chunk} excursions a replicate",
