@@ -596,8 +596,6 @@ impl<P: StepProcess> Replicate<P> {
         let opts = &opts;
         let mut last_iteration = Duration::ZERO;
         let mut pilot_cut = false;
-        // whether the next iteration, costing what the last one did, would end past the deadline
-        let past = |last: Duration| deadline.is_some_and(|d| Instant::now() + last > d);
         let mut total_steps = 0;
         let mut censored = 0u64;
         let mut tilt = Tilt::IDENTITY;
@@ -611,7 +609,7 @@ impl<P: StepProcess> Replicate<P> {
         let mut bins: Option<SharedTailBins> = None;
         let mut fit_pool = FitPool::default();
         for k in 0..opts.ce_iters {
-            if k > 0 && past(last_iteration) {
+            if k > 0 && would_end_past(deadline, last_iteration) {
                 pilot_cut = true;
                 break;
             }
@@ -686,7 +684,7 @@ impl<P: StepProcess> Replicate<P> {
             proc_.set_state_tilt(Some(st.clone()))?;
             fit_pool = FitPool::default(); // the mixture's draws carry no states
             for u in 0..opts.ce_updates {
-                if past(last_iteration) {
+                if would_end_past(deadline, last_iteration) {
                     pilot_cut = true;
                     break;
                 }
@@ -909,6 +907,11 @@ fn deadline_after(t: Instant, seconds: f64) -> Option<Instant> {
     t.checked_add(Duration::try_from_secs_f64(seconds).ok()?)
 }
 
+/// Whether work costing `cost`, started now, would end past `deadline` (never without one).
+fn would_end_past(deadline: Option<Instant>, cost: Duration) -> bool {
+    deadline.is_some_and(|d| Instant::now() + cost > d)
+}
+
 /// Whether the weight diagnostics of a grown sample (`(excursions a replicate, reliable)` at
 /// each size so far) were reliable at its last size and at the latest size at most half of it:
 /// the size before it, unless the last doubling was cut by the budget, whose size is within a
@@ -1010,7 +1013,6 @@ fn is_estimate<P: StepProcess>(
     // n_l's growth: what the next ones are expected to cost
     let (mut per_excursion, mut last_overhead) = (0.0f64, Duration::ZERO);
     let mut overhead_s = 0.0f64;
-    let past = |cost: Duration| deadline.is_some_and(|d| Instant::now() + cost > d);
     let growth_note = loop {
         // the first size is drawn whole; a doubling in slices (the replicates in turn, so
         // their sizes stay equal), none started that would end past the deadline at the last
@@ -1027,7 +1029,8 @@ fn is_estimate<P: StepProcess>(
             let n = slice.min(target - reps[0].fin.n());
             // a doubling's first slice was budgeted before its refit: each size is a new one
             let started = reps[0].fin.n() > target - chunk;
-            if started && past(Duration::from_secs_f64(per_excursion * n as f64)) {
+            let cost = Duration::from_secs_f64(per_excursion * n as f64);
+            if started && would_end_past(deadline, cost) {
                 cut = true;
                 break;
             }
@@ -1070,7 +1073,8 @@ fn is_estimate<P: StepProcess>(
         // the next doubling's first slice must end within the budget (after the refit)
         chunk = reps[0].fin.n();
         let first_slice = chunk.div_ceil(GROWTH_SLICES) as f64;
-        if past(last_overhead + Duration::from_secs_f64(per_excursion * first_slice)) {
+        let cost = last_overhead + Duration::from_secs_f64(per_excursion * first_slice);
+        if would_end_past(deadline, cost) {
             break Some("stopped: the next doubling would start past max_wall_s".to_string());
         }
         let t_overhead = Instant::now();
