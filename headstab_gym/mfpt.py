@@ -425,7 +425,10 @@ def mfpt(
         ``grow_max_wall_s`` and ``grow_max_doublings`` grow importance sampling's final sample
         in place from ``excursions`` (what ``"rare"`` sets from ``rel_ci`` and ``max_wall_s``),
         in ``grow_replicates`` independent replicates (default the core's
-        ``IS_DEFAULT_REPLICATES``, 2) that must agree before the run stops.
+        ``IS_DEFAULT_REPLICATES``, 2) that must agree before the run stops; ``ladder_top``
+        (rad, above ``sigma``) fits the state tilt down a ladder of textures from it, rungs at
+        most ``ladder_ratio`` apart (default 1.25), carrying the proposal down in radians
+        (only the pilot moves: ``n_l`` and the final sample stay at ``sigma``).
     :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
     """
     if method not in METHODS:

@@ -324,3 +324,23 @@ def test_state_tilt_proposal_agrees_with_direct_monte_carlo() -> None:
     d = st.diagnostics
     assert d["state_near_base"] >= 0.9 - 1e-12 and d["state_far_base"] >= 0.5 - 1e-12
     assert any("state tilt" in n for n in st.notes)
+
+
+def test_sigma_ladder_agrees_with_direct_monte_carlo_and_names_bad_rungs() -> None:
+    """The state tilt fitted down a sigma ladder (rungs 0.0125 and 0.0112 rad for Model A at
+    0.01) against a second method, direct Monte Carlo: the intervals overlap, the rungs are
+    reported; a top not above sigma, a ratio not above 1 and a ladder under another proposal
+    are refused by name."""
+    lad = mfpt("A", 0.01, "rare", excursions=10_000, seed=3, ladder_top=0.0125, ladder_ratio=1.12)
+    direct = mfpt("A", 0.01, "direct", episodes=3000, seed=3)
+    assert lad.ci95[0] < direct.ci95[1] and direct.ci95[0] < lad.ci95[1], (lad, direct)
+    assert lad.diagnostics["ladder_rungs"] == 2
+    assert any("sigma ladder (rungs 0.0125, 0.0112 rad" in n for n in lad.notes), lad.notes
+    with pytest.raises(InvalidArgumentError, match="ladder_top"):
+        mfpt("A", 0.01, "rare", excursions=100, ladder_top=0.01)
+    with pytest.raises(InvalidArgumentError, match="ladder_ratio"):
+        mfpt("A", 0.01, "rare", excursions=100, ladder_top=0.02, ladder_ratio=1.0)
+    with pytest.raises(InvalidArgumentError, match="ladder_top"):
+        mfpt("A", 0.01, "rare", excursions=100, ladder_ratio=1.5)
+    with pytest.raises(InvalidArgumentError, match="state_tilt"):
+        mfpt("A", 0.01, "rare", excursions=100, ladder_top=0.02, proposal="mixture")

@@ -120,6 +120,14 @@ impl TerrainNoise {
         self.sigma
     }
 
+    /// Change the texture to `sigma` (rad; finite, >= 0), keeping the measure the draws are made
+    /// under: the standardised draws stay the same, the slopes scale.
+    pub fn set_sigma(&mut self, sigma: f64) -> Result<()> {
+        check_sigma(sigma)?;
+        self.sigma = sigma;
+        Ok(())
+    }
+
     /// The tilt of the episodes started from now on.
     pub fn tilt(&self) -> Tilt {
         self.tilt
@@ -263,6 +271,27 @@ impl SlopeSource for LookaheadSlopes {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A texture changed with `set_sigma` scales the slopes of the same stream and keeps the
+    /// measure (the standardised draws and their log weight); a bad texture is refused.
+    #[test]
+    fn set_sigma_scales_the_slopes_of_the_same_draws() {
+        let tilt = Tilt::gaussian(1.0, 1.5);
+        let mut a = TerrainNoise::new(0.01).unwrap();
+        a.set_tilt(tilt).unwrap();
+        let mut b = a.clone();
+        b.set_sigma(0.025).unwrap();
+        assert_eq!((b.sigma(), b.tilt()), (0.025, tilt));
+        let stream = Stream::derive(3, &[1, 2]);
+        a.restart(stream);
+        b.restart(stream);
+        for _ in 0..20 {
+            let (sa, sb) = (a.slope(), b.slope());
+            assert!((sb - 2.5 * sa).abs() < 1e-15, "{sa} {sb}");
+        }
+        assert_eq!(a.log_weight(), b.log_weight());
+        assert!(b.set_sigma(-0.01).is_err() && b.set_sigma(f64::NAN).is_err());
+    }
 
     #[test]
     fn streams_are_reproducible_and_distinct() {

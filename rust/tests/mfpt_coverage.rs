@@ -430,6 +430,34 @@ fn is_state_tilt_covers_ar1() {
     assert_band("IS state tilt AR(1)", c, SEEDS, BAND);
 }
 
+/// The state tilt fitted down a sigma ladder (the chain's slopes 1.6, 1.37 and 1.17 times its
+/// own, each rung with its own kernel and entrance pool): the pilot moves, the estimate must
+/// still cover the exact MFPT at the chain's texture.
+#[test]
+fn is_state_tilt_down_a_sigma_ladder_covers_ar1() {
+    let (p, k, m0, _) = ar1();
+    let c = coverage("IS state tilt, sigma ladder, AR(1)", m0, SEEDS, |s| {
+        let opts = IsOptions {
+            ladder: Some(importance::SigmaLadder {
+                top: 1.6,
+                ratio: 1.25,
+            }),
+            ..is_ar1_options(s, IsProposal::StateTilt)
+        };
+        let r = rare_is(&p, &XI0, &k, &opts).unwrap();
+        assert_eq!(r.diagnostics["ladder_rungs"], 3.0);
+        // the untilted first iteration, then 2 + 2 at each of the 3 rungs and the chain's
+        // texture, beyond the top's mixture pilot
+        assert!(
+            r.diagnostics["ce_iterations"] >= 1.0 + 4.0 * 2.0,
+            "{:?}",
+            r.diagnostics
+        );
+        r
+    });
+    assert_band("IS state tilt, sigma ladder, AR(1)", c, SEEDS, BAND);
+}
+
 /// On the AR(1) chain the zero-variance kick from `x` is the slope beyond `limit - a x`:
 /// linear in the state, so the state tilt's family holds nearly optimal proposals and the
 /// mixture's does not. Over 50 seeds its intervals must be clearly narrower at the same sample

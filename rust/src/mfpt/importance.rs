@@ -21,7 +21,8 @@
 //! after the untilted first pilot iteration (no inflation phase). [`IsProposal::StateTilt`]
 //! runs the mixture's pilot, then `ce_updates` more iterations fitting the state tilt of
 //! [`super::state_tilt`] (kick means linear in the pre-impact state) from the fitted mixture,
-//! and draws the final excursions under it. With [`IsOptions::grow`] the final sample grows in
+//! and draws the final excursions under it; with [`IsOptions::ladder`] it is fitted down a
+//! ladder of textures first ([`SigmaLadder`]). With [`IsOptions::grow`] the final sample grows in
 //! place until the interval is precise and [`reliable`] at two sizes a factor 2 apart: it
 //! doubles on the next stream indices (in slices, within `max_wall_s`), the mixture or state
 //! tilt refitted before each doubling on the falls drawn so far, and
@@ -57,6 +58,7 @@ const TAG_CE: u64 = 0x6365_6365;
 const TAG_IS: u64 = 0x6973_6973;
 const TAG_STATE: u64 = 0x7374_6174;
 const TAG_REPLICATE: u64 = 0x7265_706C;
+const TAG_LADDER: u64 = 0x6c61_6464;
 /// Scale factor of the inflation phase.
 const INFLATE: f64 = 1.3;
 /// Smallest weight of the nominal component in the fitted mixture (likelihood ratio of a
@@ -94,6 +96,65 @@ pub struct IsOptions {
     /// `None`: exactly `excursions` final excursions.
     #[serde(default)]
     pub grow: Option<IsGrowth>,
+    /// Fit the state tilt down a ladder of textures ([`SigmaLadder`]; needs
+    /// [`IsProposal::StateTilt`]); `None`: at the run's texture only.
+    #[serde(default)]
+    pub ladder: Option<SigmaLadder>,
+}
+
+/// A ladder of textures for the state tilt's cross-entropy pilot: the mixture and the state
+/// tilt are fitted at `top`, where falls are common enough for cross-entropy to find their
+/// paths, then carried down rung by rung ([`StateTilt::transported`]: the same slopes in
+/// radians from the same states), `ce_updates` iterations refitting at each rung and at the
+/// run's texture. Consecutive rungs are at most `ratio` apart, evenly spaced in `ln sigma`.
+/// Each rung runs on the run's process at its texture ([`StepProcess::at_sigma`]), its kernel
+/// the run's rescaled ([`Kernel::rescaled`]) and its own entrance pool. Only the fit moves:
+/// `n_l`, the final sample and every refit are at the run's texture, so the estimate is
+/// unbiased whatever the rungs give.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SigmaLadder {
+    /// Texture of the top rung (rad; above the run's).
+    pub top: f64,
+    /// Largest ratio of consecutive rungs (> 1).
+    pub ratio: f64,
+}
+
+impl SigmaLadder {
+    /// The rungs' textures above `sigma`, from `top` down (the run's own excluded).
+    pub fn rungs(&self, sigma: f64) -> Result<Vec<f64>> {
+        if !(self.ratio.is_finite() && self.ratio > 1.0) {
+            return Err(HeadstabError::arg(
+                "ladder_ratio",
+                format!("must be finite and > 1, got {}", self.ratio),
+            ));
+        }
+        if !(self.top.is_finite() && self.top > sigma && sigma > 0.0) {
+            return Err(HeadstabError::arg(
+                "ladder_top",
+                format!(
+                    "must be finite and above the texture {sigma}, got {}",
+                    self.top
+                ),
+            ));
+        }
+        let span = (self.top / sigma).ln();
+        let n = (span / self.ratio.ln() - 1e-9).ceil().max(1.0) as usize;
+        Ok((0..n)
+            .map(|j| sigma * (span * (n - j) as f64 / n as f64).exp())
+            .collect())
+    }
+}
+
+/// The largest ratio of a [`SigmaLadder`]'s consecutive rungs when none is named.
+pub const DEFAULT_LADDER_RATIO: f64 = 1.25;
+
+/// One rung of a [`SigmaLadder`]: its texture (rad), the run's process at that texture
+/// (untilted), its kernel and its entrance pool (shared by the replicates).
+struct Rung<P> {
+    sigma: f64,
+    proc_: P,
+    kernel: Kernel,
+    pool: EntrancePool,
 }
 
 /// Growth of the final sample in place: after the first `excursions` final excursions, until the
@@ -239,6 +300,7 @@ impl Default for IsOptions {
             entrance: EntranceOptions::default(),
             proposal: IsProposal::default(),
             grow: None,
+            ladder: None,
         }
     }
 }
@@ -569,13 +631,89 @@ struct Replicate<P: StepProcess> {
     /// The untilted first pilot iteration's returns (`n_l`), grown with the final sample.
     returns: Returns,
     fin: FinalSample,
+    /// The pilot's iterations, steps and budget, and the final sample's steps.
+    tally: PilotTally,
+    refit_failures: u64,
+}
+
+/// What a replicate's pilot iterations ran: their number, steps and censored excursions (the
+/// final sample's steps and censored excursions join them), the last one's wall time and fall
+/// fraction, and whether the pilot stopped at its budget.
+#[derive(Debug, Clone, Copy, Default)]
+struct PilotTally {
     ce_done: u64,
-    /// Whether the pilot stopped at its share of a grown run's budget.
-    pilot_cut: bool,
-    last_fall_frac: f64,
     total_steps: u64,
     censored: u64,
-    refit_failures: u64,
+    last_iteration: Duration,
+    last_fall_frac: f64,
+    pilot_cut: bool,
+}
+
+impl PilotTally {
+    /// Run one pilot iteration (`run`) and count it.
+    fn iteration(
+        &mut self,
+        run: impl FnOnce() -> Result<Vec<WeightedExcursion>>,
+    ) -> Result<Vec<WeightedExcursion>> {
+        let t = Instant::now();
+        let pilot = run()?;
+        self.last_iteration = t.elapsed();
+        self.ce_done += 1;
+        count(&pilot, &mut self.total_steps, &mut self.censored);
+        let falls = pilot.iter().filter(|w| is_fall(w)).count();
+        self.last_fall_frac = falls as f64 / pilot.len().max(1) as f64;
+        Ok(pilot)
+    }
+
+    /// Add the iterations of another pilot (a ladder's rung) run after these.
+    fn absorb(&mut self, other: &PilotTally) {
+        self.ce_done += other.ce_done;
+        self.total_steps += other.total_steps;
+        self.censored += other.censored;
+        self.last_iteration = other.last_iteration;
+        self.last_fall_frac = other.last_fall_frac;
+        self.pilot_cut |= other.pilot_cut;
+    }
+}
+
+/// `ce_updates` cross-entropy iterations of the state tilt from `st` on `proc_` (its state
+/// tilt set to each fit), none started that would end past `deadline` (`pilot_cut`); the
+/// iterations' falls join `fit_pool`. An iteration with fewer than 10 falls keeps the proposal.
+#[allow(clippy::too_many_arguments)]
+fn state_tilt_updates<P: StepProcess>(
+    proc_: &mut P,
+    pool: &EntrancePool,
+    kernel: &Kernel,
+    opts: &IsOptions,
+    mut st: Arc<StateTilt>,
+    deadline: Option<Instant>,
+    tally: &mut PilotTally,
+    fit_pool: &mut FitPool,
+) -> Result<Arc<StateTilt>> {
+    proc_.set_state_tilt(Some(st.clone()))?;
+    for u in 0..opts.ce_updates {
+        if would_end_past(deadline, tally.last_iteration) {
+            tally.pilot_cut = true;
+            break;
+        }
+        let pilot = tally.iteration(|| {
+            batch(proc_, pool, kernel, opts, opts.pilot, true, |i| {
+                vec![TAG_STATE, u, i]
+            })
+        })?;
+        let (falls, wts) = elite(&pilot);
+        if falls.len() >= 10 {
+            st = Arc::new(st.fit(&state_samples(&falls, &wts))?);
+            proc_.set_state_tilt(Some(st.clone()))?;
+        } // else too few falls to fit: another pilot under the same proposal
+        fit_pool.keep(pilot);
+    }
+    Ok(st)
+}
+
+/// The seed of a ladder rung's pilots (rung `j` from the top) in a replicate seeded `seed`.
+fn rung_seed(seed: u64, j: usize) -> u64 {
+    Stream::derive(seed, &[TAG_LADDER, j as u64]).seed
 }
 
 impl<P: StepProcess> Replicate<P> {
@@ -592,39 +730,35 @@ impl<P: StepProcess> Replicate<P> {
         opts: IsOptions,
         proposal: Option<&Arc<ThresholdProposal>>,
         deadline: Option<Instant>,
+        ladder: &[Rung<P>],
     ) -> Result<Self> {
+        if !ladder.is_empty() && proposal.is_none() && opts.proposal == IsProposal::StateTilt {
+            return Self::ladder_pilot(proto, pool, kernel, opts, deadline, ladder);
+        }
         let opts = &opts;
-        let mut last_iteration = Duration::ZERO;
-        let mut pilot_cut = false;
-        let mut total_steps = 0;
-        let mut censored = 0u64;
+        let mut tally = PilotTally::default();
         let mut tilt = Tilt::IDENTITY;
         let mut proc_ = proto.clone();
         proc_.set_tilt(tilt)?;
         let mut returns = Returns::default();
-        let mut ce_done = 0u64;
-        let mut last_fall_frac = 0.0;
         let mut ce_phase = 0u64;
         let mut inflation = 1.0f64;
         let mut bins: Option<SharedTailBins> = None;
         let mut fit_pool = FitPool::default();
         for k in 0..opts.ce_iters {
-            if k > 0 && would_end_past(deadline, last_iteration) {
-                pilot_cut = true;
+            if k > 0 && would_end_past(deadline, tally.last_iteration) {
+                tally.pilot_cut = true;
                 break;
             }
-            let t_iteration = Instant::now();
-            let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
-                vec![TAG_CE, k, i]
+            let pilot = tally.iteration(|| {
+                batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
+                    vec![TAG_CE, k, i]
+                })
             })?;
-            last_iteration = t_iteration.elapsed();
-            ce_done += 1;
-            count(&pilot, &mut total_steps, &mut censored);
             if k == 0 {
                 returns.add(&pilot);
             }
             let falls = pilot.iter().filter(|w| is_fall(w)).count();
-            last_fall_frac = falls as f64 / pilot.len() as f64;
             if proposal.is_some() {
                 break;
             }
@@ -680,30 +814,18 @@ impl<P: StepProcess> Replicate<P> {
         let mut state_tilt: Option<Arc<StateTilt>> = None;
         if proposal.is_none() && opts.proposal == IsProposal::StateTilt {
             // from the fitted mixture, `ce_updates` cross-entropy updates of the state tilt
-            let mut st = Arc::new(StateTilt::from_tilt(&tilt, kernel)?);
-            proc_.set_state_tilt(Some(st.clone()))?;
+            let st = Arc::new(StateTilt::from_tilt(&tilt, kernel)?);
             fit_pool = FitPool::default(); // the mixture's draws carry no states
-            for u in 0..opts.ce_updates {
-                if would_end_past(deadline, last_iteration) {
-                    pilot_cut = true;
-                    break;
-                }
-                let t_iteration = Instant::now();
-                let pilot = batch(&proc_, &pool, kernel, opts, opts.pilot, true, |i| {
-                    vec![TAG_STATE, u, i]
-                })?;
-                last_iteration = t_iteration.elapsed();
-                ce_done += 1;
-                count(&pilot, &mut total_steps, &mut censored);
-                let (falls, wts) = elite(&pilot);
-                last_fall_frac = falls.len() as f64 / pilot.len() as f64;
-                if falls.len() >= 10 {
-                    st = Arc::new(st.fit(&state_samples(&falls, &wts))?);
-                    proc_.set_state_tilt(Some(st.clone()))?;
-                } // else too few falls to fit: another pilot under the same proposal
-                fit_pool.keep(pilot);
-            }
-            state_tilt = Some(st);
+            state_tilt = Some(state_tilt_updates(
+                &mut proc_,
+                &pool,
+                kernel,
+                opts,
+                st,
+                deadline,
+                &mut tally,
+                &mut fit_pool,
+            )?);
         }
         if let Some(p) = proposal {
             proc_ = proto.clone();
@@ -719,11 +841,103 @@ impl<P: StepProcess> Replicate<P> {
             fit_pool,
             returns,
             fin: FinalSample::new(),
-            ce_done,
-            pilot_cut,
-            last_fall_frac,
-            total_steps,
-            censored,
+            tally,
+            refit_failures: 0,
+        })
+    }
+
+    /// The pilot down a [`SigmaLadder`] (`ladder`, its rungs from the top down): `n_l`'s
+    /// untilted first iteration at the run's texture, the mixture's and the state tilt's pilot
+    /// at the top rung (on the rung's own seed), then at each lower rung and at the run's
+    /// texture the state tilt carried down ([`StateTilt::transported`]) and refitted by
+    /// `ce_updates` iterations. Only the falls drawn at the run's texture stay for the
+    /// growth's refits.
+    fn ladder_pilot(
+        proto: &P,
+        pool: EntrancePool,
+        kernel: &Kernel,
+        opts: IsOptions,
+        deadline: Option<Instant>,
+        ladder: &[Rung<P>],
+    ) -> Result<Self> {
+        let mut tally = PilotTally::default();
+        let mut proc_ = proto.clone();
+        proc_.set_tilt(Tilt::IDENTITY)?;
+        let first = tally.iteration(|| {
+            batch(&proc_, &pool, kernel, &opts, opts.pilot, false, |i| {
+                vec![TAG_CE, 0, i]
+            })
+        })?;
+        let mut returns = Returns::default();
+        returns.add(&first);
+        let rung_opts = |j: usize| IsOptions {
+            seed: rung_seed(opts.seed, j),
+            ladder: None,
+            ..opts
+        };
+        let top = &ladder[0];
+        let fitted = Self::pilot(
+            &top.proc_,
+            top.pool.clone(),
+            &top.kernel,
+            rung_opts(0),
+            None,
+            deadline,
+            &[],
+        )?;
+        tally.absorb(&fitted.tally);
+        let mut st = fitted.state_tilt.clone().ok_or_else(|| {
+            HeadstabError::arg("ladder", "the top rung's pilot fitted no state tilt")
+        })?;
+        let mut from = top.sigma;
+        for (j, rung) in ladder.iter().enumerate().skip(1) {
+            let mut p = rung.proc_.clone();
+            st = Arc::new(st.transported(from / rung.sigma)?);
+            st = state_tilt_updates(
+                &mut p,
+                &rung.pool,
+                &rung.kernel,
+                &rung_opts(j),
+                st,
+                deadline,
+                &mut tally,
+                &mut FitPool::default(),
+            )?;
+            from = rung.sigma;
+        }
+        let sigma = proto.sigma();
+        st = Arc::new(st.transported(from / sigma)?);
+        let mut fit_pool = FitPool::default();
+        let st = state_tilt_updates(
+            &mut proc_,
+            &pool,
+            kernel,
+            &opts,
+            st,
+            deadline,
+            &mut tally,
+            &mut fit_pool,
+        )?;
+        // the top's mixture, carried down like the state tilt (diagnostics only)
+        let f = top.sigma / sigma;
+        let tilt = Tilt {
+            kicks: fitted.tilt.kicks.map(|k| Kick {
+                mean: k.mean * f,
+                ..k
+            }),
+            ..fitted.tilt
+        };
+        Ok(Replicate {
+            opts,
+            pool,
+            proc_,
+            tilt,
+            state_tilt: Some(st),
+            bins: None,
+            fit_pool,
+            returns,
+            fin: FinalSample::new(),
+            tally,
             refit_failures: 0,
         })
     }
@@ -741,7 +955,8 @@ impl<P: StepProcess> Replicate<P> {
             refit,
             |i| vec![TAG_IS, i],
         )?;
-        self.fin.add(&b, &mut self.total_steps, &mut self.censored);
+        self.fin
+            .add(&b, &mut self.tally.total_steps, &mut self.tally.censored);
         if refit {
             self.fit_pool.keep(b);
         }
@@ -783,14 +998,14 @@ impl<P: StepProcess> Replicate<P> {
             false,
             |i| vec![TAG_CE, 0, i],
         )?;
-        count(&more, &mut self.total_steps, &mut self.censored);
+        count(&more, &mut self.tally.total_steps, &mut self.tally.censored);
         self.returns.add(&more);
         Ok(())
     }
 
     /// Excursions run (pilots, `n_l`'s growth and the final sample).
     fn episodes(&self) -> u64 {
-        self.opts.pilot * self.ce_done + (self.returns.n - self.opts.pilot) + self.fin.n()
+        self.opts.pilot * self.tally.ce_done + (self.returns.n - self.opts.pilot) + self.fin.n()
     }
 }
 
@@ -969,7 +1184,44 @@ fn is_estimate<P: StepProcess>(
         opts.require_exit,
         opts.max_excursion_steps,
     )?;
-    let pool_steps = pool.steps;
+    let mut pool_steps = pool.steps;
+    // the sigma ladder's rungs (top down), each with its own entrance pool
+    let ladder = match (opts.ladder, &proposal) {
+        (None, _) => Vec::new(),
+        (Some(l), None) if opts.proposal == IsProposal::StateTilt => {
+            let sigma = proto.sigma();
+            l.rungs(sigma)?
+                .into_iter()
+                .enumerate()
+                .map(|(j, s)| {
+                    let proc_ = proto.at_sigma(s)?;
+                    let kernel = kernel.rescaled(s / sigma)?;
+                    let pool = EntrancePool::build(
+                        &proc_,
+                        xi_l,
+                        &kernel,
+                        &opts.entrance.at_most(opts.excursions),
+                        rung_seed(opts.seed, j),
+                        opts.require_exit,
+                        opts.max_excursion_steps,
+                    )?;
+                    pool_steps += pool.steps;
+                    Ok(Rung {
+                        sigma: s,
+                        proc_,
+                        kernel,
+                        pool,
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?
+        }
+        (Some(_), _) => {
+            return Err(HeadstabError::arg(
+                "ladder",
+                "the sigma ladder fits the state tilt: it needs proposal='state_tilt'",
+            ))
+        }
+    };
     let entrance_wall_s = t_start.elapsed().as_secs_f64();
     // the replicates share the entrance pool (its randomness is in each one's clustered
     // standard error): they differ in their pilots, fits and samples, what their agreement tests
@@ -992,11 +1244,12 @@ fn is_estimate<P: StepProcess>(
                 ropts,
                 proposal.as_ref(),
                 deadline,
+                &ladder,
             )
         })
         .collect::<Result<Vec<_>>>()?;
     let pilot_wall_s = t_start.elapsed().as_secs_f64() - entrance_wall_s;
-    let pilots_cut = reps.iter().filter(|r| r.pilot_cut).count();
+    let pilots_cut = reps.iter().filter(|r| r.tally.pilot_cut).count();
     // Final excursions: `excursions` per replicate, then (growth) doublings, each after a refit
     // on the falls.
     let refit = opts.grow.is_some() && reps[0].bins.is_none() && proposal.is_none();
@@ -1098,8 +1351,8 @@ fn is_estimate<P: StepProcess>(
             *reasons.entry(why.clone()).or_default() += c;
         }
         falls += rep.fin.falls;
-        censored += rep.censored;
-        total_steps += rep.total_steps;
+        censored += rep.tally.censored;
+        total_steps += rep.tally.total_steps;
         episodes += rep.episodes();
     }
     let final_n: u64 = reps.iter().map(|r| r.fin.n()).sum();
@@ -1161,7 +1414,8 @@ fn is_estimate<P: StepProcess>(
             diag.insert(format!("tilt_kick{c}_scale"), k.scale);
         }
     }
-    diag.insert("ce_iterations".into(), rep0.ce_done as f64);
+    diag.insert("ce_iterations".into(), rep0.tally.ce_done as f64);
+    diag.insert("ladder_rungs".into(), ladder.len() as f64);
     // where the wall time went (s): the entrance pool, the pilots (all replicates), the refits
     // with n_l's growth, the rest (the final sample)
     diag.insert("entrance_wall_s".into(), entrance_wall_s);
@@ -1171,7 +1425,7 @@ fn is_estimate<P: StepProcess>(
         "final_wall_s".into(),
         t_start.elapsed().as_secs_f64() - entrance_wall_s - pilot_wall_s - overhead_s,
     );
-    diag.insert("pilot_fall_fraction_last".into(), rep0.last_fall_frac);
+    diag.insert("pilot_fall_fraction_last".into(), rep0.tally.last_fall_frac);
     diag.insert("fall_fraction_tilted".into(), falls as f64 / final_n as f64);
     diag.insert("ess_falls".into(), ess);
     // the tail of the falls' weights (stats::pareto_k): above 0.5 their variance is infinite
@@ -1248,6 +1502,17 @@ fn is_estimate<P: StepProcess>(
             "MFPT = r n_l + n_f; 95% CI log-normal, delta method".into(),
         ]
         .into_iter()
+        .chain((!ladder.is_empty()).then(|| {
+            let rungs: Vec<String> = ladder.iter().map(|r| format!("{:.4}", r.sigma)).collect();
+            format!(
+                "the state tilt fitted down a sigma ladder (rungs {} rad, then {:.4}), carried \
+                 down in radians and refitted at each; n_l, the final sample and its refits at \
+                 {:.4}",
+                rungs.join(", "),
+                proto.sigma(),
+                proto.sigma()
+            )
+        }))
         .chain((pilots_cut > 0).then(|| {
             format!(
                 "the cross-entropy pilot of {pilots_cut} of {replicates} replicate(s) stopped at \
@@ -1289,6 +1554,51 @@ fn is_estimate<P: StepProcess>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ladder_rungs_descend_evenly_in_log_sigma_within_the_ratio() {
+        let l = SigmaLadder {
+            top: 0.0125,
+            ratio: 1.25,
+        };
+        // ln(2.5) / ln(1.25) = 4.1: five steps of 2.5^(1/5) = 1.201 each
+        let r = l.rungs(0.005).unwrap();
+        assert_eq!(r.len(), 5);
+        assert!((r[0] - 0.0125).abs() < 1e-15);
+        let mut below = r[1..].to_vec();
+        below.push(0.005);
+        for (a, b) in r.iter().zip(&below) {
+            assert!((a / b - 2.5f64.powf(0.2)).abs() < 1e-12, "{a} / {b}");
+        }
+        // a top within one ratio: one rung, the top itself
+        let one = SigmaLadder {
+            top: 0.011,
+            ratio: 1.25,
+        };
+        assert_eq!(one.rungs(0.01).unwrap(), vec![0.011]);
+        // exactly two ratios: two rungs (no third from rounding)
+        let two = SigmaLadder {
+            top: 0.01 * 1.25 * 1.25,
+            ratio: 1.25,
+        };
+        assert_eq!(two.rungs(0.01).unwrap().len(), 2);
+        for bad in [
+            SigmaLadder {
+                top: 0.01,
+                ratio: 1.25,
+            },
+            SigmaLadder {
+                top: 0.02,
+                ratio: 1.0,
+            },
+            SigmaLadder {
+                top: f64::NAN,
+                ratio: 1.25,
+            },
+        ] {
+            assert!(bad.rungs(0.01).is_err(), "{bad:?}");
+        }
+    }
 
     #[test]
     fn two_sizes_means_a_size_and_one_at_most_half_of_it() {

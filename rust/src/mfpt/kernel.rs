@@ -144,6 +144,29 @@ impl Kernel {
         d
     }
 
+    /// The kernel of the same shape for a texture `factor` times this one's (`factor > 0`): the
+    /// covariance times `factor^2`, so `C / factor^2`, with the same centre and threshold. For
+    /// [`walker_kernel`] this is exact (the Lyapunov covariance is linear in `sigma^2`); the
+    /// sigma ladder of [`super::importance::SigmaLadder`] builds its rungs' kernels so.
+    pub fn rescaled(&self, factor: f64) -> Result<Kernel> {
+        if !(factor.is_finite() && factor > 0.0) {
+            return Err(HeadstabError::arg(
+                "factor",
+                format!("must be finite and > 0, got {factor}"),
+            ));
+        }
+        let s = 1.0 / (factor * factor);
+        Ok(Kernel {
+            c: self
+                .c
+                .iter()
+                .map(|r| r.iter().map(|v| v * s).collect())
+                .collect(),
+            source: format!("{} x texture {factor}", self.source),
+            ..self.clone()
+        })
+    }
+
     /// Whether `xi` is inside the kernel.
     pub fn contains(&self, xi: &[f64; NXI]) -> bool {
         self.distance(xi) < self.d0
@@ -302,6 +325,30 @@ pub fn linearized_covariance(walker: &Walker, cycle: &LimitCycle) -> Result<Vec<
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The kernel at twice the texture, from `rescaled`, is the one built from four times the
+    /// covariance: a state twice as far from the centre has the same distance.
+    #[test]
+    fn rescaled_is_the_kernel_of_the_scaled_covariance() {
+        let cov = vec![vec![0.5, 0.2], vec![0.2, 0.3]];
+        let k = Kernel::new(vec![1, 4], vec![0.1, -0.2], &cov, 4.0, 0.0, "test").unwrap();
+        let cov4: Vec<Vec<f64>> = cov
+            .iter()
+            .map(|r| r.iter().map(|v| 4.0 * v).collect())
+            .collect();
+        let k4 = Kernel::new(vec![1, 4], vec![0.1, -0.2], &cov4, 4.0, 0.0, "test").unwrap();
+        let r = k.rescaled(2.0).unwrap();
+        let mut x = [0.0; NXI];
+        x[1] = 0.1 + 0.6;
+        x[4] = -0.2 - 0.4;
+        let mut x2 = [0.0; NXI];
+        x2[1] = 0.1 + 1.2;
+        x2[4] = -0.2 - 0.8;
+        assert!((r.distance(&x) - k4.distance(&x)).abs() < 1e-12);
+        assert!((r.distance(&x2) - k.distance(&x)).abs() < 1e-12);
+        assert_eq!((r.d0, &r.mean, &r.indices), (k.d0, &k.mean, &k.indices));
+        assert!(k.rescaled(0.0).is_err() && k.rescaled(f64::INFINITY).is_err());
+    }
 
     #[test]
     fn from_samples_is_the_sample_mahalanobis_distance() {

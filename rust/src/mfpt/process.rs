@@ -174,6 +174,25 @@ pub trait StepProcess: Clone + Send + Sync {
             "this process does not support the state-dependent (state_tilt) proposal",
         ))
     }
+    /// A copy of this process on terrain of texture `sigma` (rad; finite, >= 0), its measure
+    /// kept (the rungs of [`super::importance::SigmaLadder`]). Every process whose slopes come
+    /// from its [`noise`](StepProcess::noise) supports it.
+    fn at_sigma(&self, sigma: f64) -> Result<Self>
+    where
+        Self: Sized,
+    {
+        let mut p = self.clone();
+        match p.noise_mut() {
+            Some(n) => n.set_sigma(sigma)?,
+            None => {
+                return Err(HeadstabError::arg(
+                    "ladder",
+                    "this process has no slope noise to change the texture of",
+                ))
+            }
+        }
+        Ok(p)
+    }
     /// The pre-impact states the draws since `reset` were made in (under a state tilt; else
     /// empty).
     fn draw_states(&self) -> &[[f64; NXI]] {

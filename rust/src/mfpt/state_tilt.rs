@@ -144,6 +144,35 @@ impl StateTilt {
         })
     }
 
+    /// This proposal carried to a texture `1 / factor` times its own (`factor = sigma_from /
+    /// sigma_to > 0`, the rungs of [`super::importance::SigmaLadder`]) so that it proposes the
+    /// same slopes in radians from the same states: the features' whitening times `factor`
+    /// (the kernel's covariance scales with the texture squared, so a state's `z` grows by
+    /// `factor`), the kicks' intercepts times `factor` (a mean in std units), the far
+    /// threshold on `|z|^2` times `factor^2`; the slope coefficients, weights and kick stds
+    /// (std units) unchanged. Small-noise large deviations behind it: a fall's most likely
+    /// slopes, in radians, do not depend on the texture, and the optimal proposal is the
+    /// nominal draw shifted onto them, its spread in std units 1.
+    pub fn transported(&self, factor: f64) -> Result<StateTilt> {
+        if !(factor.is_finite() && factor > 0.0) {
+            return Err(HeadstabError::arg(
+                "factor",
+                format!("must be finite and > 0, got {factor}"),
+            ));
+        }
+        let mut t = self.clone();
+        for row in &mut t.w {
+            row.iter_mut().for_each(|v| *v *= factor);
+        }
+        for g in &mut t.regimes {
+            for k in &mut g.kicks {
+                k.coef[0] *= factor;
+            }
+        }
+        t.far_distance *= factor * factor;
+        Ok(t)
+    }
+
     /// Number of features (1 + rank).
     pub fn features_len(&self) -> usize {
         self.w.len() + 1
@@ -418,6 +447,93 @@ mod tests {
             let q = acc / n as f64;
             assert!((q / 3.167_124e-5 - 1.0).abs() < 0.05, "{z:?}: {q}");
         }
+    }
+
+    /// Carried to another texture, the proposal proposes the same slopes in radians from the
+    /// same states: at every state the kick means times the texture agree, and the regime
+    /// (near or far) is the same. The kernel of the other texture is built from the covariance
+    /// scaled by hand, not by [`Kernel::rescaled`], whose whitening the features would share.
+    #[test]
+    fn transported_proposes_the_same_slopes_in_radians() {
+        let k = kernel();
+        let (sigma_from, sigma_to) = (0.02, 0.008);
+        let f = sigma_from / sigma_to;
+        let from = StateTilt {
+            regimes: [
+                Regime {
+                    base: 0.9,
+                    kicks: [
+                        LinearKick {
+                            weight: 0.08,
+                            coef: vec![4.0, 0.7, -0.3],
+                            scale: 1.1,
+                        },
+                        LinearKick {
+                            weight: 0.02,
+                            coef: vec![-3.0, 0.2, 0.5],
+                            scale: 0.9,
+                        },
+                    ],
+                },
+                Regime {
+                    base: 0.6,
+                    kicks: [
+                        LinearKick {
+                            weight: 0.3,
+                            coef: vec![2.0, -0.4, 0.9],
+                            scale: 1.0,
+                        },
+                        LinearKick {
+                            weight: 0.1,
+                            coef: vec![-1.0, 0.1, 0.1],
+                            scale: 1.3,
+                        },
+                    ],
+                },
+            ],
+            ..StateTilt::from_tilt(&Tilt::IDENTITY, &k).unwrap()
+        };
+        let to = from.transported(f).unwrap();
+        // the kernel at the lower texture: covariance / f^2, built from scratch
+        let k_to = Kernel::new(
+            vec![0, 1],
+            vec![1.0, -1.0],
+            &[vec![0.25 / (f * f), 0.0], vec![0.0, 4.0 / (f * f)]],
+            4.0,
+            0.0,
+            "test",
+        )
+        .unwrap();
+        let fresh = StateTilt::from_tilt(&Tilt::IDENTITY, &k_to).unwrap();
+        let mut regimes_seen = [0; 2];
+        for z in [[0.3, -1.2], [2.0, 0.5], [-4.0, 3.0], [1.0, 1.0], [0.1, 0.0]] {
+            let xi = state(z);
+            // the features at the lower texture are the fresh kernel's (up to eigenvector
+            // signs, so compare their norms)
+            let d_to: f64 = to.features(&xi)[1..].iter().map(|v| v * v).sum();
+            let d_fresh: f64 = fresh.features(&xi)[1..].iter().map(|v| v * v).sum();
+            assert!((d_to / d_fresh - 1.0).abs() < 1e-12, "{d_to} vs {d_fresh}");
+            let g = from.regime_of(&from.features(&xi));
+            assert_eq!(g, to.regime_of(&to.features(&xi)), "{z:?}");
+            regimes_seen[g] += 1;
+            let (a, b) = (from.tilt_at(&xi), to.tilt_at(&xi));
+            assert_eq!(a.base, b.base);
+            for c in 0..2 {
+                let (ka, kb) = (a.kicks[c], b.kicks[c]);
+                assert!(
+                    (sigma_from * ka.mean - sigma_to * kb.mean).abs() < 1e-12,
+                    "{z:?}: {} rad vs {} rad",
+                    sigma_from * ka.mean,
+                    sigma_to * kb.mean
+                );
+                assert_eq!((ka.weight, ka.scale), (kb.weight, kb.scale));
+            }
+        }
+        assert!(
+            regimes_seen[0] > 0 && regimes_seen[1] > 0,
+            "{regimes_seen:?}"
+        );
+        assert!(from.transported(0.0).is_err() && from.transported(f64::NAN).is_err());
     }
 
     #[test]

@@ -18,7 +18,7 @@ use crate::control::NeckDrive;
 use crate::error::{HeadstabError, Result};
 use crate::events::{Fall, FallReason};
 use crate::mfpt::direct::{run_one, summarize, Episode};
-use crate::mfpt::importance::DEFAULT_REPLICATES;
+use crate::mfpt::importance::{SigmaLadder, DEFAULT_LADDER_RATIO, DEFAULT_REPLICATES};
 use crate::mfpt::kernel::{linearized_covariance, DEFAULT_Q, DEFAULT_RANK_TOL};
 use crate::mfpt::{
     mfpt_ams, rare_is, rare_is_threshold, renewal, threshold, walker_kernel, AmsOptions, IsGrowth,
@@ -511,6 +511,17 @@ fn kernel_options(
             "ce_iters" => k.is.ce_iters = int(&value)?,
             "ce_updates" => k.is.ce_updates = int(&value)?,
             "elite" => k.is.elite = float(&value)?,
+            "ladder_top" | "ladder_ratio" => {
+                let l = k.is.ladder.get_or_insert(SigmaLadder {
+                    top: f64::NAN,
+                    ratio: DEFAULT_LADDER_RATIO,
+                });
+                if key == "ladder_top" {
+                    l.top = float(&value)?;
+                } else {
+                    l.ratio = float(&value)?;
+                }
+            }
             "grow_rel_ci" | "grow_max_wall_s" | "grow_max_doublings" | "grow_replicates" => {
                 let g = k.is.grow.get_or_insert(IsGrowth {
                     rel_ci: f64::INFINITY,
@@ -533,7 +544,7 @@ fn kernel_options(
                      entrance_states, entrance_generations, particles, runs, max_iter, pilot, \
                      ce_iters, ce_updates, elite, proposal, kick_weight, kick_margin, \
                      kick_horizon, grow_rel_ci, grow_max_wall_s, grow_max_doublings, \
-                     grow_replicates)",
+                     grow_replicates, ladder_top, ladder_ratio)",
                 ))
             }
         }
