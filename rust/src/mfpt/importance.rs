@@ -148,10 +148,9 @@ impl SigmaLadder {
 /// The largest ratio of a [`SigmaLadder`]'s consecutive rungs when none is named.
 pub const DEFAULT_LADDER_RATIO: f64 = 1.25;
 
-/// One rung of a [`SigmaLadder`]: its texture (rad), the run's process at that texture
-/// (untilted), its kernel and its entrance pool (shared by the replicates).
+/// One rung of a [`SigmaLadder`]: the run's process at the rung's texture (untilted), its
+/// kernel and its entrance pool (shared by the replicates).
 struct Rung<P> {
-    sigma: f64,
     proc_: P,
     kernel: Kernel,
     pool: EntrancePool,
@@ -889,10 +888,10 @@ impl<P: StepProcess> Replicate<P> {
         let mut st = fitted.state_tilt.clone().ok_or_else(|| {
             HeadstabError::arg("ladder", "the top rung's pilot fitted no state tilt")
         })?;
-        let mut from = top.sigma;
+        let mut from = top.proc_.sigma();
         for (j, rung) in ladder.iter().enumerate().skip(1) {
             let mut p = rung.proc_.clone();
-            st = Arc::new(st.transported(from / rung.sigma)?);
+            st = Arc::new(st.transported(from / rung.proc_.sigma())?);
             st = state_tilt_updates(
                 &mut p,
                 &rung.pool,
@@ -903,7 +902,7 @@ impl<P: StepProcess> Replicate<P> {
                 &mut tally,
                 &mut FitPool::default(),
             )?;
-            from = rung.sigma;
+            from = rung.proc_.sigma();
         }
         let sigma = proto.sigma();
         st = Arc::new(st.transported(from / sigma)?);
@@ -918,20 +917,12 @@ impl<P: StepProcess> Replicate<P> {
             &mut tally,
             &mut fit_pool,
         )?;
-        // the top's mixture, carried down like the state tilt (diagnostics only)
-        let f = top.sigma / sigma;
-        let tilt = Tilt {
-            kicks: fitted.tilt.kicks.map(|k| Kick {
-                mean: k.mean * f,
-                ..k
-            }),
-            ..fitted.tilt
-        };
         Ok(Replicate {
             opts,
             pool,
             proc_,
-            tilt,
+            // the mixture is neither drawn under nor refitted once a state tilt is fitted
+            tilt: fitted.tilt,
             state_tilt: Some(st),
             bins: None,
             fit_pool,
@@ -1207,7 +1198,6 @@ fn is_estimate<P: StepProcess>(
                     )?;
                     pool_steps += pool.steps;
                     Ok(Rung {
-                        sigma: s,
                         proc_,
                         kernel,
                         pool,
@@ -1503,7 +1493,10 @@ fn is_estimate<P: StepProcess>(
         ]
         .into_iter()
         .chain((!ladder.is_empty()).then(|| {
-            let rungs: Vec<String> = ladder.iter().map(|r| format!("{:.4}", r.sigma)).collect();
+            let rungs: Vec<String> = ladder
+                .iter()
+                .map(|r| format!("{:.4}", r.proc_.sigma()))
+                .collect();
             format!(
                 "the state tilt fitted down a sigma ladder (rungs {} rad, then {:.4}), carried \
                  down in radians and refitted at each; n_l, the final sample and its refits at \
