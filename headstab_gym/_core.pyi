@@ -18,6 +18,7 @@ IS_DEFAULT_PILOT: int
 IS_MIN_ESS: float
 IS_MAX_PARETO_K: float
 IS_DEFAULT_REPLICATES: int
+IS_MAX_RECORD_FALLS: int
 
 class HeadstabError(Exception): ...
 
@@ -520,6 +521,8 @@ class MfptResult:
     def diagnostics(self) -> dict[str, float]: ...
     @property
     def notes(self) -> list[str]: ...
+    @property
+    def fall_paths_json(self) -> str: ...
 
 #: What the MFPT estimators evaluate: a model name, a neck law or a native policy.
 _MfptTarget = str | NativePolicy | NeckLawDict | dict[str, Sequence[float]]

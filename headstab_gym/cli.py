@@ -8,6 +8,8 @@
     records as CSV and an optional video (.gif with Pillow, .mp4 with imageio[ffmpeg]).
 ``headstab mfpt ...``, ``headstab mfpt-curve ...``
     robustness on rough terrain (see :mod:`headstab_gym.cli_mfpt`).
+``headstab fall-paths --model B --sigma 0.0075 [--top 20]``
+    the heaviest falls of a rare-event run, draw by draw (see :mod:`headstab_gym.cli_fall_paths`).
 ``headstab compare --policies P.json --sigmas 0.02,0.03``
     the leaderboard: policies against the baselines on the same terrain
     (see :mod:`headstab_gym.leaderboard`).
@@ -26,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from headstab_gym import __version__, cli_compare, cli_mfpt
+from headstab_gym import __version__, cli_compare, cli_fall_paths, cli_mfpt
 from headstab_gym import cli_types as ct
 from headstab_gym._core import (
     SECTION_NAMES,
@@ -219,6 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--fps", type=ct.positive_float, default=30.0)
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     cli_mfpt.add_parsers(sub)
+    cli_fall_paths.add_parser(sub)
     cli_compare.add_parser(sub)
     rep = sub.add_parser(
         "reproduce", help="the paper's tables and figures beside ours", formatter_class=fmt
@@ -276,6 +279,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         return cli_mfpt.run_mfpt(args)
     if args.cmd == "mfpt-curve":
         return cli_mfpt.run_curve(args)
+    if args.cmd == "fall-paths":
+        return cli_fall_paths.run(args)
     if args.cmd == "compare":
         return cli_compare.run(args)
     if args.cmd == "reproduce":

@@ -9,9 +9,11 @@
     ``reliable`` column: intervals the estimator's diagnostics flag). Finished points are kept in
     the JSON file under a key of every setting that changes a result (target as given and, for
     a policy file, the SHA-256 of its contents; sigma, method, rel-ci, seed, episodes,
-    max-steps, max-wall-s), so an interrupted run resumes where it stopped and a run with other
-    settings computes its own points; the CSV and the plot show the points of the current
-    settings only (a policy file labelled by its file name).
+    max-steps, max-wall-s, the importance-sampling proposal and the sigma ladder in effect), so
+    an interrupted run resumes where it stopped and a run with other settings computes its own
+    points; the CSV and the plot show the points of the current settings only (a policy file
+    labelled by its file name). ``--ladder-top`` / ``--no-ladder`` set the state tilt's sigma
+    ladder (default ``WALKER_LADDER_TOP``)
 """
 
 from __future__ import annotations
@@ -29,7 +31,15 @@ import numpy as np
 
 from headstab_gym import _core
 from headstab_gym import cli_types as ct
-from headstab_gym.mfpt import METHODS, PROPOSALS, WALKER_PROPOSAL, MfptResult, mfpt
+from headstab_gym.mfpt import (
+    METHODS,
+    PROPOSALS,
+    WALKER_LADDER_TOP,
+    WALKER_PROPOSAL,
+    MfptResult,
+    mfpt,
+    walker_ladder_top,
+)
 
 
 def parse_sigmas(text: str) -> list[float]:
@@ -82,7 +92,7 @@ def run_mfpt(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         max_wall_s=args.max_wall_s,
         progress=not args.quiet,
-        **_proposal_option(args),
+        **is_options(args),
     )
     _print(r)
     if args.json:
@@ -91,12 +101,29 @@ def run_mfpt(args: argparse.Namespace) -> int:
     return 0
 
 
-def _proposal_option(args: argparse.Namespace) -> dict[str, str]:
-    """``proposal=`` for ``mfpt()`` when ``--proposal`` was given (the estimator's default
-    otherwise); the direct and mesh methods draw no importance samples, so they get none."""
-    if args.proposal is None or _samples_no_proposal(args):
+def is_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``proposal=`` and ``ladder_top=`` for ``mfpt()`` when ``--proposal``, ``--ladder-top``
+    or ``--no-ladder`` was given (the estimator's defaults otherwise); the direct and mesh
+    methods draw no importance samples, so they get none."""
+    if _samples_no_proposal(args):
         return {}
-    return {"proposal": args.proposal}
+    out: dict[str, Any] = {}
+    if args.proposal is not None:
+        out["proposal"] = args.proposal
+    if args.no_ladder:
+        out["ladder_top"] = None
+    elif args.ladder_top is not None:
+        out["ladder_top"] = args.ladder_top
+    return out
+
+
+def _ladder_in_effect(target: str, sigma: float, args: argparse.Namespace) -> float | None:
+    """The ladder top a point's importance sampling runs with (``None``: no ladder)."""
+    if _samples_no_proposal(args) or args.no_ladder:
+        return None
+    if args.ladder_top is not None:
+        return float(args.ladder_top)
+    return walker_ladder_top(target, sigma, args.proposal)
 
 
 def _samples_no_proposal(args: argparse.Namespace) -> bool:
@@ -175,9 +202,13 @@ def curve_key(t: dict[str, Any], sigma: float, args: argparse.Namespace) -> dict
         "max_wall_s": float(args.max_wall_s),
         # the proposal in effect (the default named, so that a change of default recomputes)
         **(
-            _proposal_option(args)
-            or ({} if _samples_no_proposal(args) else {"proposal": _DEFAULT_PROPOSAL_KEY})
+            {}
+            if _samples_no_proposal(args)
+            else {"proposal": args.proposal or _DEFAULT_PROPOSAL_KEY}
         ),
+        # the sigma ladder in effect, named only where there is one (points without keep their
+        # keys)
+        **({"ladder_top": top} if (top := _ladder_in_effect(t["target"], sigma, args)) else {}),
         # a grown importance-sampling point's independent replicates
         **({} if _samples_no_proposal(args) else {"replicates": _core.IS_DEFAULT_REPLICATES}),
     }
@@ -244,7 +275,7 @@ def run_curve(args: argparse.Namespace) -> int:
                 max_steps=key["max_steps"],
                 max_wall_s=key["max_wall_s"],
                 progress=not args.quiet,
-                **_proposal_option(args),
+                **is_options(args),
             )
             d = r.to_dict()
             d["method_requested"] = args.method
@@ -343,11 +374,30 @@ def _estimator_options(p: argparse.ArgumentParser, rel_ci_default: float) -> Non
         default=600.0,
         help="time budget (s) of one estimate: the rare-event sample grows until it is spent",
     )
+    add_is_options(p)
+
+
+def add_is_options(p: argparse.ArgumentParser) -> None:
+    """The importance-sampling options: ``--proposal`` and the sigma ladder (``--ladder-top``,
+    ``--no-ladder``), read back by ``is_options``."""
     p.add_argument(
         "--proposal",
         choices=PROPOSALS,
         default=None,
         help="importance-sampling proposal (default: state_tilt for A and B, mixture otherwise)",
+    )
+    ladder = p.add_mutually_exclusive_group()
+    ladder.add_argument(
+        "--ladder-top",
+        type=ct.positive_float,
+        default=None,
+        help="fit the state tilt at this texture (rad, above sigma) and carry it down "
+        "(default: "
+        + ", ".join(f"{v:g} for {k} below it" for k, v in WALKER_LADDER_TOP.items())
+        + ", none otherwise)",
+    )
+    ladder.add_argument(
+        "--no-ladder", action="store_true", help="fit the state tilt at sigma itself"
     )
 
 

@@ -26,6 +26,7 @@ through the native vector env (direct only; slower: a Python call per control pe
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable
@@ -51,6 +52,16 @@ PROPOSALS = ("mixture", "tail_bins", "state_tilt", "threshold")
 #: overlapping (1.37e8-1.61e8, when each doubling still reran the pilot) where the mixture's
 #: five spread from 1.33e8 to 2.56e8 with two disjoint intervals.
 WALKER_PROPOSAL = "state_tilt"
+#: The sigma ladder of the built-in walkers' state tilt when no ``ladder_top`` option is given:
+#: below its walker's entry (rad), the proposal is fitted at that texture, where falls are
+#: common, and carried down to ``sigma`` in rungs at most ``ladder_ratio`` apart (docs/MODEL.md
+#: section 9; only the fit moves, so the estimate stays unbiased). Model B only. Measured there
+#: (closing note of issue 10; five seeds, ``mfpt("B", s, "rare", rel_ci=0.3, max_wall_s=300)``):
+#: at sigma 0.0075 the replicates of every seed agree and the intervals overlap pairwise, where
+#: without it two of four seeds had disagreeing replicates and one interval was disjoint from the
+#: others; at sigma 0.01 no measurable change. Model A's hardest point (sigma 0.005) has light
+#: weight tails (Pareto k 0.33) and keeps the plain pilot. ``ladder_top=None`` turns it off.
+WALKER_LADDER_TOP: dict[str, float] = {"B": 0.0125}
 #: Largest terrain texture (rad) accepted (the core's bound).
 MAX_SIGMA = 0.5
 
@@ -116,6 +127,13 @@ class MfptResult:
     :param fall_reasons: falls by reason.
     :param diagnostics: method-specific numbers.
     :param notes: how the estimate was made.
+    :param fall_paths: importance sampling with the ``record_falls`` option: the final sample's
+        heaviest falls, heaviest first, each a dict of ``replicate``, ``log_weight`` (``ln W``),
+        ``weight_share`` (``W / sum W F``, its share of the pooled ``p_f``), ``steps``,
+        ``reason``, ``draws`` (standardised slopes: slope = ``sigma * draw`` rad, uphill
+        positive), ``log_ratios`` (each draw's log likelihood ratio; they sum to
+        ``log_weight``) and ``kernel_distance`` (of the pre-impact state each slope was drawn
+        in, in kernel thresholds; state tilt only, else empty). Empty otherwise.
     """
 
     target: str
@@ -132,6 +150,7 @@ class MfptResult:
     fall_reasons: dict[str, int] = field(default_factory=dict)
     diagnostics: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    fall_paths: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def reliable(self) -> bool:
@@ -164,6 +183,8 @@ class MfptResult:
         d["ci95"] = list(self.ci95)
         d["relative_ci"] = self.relative_ci
         d["reliable"] = self.reliable
+        if not self.fall_paths:
+            del d["fall_paths"]  # only runs that recorded falls carry them
         return d
 
     @classmethod
@@ -185,7 +206,21 @@ class MfptResult:
             fall_reasons=r.fall_reasons,
             diagnostics=r.diagnostics,
             notes=r.notes,
+            fall_paths=json.loads(r.fall_paths_json),
         )
+
+
+def walker_ladder_top(target: Any, sigma: float, proposal: str | None = None) -> float | None:
+    """The ``ladder_top`` importance sampling of ``target`` at ``sigma`` gets when its options
+    name none: ``WALKER_LADDER_TOP``'s entry for a built-in walker (``"A"``, ``"B"``, any case)
+    when ``sigma`` lies below it and the proposal (``None``: the walkers' default,
+    ``WALKER_PROPOSAL``) is the state tilt, the only proposal a ladder carries; else ``None``."""
+    if not isinstance(target, str):
+        return None
+    top = WALKER_LADDER_TOP.get(target.strip().upper())
+    if top is None or (proposal or WALKER_PROPOSAL) != "state_tilt" or not sigma < top:
+        return None
+    return top
 
 
 def _resolve(target: Any) -> tuple[Any, str]:
@@ -428,7 +463,11 @@ def mfpt(
         ``IS_DEFAULT_REPLICATES``, 2) that must agree before the run stops; ``ladder_top``
         (rad, above ``sigma``) fits the state tilt down a ladder of textures from it, rungs at
         most ``ladder_ratio`` apart (default 1.25), carrying the proposal down in radians
-        (only the pilot moves: ``n_l`` and the final sample stay at ``sigma``).
+        (only the pilot moves: ``n_l`` and the final sample stay at ``sigma``); a built-in
+        walker below its ``WALKER_LADDER_TOP`` entry gets that top unless ``ladder_top`` is
+        given (``None``: no ladder); ``record_falls`` (importance sampling: keep that many of
+        the final sample's heaviest falls, draw by draw, in ``MfptResult.fall_paths``, to see
+        which paths carry ``p_f``; recording changes no result).
     :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
     """
     if method not in METHODS:
@@ -458,8 +497,14 @@ def mfpt(
     if rare_method not in ("is", "ams"):
         raise ValueError(f"rare_method must be 'is' or 'ams', got {rare_method!r}")
     core_target, name = _resolve(target)
+    no_ladder = "ladder_top" in options and options["ladder_top"] is None
+    if no_ladder:
+        del options["ladder_top"]
     if isinstance(core_target, str) and method in ("rare", "auto") and rare_method == "is":
         options.setdefault("proposal", WALKER_PROPOSAL)
+        top = walker_ladder_top(core_target, sigma, options["proposal"])
+        if top is not None and not no_ladder:
+            options.setdefault("ladder_top", top)
     falls_needed = math.ceil((1.96 / rel_ci) ** 2)
     if core_target is None:
         if method not in ("auto", "direct"):

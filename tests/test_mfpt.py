@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from headstab_gym import InvalidArgumentError
+from headstab_gym import FALL_REASONS, InvalidArgumentError
 from headstab_gym.cli import main as cli_main
 from headstab_gym.mfpt import MfptResult, _direct_native, mfpt
 from headstab_gym.policies import ZeroTorque
@@ -344,3 +344,49 @@ def test_sigma_ladder_agrees_with_direct_monte_carlo_and_names_bad_rungs() -> No
         mfpt("A", 0.01, "rare", excursions=100, ladder_ratio=1.5)
     with pytest.raises(InvalidArgumentError, match="state_tilt"):
         mfpt("A", 0.01, "rare", excursions=100, ladder_top=0.02, proposal="mixture")
+
+
+def test_model_b_below_its_ladder_top_is_fitted_down_the_ladder_by_default() -> None:
+    """``WALKER_LADDER_TOP``: Model B's importance sampling below 0.0125 rad fits its state tilt
+    down a ladder from there unless told otherwise (the core reports the rungs it ran); at the
+    top itself, for Model A, under another proposal or with ``ladder_top=None`` there is none."""
+    from headstab_gym.mfpt import WALKER_LADDER_TOP, walker_ladder_top
+
+    top = WALKER_LADDER_TOP["B"]
+    assert walker_ladder_top("b", 0.9 * top) == top
+    assert walker_ladder_top("B", top) is None and walker_ladder_top("A", 0.005) is None
+    assert walker_ladder_top("B", 0.9 * top, "mixture") is None
+    small = {"excursions": 200, "pilot": 400, "entrance_states": 200, "seed": 1}
+    lad = mfpt("B", 0.011, "rare", **small)
+    assert lad.diagnostics["ladder_rungs"] == 1
+    assert any(f"sigma ladder (rungs {top:g} rad" in n for n in lad.notes), lad.notes
+    plain = mfpt("B", 0.011, "rare", ladder_top=None, **small)
+    assert plain.diagnostics["ladder_rungs"] == 0
+    assert not any("sigma ladder" in n for n in plain.notes)
+
+
+def test_recorded_fall_paths_add_up_to_their_weights_and_change_no_result() -> None:
+    """``record_falls``: the heaviest falls of the final sample, heaviest first; each one's
+    per-draw log likelihood ratios sum to its ``ln W``, its share times the final sample's size
+    and ``p_f`` (the mean of ``W F``) gives ``W`` back, its first slope is drawn at an entrance
+    state (inside the kernel), and the estimate is the one of the same run unrecorded."""
+    kw = {"excursions": 3000, "pilot": 500, "entrance_states": 300, "seed": 2}
+    rec = mfpt("A", 0.01, "rare", record_falls=6, **kw)
+    plain = mfpt("A", 0.01, "rare", **kw)
+    assert (rec.estimate, rec.ci95, rec.falls) == (plain.estimate, plain.ci95, plain.falls)
+    assert plain.fall_paths == [] and "fall_paths" not in plain.to_dict()
+    paths = rec.fall_paths
+    assert len(paths) == 6
+    lw = [p["log_weight"] for p in paths]
+    assert lw == sorted(lw, reverse=True)
+    n, p_f = rec.diagnostics["final_excursions"], rec.diagnostics["p_f"]
+    for p in paths:
+        assert math.isclose(sum(p["log_ratios"]), p["log_weight"], rel_tol=1e-9, abs_tol=1e-9)
+        assert math.isclose(p["weight_share"] * n * p_f, math.exp(p["log_weight"]), rel_tol=1e-9)
+        assert len(p["draws"]) == len(p["log_ratios"]) == len(p["kernel_distance"])
+        assert p["kernel_distance"][0] < 1.0
+        assert p["reason"] in FALL_REASONS
+    assert json.loads(json.dumps(rec.to_dict()))["fall_paths"] == paths
+    for bad in (-1, 10**6, 1.5):
+        with pytest.raises(InvalidArgumentError, match="record_falls"):
+            mfpt("A", 0.01, "rare", record_falls=bad, **kw)

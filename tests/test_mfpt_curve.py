@@ -199,3 +199,40 @@ def test_a_proposal_reaches_the_estimator_and_is_part_of_the_key(tmp_path) -> No
     assert len(direct) == 1 and "proposal" not in direct[0]["key"]
     with pytest.raises(SystemExit):
         main(_args(out, "--proposal", "gaussian"))
+
+
+def _parsed(*argv: str):
+    import argparse
+
+    p = argparse.ArgumentParser()
+    cli_mfpt.add_parsers(p.add_subparsers())
+    return p.parse_args(["mfpt-curve", "--models", "B", *argv])
+
+
+@pytest.mark.parametrize(
+    ("argv", "sigma", "key_top", "passed"),
+    [
+        # the walker's default ladder below its top is named in the key; mfpt() applies it
+        ((), 0.01, 0.0125, {}),
+        # at and above the top there is none: the key older checkpoints hold
+        ((), 0.0125, None, {}),
+        (("--no-ladder",), 0.01, None, {"ladder_top": None}),
+        (("--ladder-top", "0.02"), 0.01, 0.02, {"ladder_top": 0.02}),
+        # a proposal a ladder cannot carry gets no default ladder
+        (("--proposal", "mixture"), 0.01, None, {"proposal": "mixture"}),
+        # the direct method samples no proposal: no ladder either
+        (("--method", "direct", "--ladder-top", "0.02"), 0.01, None, {}),
+    ],
+)
+def test_the_sigma_ladder_in_effect_is_part_of_the_key(argv, sigma, key_top, passed) -> None:
+    args = _parsed(*argv)
+    key = cli_mfpt.curve_key(cli_mfpt._curve_target("B"), sigma, args)
+    assert key.get("ladder_top") == key_top
+    assert cli_mfpt.is_options(args) == passed
+
+
+def test_ladder_top_and_no_ladder_exclude_each_other() -> None:
+    with pytest.raises(SystemExit):
+        _parsed("--ladder-top", "0.02", "--no-ladder")
+    with pytest.raises(SystemExit):
+        _parsed("--ladder-top", "-0.02")

@@ -208,6 +208,12 @@ impl TerrainNoise {
     pub fn draws(&self) -> &[f64] {
         &self.source.draws
     }
+
+    /// The log likelihood ratio of each of [`TerrainNoise::draws`] (they sum to
+    /// [`TerrainNoise::log_weight`]).
+    pub fn log_ratios(&self) -> &[f64] {
+        &self.source.log_ratios
+    }
 }
 
 impl SlopeSource for TerrainNoise {

@@ -172,6 +172,97 @@ fn ar1_renewal_rare_and_is_agree_with_direct() {
     assert!(is.total_steps < d.total_steps / 4);
 }
 
+/// The fall-path recorder ([`IsOptions::record_falls`]) against facts it does not compute: the
+/// AR(1) chain's recurrence `x' = 0.5 x + e` links each recorded state to the next through the
+/// recorded draw, and the last draw leaves `|x| <= 3.5`; the per-draw log likelihood ratios
+/// sum to the fall's weight; a share times the final sample's size and `p_f` (= sum W F / N)
+/// gives the weight back; the 10 kept are the heaviest 10 of a 40-fall record; all the falls
+/// recorded share the whole of `p_f`; recording changes no result.
+#[test]
+fn recorded_fall_paths_are_the_heaviest_and_their_weights_add_up() {
+    let (p, k) = ar1();
+    let base = IsOptions {
+        pilot: 2000,
+        excursions: 5000,
+        seed: 7,
+        proposal: IsProposal::StateTilt,
+        ..Default::default()
+    };
+    let plain = rare_is(&p, &XI0, &k, &base).unwrap();
+    let rec = rare_is(
+        &p,
+        &XI0,
+        &k,
+        &IsOptions {
+            record_falls: 10,
+            ..base
+        },
+    )
+    .unwrap();
+    let more = rare_is(
+        &p,
+        &XI0,
+        &k,
+        &IsOptions {
+            record_falls: 40,
+            ..base
+        },
+    )
+    .unwrap();
+    assert_eq!((plain.estimate, plain.ci95), (rec.estimate, rec.ci95));
+    assert_eq!(plain.falls, rec.falls);
+    assert!(plain.fall_paths.is_empty());
+    assert_eq!(rec.fall_paths.len(), 10);
+    assert_eq!(rec.fall_paths[..], more.fall_paths[..10]);
+    // every fall recorded: the shares are the whole of p_f
+    let all = rare_is(
+        &p,
+        &XI0,
+        &k,
+        &IsOptions {
+            record_falls: 100_000,
+            ..base
+        },
+    )
+    .unwrap();
+    assert_eq!(all.fall_paths.len() as u64, all.falls);
+    let total: f64 = all.fall_paths.iter().map(|f| f.weight_share).sum();
+    assert!((total - 1.0).abs() < 1e-9, "{total}");
+    let n = rec.diagnostics["final_excursions"];
+    let p_f = rec.diagnostics["p_f"];
+    for (i, f) in rec.fall_paths.iter().enumerate() {
+        if i > 0 {
+            assert!(f.log_weight <= rec.fall_paths[i - 1].log_weight);
+        }
+        let sum: f64 = f.log_ratios.iter().sum();
+        assert!((sum - f.log_weight).abs() < 1e-9 * (1.0 + f.log_weight.abs()));
+        assert!((f.weight_share * n * p_f / f.log_weight.exp() - 1.0).abs() < 1e-9);
+        assert_eq!(f.draws.len(), f.log_ratios.len());
+        assert_eq!(f.kernel_distance.len(), f.draws.len());
+        assert_eq!(f.steps + 1, f.draws.len() as u64);
+        // states: kernel distance = x^2 / (var d0), so |x| from it
+        let var = p.stationary_variance();
+        let x: Vec<f64> = f
+            .kernel_distance
+            .iter()
+            .map(|d| (d * 0.09 * var).sqrt())
+            .collect();
+        // |x_{j+1}| = |0.5 x_j + e_j| for one sign of x_j
+        let next = |j: usize| {
+            let (a, b) = (0.5 * x[j] + f.draws[j], 0.5 * x[j] - f.draws[j]);
+            [a.abs(), b.abs()]
+        };
+        for j in 0..f.draws.len() - 1 {
+            let d = next(j).map(|v| (v - x[j + 1]).abs());
+            assert!(d[0].min(d[1]) < 1e-6, "fall {i} draw {j}: {d:?}");
+            assert!(x[j + 1] <= 3.5);
+        }
+        // the last draw takes the chain past the limit
+        let last = next(f.draws.len() - 1);
+        assert!(last[0].max(last[1]) > 3.5, "fall {i}: {last:?}");
+    }
+}
+
 #[test]
 fn deterministic_across_thread_counts() {
     let (p, k) = ar1();

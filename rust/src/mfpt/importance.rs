@@ -42,6 +42,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
+use super::fall_paths::FallRecorder;
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
 use super::state_tilt::{FitSample, StateTilt};
 use super::stats::{chi2_quantile, clustered_se, mean_var, pareto_k};
@@ -64,6 +65,8 @@ const INFLATE: f64 = 1.3;
 /// Smallest weight of the nominal component in the fitted mixture (likelihood ratio of a
 /// nominal draw <= 1 / MIN_BASE).
 pub(crate) const MIN_BASE: f64 = 0.9;
+/// Most falls [`IsOptions::record_falls`] keeps (each holds its draws).
+pub const MAX_RECORD_FALLS: u64 = 100_000;
 /// Nominal weight of the equal-mass start of the tail-bin proposal.
 const BINS_START_BASE: f64 = 0.95;
 
@@ -100,6 +103,11 @@ pub struct IsOptions {
     /// [`IsProposal::StateTilt`]); `None`: at the run's texture only.
     #[serde(default)]
     pub ladder: Option<SigmaLadder>,
+    /// Keep this many of the final sample's heaviest falls, draw by draw, in
+    /// [`MfptResult::fall_paths`] ([`super::fall_paths`]; 0: none). Recording changes no
+    /// result.
+    #[serde(default)]
+    pub record_falls: u64,
 }
 
 /// A ladder of textures for the state tilt's cross-entropy pilot: the mixture and the state
@@ -300,6 +308,7 @@ impl Default for IsOptions {
             proposal: IsProposal::default(),
             grow: None,
             ladder: None,
+            record_falls: 0,
         }
     }
 }
@@ -309,6 +318,8 @@ struct WeightedExcursion {
     ex: Excursion,
     log_w: f64,
     draws: Vec<f64>,
+    /// Their log likelihood ratios (kept with the draws).
+    log_ratios: Vec<f64>,
     /// The pre-impact states of the draws (under a state tilt; else empty).
     states: Vec<[f64; NXI]>,
 }
@@ -341,6 +352,11 @@ fn weighted_excursion<P: StepProcess>(
         log_w: p.log_weight(),
         draws: if keep_draws {
             p.noise_draws().to_vec()
+        } else {
+            Vec::new()
+        },
+        log_ratios: if keep_draws {
+            p.noise_log_ratios().to_vec()
         } else {
             Vec::new()
         },
@@ -633,6 +649,8 @@ struct Replicate<P: StepProcess> {
     /// The pilot's iterations, steps and budget, and the final sample's steps.
     tally: PilotTally,
     refit_failures: u64,
+    /// The final sample's heaviest falls ([`IsOptions::record_falls`]).
+    recorder: FallRecorder,
 }
 
 /// What a replicate's pilot iterations ran: their number, steps and censored excursions (the
@@ -842,6 +860,7 @@ impl<P: StepProcess> Replicate<P> {
             fin: FinalSample::new(),
             tally,
             refit_failures: 0,
+            recorder: FallRecorder::default(),
         })
     }
 
@@ -930,6 +949,7 @@ impl<P: StepProcess> Replicate<P> {
             fin: FinalSample::new(),
             tally,
             refit_failures: 0,
+            recorder: FallRecorder::default(),
         })
     }
 
@@ -943,11 +963,24 @@ impl<P: StepProcess> Replicate<P> {
             &self.opts,
             self.fin.n(),
             chunk,
-            refit,
+            refit || self.recorder.active(),
             |i| vec![TAG_IS, i],
         )?;
         self.fin
             .add(&b, &mut self.tally.total_steps, &mut self.tally.censored);
+        for w in &b {
+            if let ExcursionEnd::Fall(f) = w.ex.end {
+                self.recorder.offer(
+                    w.log_w,
+                    w.ex.steps,
+                    f.reason.name(),
+                    &w.draws,
+                    &w.log_ratios,
+                    &w.states,
+                    kernel,
+                );
+            }
+        }
         if refit {
             self.fit_pool.keep(b);
         }
@@ -1156,6 +1189,15 @@ fn is_estimate<P: StepProcess>(
     if let Some(g) = &opts.grow {
         g.check()?;
     }
+    if opts.record_falls > MAX_RECORD_FALLS {
+        return Err(HeadstabError::arg(
+            "record_falls",
+            format!(
+                "at most {MAX_RECORD_FALLS} falls are recorded, got {}",
+                opts.record_falls
+            ),
+        ));
+    }
     if !(opts.elite > 0.0 && opts.elite < 1.0) {
         return Err(HeadstabError::arg(
             "elite",
@@ -1227,7 +1269,7 @@ fn is_estimate<P: StepProcess>(
                 let share = PILOT_BUDGET_SHARE * (r + 1) as f64 / replicates as f64;
                 deadline_after(t_start, g.max_wall_s * share)
             });
-            Replicate::pilot(
+            let mut rep = Replicate::pilot(
                 proto,
                 pool.clone(),
                 kernel,
@@ -1235,7 +1277,9 @@ fn is_estimate<P: StepProcess>(
                 proposal.as_ref(),
                 deadline,
                 &ladder,
-            )
+            )?;
+            rep.recorder = FallRecorder::new(opts.record_falls, r);
+            Ok(rep)
         })
         .collect::<Result<Vec<_>>>()?;
     let pilot_wall_s = t_start.elapsed().as_secs_f64() - entrance_wall_s;
@@ -1454,7 +1498,9 @@ fn is_estimate<P: StepProcess>(
         rep0.pool.mean_distance(kernel),
     );
     diag.insert("entrance_falls".into(), pool.falls as f64);
-    Ok(run.finish(
+    let recorders: Vec<&FallRecorder> = reps.iter().map(|r| &r.recorder).collect();
+    let fall_paths = FallRecorder::merged(&recorders, reps.iter().map(|r| r.fin.swf).sum());
+    let mut res = run.finish(
         if proposal.is_some() {
             "rare_is_threshold"
         } else {
@@ -1541,7 +1587,9 @@ fn is_estimate<P: StepProcess>(
             )
         }))
         .collect(),
-    ))
+    );
+    res.fall_paths = fall_paths;
+    Ok(res)
 }
 
 #[cfg(test)]

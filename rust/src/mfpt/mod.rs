@@ -49,7 +49,7 @@
 //!
 //! Layout: [`process`] (the [`StepProcess`] trait, [`Stream`], [`WalkerProcess`]), [`tilt`]
 //! (the changes of measure), [`chains`] (synthetic test chains), [`entrance`] (the start
-//! states of the excursions), [`threshold`] (the fall-threshold proposal), [`tail_bins`] and
+//! states of the excursions), [`fall_paths`] (the recorder of the heaviest falls), [`threshold`] (the fall-threshold proposal), [`tail_bins`] and
 //! [`state_tilt`] (two more importance-sampling proposals), the estimators
 //! ([`direct`](mod@direct), [`renewal`](mod@renewal), [`ams`], [`importance`]) sharing this
 //! module's prologue (`EstimatorRun::start`: the sigma, start-state and count checks) and
@@ -60,6 +60,7 @@ pub mod ams;
 pub mod chains;
 pub mod direct;
 pub mod entrance;
+pub mod fall_paths;
 pub mod importance;
 pub mod kernel;
 pub mod mesh;
@@ -84,6 +85,7 @@ pub use ams::{mfpt_ams, AmsOptions};
 pub use chains::{Ar1Process, GeometricProcess};
 pub use direct::{direct, DirectOptions};
 pub use entrance::{EntranceOptions, EntrancePool};
+pub use fall_paths::FallPath;
 pub use importance::{rare_is, rare_is_threshold, IsGrowth, IsOptions, IsProposal};
 pub use kernel::{walker_kernel, Kernel};
 pub use mesh::{mfpt_mesh, MeshOptions};
@@ -123,6 +125,10 @@ pub struct MfptResult {
     pub diagnostics: BTreeMap<String, f64>,
     /// Where the kernel's covariance came from (renewal, AMS, IS), and other notes.
     pub notes: Vec<String>,
+    /// Importance sampling with [`IsOptions::record_falls`]: the heaviest falls of the final
+    /// sample, heaviest first ([`fall_paths`]); else empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fall_paths: Vec<FallPath>,
 }
 
 /// Relative half-width `(hi - lo) / (2 estimate)` of an interval `ci95` around `estimate`.
@@ -258,6 +264,7 @@ impl EstimatorRun {
             fall_reasons: tally.fall_reasons,
             diagnostics,
             notes,
+            fall_paths: Vec::new(),
         }
     }
 }

@@ -153,6 +153,10 @@ pub trait StepProcess: Clone + Send + Sync {
     fn noise_draws(&self) -> &[f64] {
         self.noise().map_or(&[], TerrainNoise::draws)
     }
+    /// The log likelihood ratio of each of [`StepProcess::noise_draws`].
+    fn noise_log_ratios(&self) -> &[f64] {
+        self.noise().map_or(&[], TerrainNoise::log_ratios)
+    }
     /// Draw every slope under the state-dependent proposal (`None`: back to the tilt), from the
     /// next `reset` on. Only a process that can show the proposal the state each slope is drawn
     /// in supports it ([`WalkerProcess`]).

@@ -204,6 +204,8 @@ pub struct TiltedNormal {
     pub record: bool,
     /// The draws since the start (when recorded).
     pub draws: Vec<f64>,
+    /// The log likelihood ratio of each recorded draw (they sum to `log_w`).
+    pub log_ratios: Vec<f64>,
     /// A state-dependent measure of the next draws, overriding `tilt` (set by the process).
     pub(crate) kick: Option<TailKick>,
     /// A state-independent log-tail histogram measure, overriding `tilt` (not `kick`).
@@ -219,6 +221,7 @@ impl TiltedNormal {
             log_w: 0.0,
             record: tilt != Tilt::IDENTITY,
             draws: Vec::new(),
+            log_ratios: Vec::new(),
             kick: None,
             bins: None,
         }
@@ -228,19 +231,17 @@ impl TiltedNormal {
     pub fn draw(&mut self) -> f64 {
         let z: f64 = StandardNormal.sample(&mut self.rng);
         let t = self.tilt;
-        let e = if let Some(k) = self.kick {
+        let (e, lr) = if let Some(k) = self.kick {
             let (u, v): (f64, f64) = (self.rng.random(), self.rng.random());
             // v in (0, 1]: the truncated draw needs ln v finite
             let e = k.draw(z, u, 1.0 - v);
-            self.log_w += k.log_ratio(e);
-            e
+            (e, k.log_ratio(e))
         } else if let Some(b) = &self.bins {
             let (u, v): (f64, f64) = (self.rng.random(), self.rng.random());
             let e = b.draw(z, u, 1.0 - v);
-            self.log_w += b.log_ratio(e);
-            e
+            (e, b.log_ratio(e))
         } else if t == Tilt::IDENTITY {
-            z
+            (z, 0.0)
         } else {
             let u: f64 = self.rng.random();
             let e = if u < t.base {
@@ -250,11 +251,12 @@ impl TiltedNormal {
             } else {
                 t.kicks[1].mean + t.kicks[1].scale * z
             };
-            self.log_w += t.log_ratio(e);
-            e
+            (e, t.log_ratio(e))
         };
+        self.log_w += lr;
         if self.record {
             self.draws.push(e);
+            self.log_ratios.push(lr);
         }
         e
     }

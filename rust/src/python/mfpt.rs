@@ -216,6 +216,16 @@ impl PyMfptResult {
         self.inner.diagnostics.clone()
     }
 
+    /// The recorded heaviest falls (importance sampling with ``record_falls``) as a JSON list
+    /// of objects: ``replicate``, ``log_weight``, ``weight_share``, ``steps``, ``reason``,
+    /// ``draws``, ``log_ratios``, ``kernel_distance`` (``headstab_gym.mfpt.MfptResult``
+    /// parses it).
+    #[getter]
+    fn fall_paths_json(&self, py: Python<'_>) -> PyResult<String> {
+        serde_json::to_string(&self.inner.fall_paths)
+            .map_err(|e| arg_err(py, "fall_paths", e.to_string()))
+    }
+
     /// How the estimate was made.
     #[getter]
     fn notes(&self) -> Vec<String> {
@@ -511,6 +521,7 @@ fn kernel_options(
             "ce_iters" => k.is.ce_iters = int(&value)?,
             "ce_updates" => k.is.ce_updates = int(&value)?,
             "elite" => k.is.elite = float(&value)?,
+            "record_falls" => k.is.record_falls = int(&value)?,
             "ladder_top" | "ladder_ratio" => {
                 let l = k.is.ladder.get_or_insert(SigmaLadder {
                     top: f64::NAN,
@@ -544,7 +555,7 @@ fn kernel_options(
                      entrance_states, entrance_generations, particles, runs, max_iter, pilot, \
                      ce_iters, ce_updates, elite, proposal, kick_weight, kick_margin, \
                      kick_horizon, grow_rel_ci, grow_max_wall_s, grow_max_doublings, \
-                     grow_replicates, ladder_top, ladder_ratio)",
+                     grow_replicates, ladder_top, ladder_ratio, record_falls)",
                 ))
             }
         }
@@ -752,5 +763,9 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("IS_MIN_ESS", crate::mfpt::importance::MIN_ESS)?;
     m.add("IS_MAX_PARETO_K", crate::mfpt::importance::MAX_PARETO_K)?;
     m.add("IS_DEFAULT_REPLICATES", DEFAULT_REPLICATES)?;
+    m.add(
+        "IS_MAX_RECORD_FALLS",
+        crate::mfpt::importance::MAX_RECORD_FALLS,
+    )?;
     Ok(())
 }
