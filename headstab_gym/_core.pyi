@@ -1,7 +1,7 @@
 """Stubs of the native module ``headstab_gym._core`` (checked by ``python -m mypy.stubtest``)."""
 
 from collections.abc import Callable, Sequence
-from typing import Literal, Required, TypedDict, final, type_check_only
+from typing import Any, Literal, Required, TypedDict, final, type_check_only
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -522,7 +522,7 @@ class MfptResult:
     @property
     def notes(self) -> list[str]: ...
     @property
-    def fall_paths_json(self) -> str: ...
+    def fall_paths(self) -> list[dict[str, Any]]: ...
 
 #: What the MFPT estimators evaluate: a model name, a neck law or a native policy.
 _MfptTarget = str | NativePolicy | NeckLawDict | dict[str, Sequence[float]]

@@ -26,7 +26,6 @@ through the native vector env (direct only; slower: a Python call per control pe
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
@@ -206,7 +205,7 @@ class MfptResult:
             fall_reasons=r.fall_reasons,
             diagnostics=r.diagnostics,
             notes=r.notes,
-            fall_paths=json.loads(r.fall_paths_json),
+            fall_paths=r.fall_paths,
         )
 
 

@@ -216,14 +216,28 @@ impl PyMfptResult {
         self.inner.diagnostics.clone()
     }
 
-    /// The recorded heaviest falls (importance sampling with ``record_falls``) as a JSON list
-    /// of objects: ``replicate``, ``log_weight``, ``weight_share``, ``steps``, ``reason``,
-    /// ``draws``, ``log_ratios``, ``kernel_distance`` (``headstab_gym.mfpt.MfptResult``
-    /// parses it).
+    /// The recorded heaviest falls (importance sampling with ``record_falls``), heaviest first:
+    /// one dict each, with ``replicate``, ``log_weight``, ``weight_share``, ``steps``,
+    /// ``reason``, ``draws``, ``log_ratios`` and ``kernel_distance`` (see
+    /// ``headstab_gym.mfpt.MfptResult``); empty otherwise.
     #[getter]
-    fn fall_paths_json(&self, py: Python<'_>) -> PyResult<String> {
-        serde_json::to_string(&self.inner.fall_paths)
-            .map_err(|e| arg_err(py, "fall_paths", e.to_string()))
+    fn fall_paths<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        self.inner
+            .fall_paths
+            .iter()
+            .map(|f| {
+                let d = PyDict::new(py);
+                d.set_item("replicate", f.replicate)?;
+                d.set_item("log_weight", f.log_weight)?;
+                d.set_item("weight_share", f.weight_share)?;
+                d.set_item("steps", f.steps)?;
+                d.set_item("reason", &f.reason)?;
+                d.set_item("draws", f.draws.clone())?;
+                d.set_item("log_ratios", f.log_ratios.clone())?;
+                d.set_item("kernel_distance", f.kernel_distance.clone())?;
+                Ok(d)
+            })
+            .collect()
     }
 
     /// How the estimate was made.
