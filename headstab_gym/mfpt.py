@@ -56,10 +56,11 @@ WALKER_PROPOSAL = "state_tilt"
 #: common, and carried down to ``sigma`` in rungs at most ``ladder_ratio`` apart (docs/MODEL.md
 #: section 9; only the fit moves, so the estimate stays unbiased). Model B only. Measured there
 #: (closing note of issue 10; five seeds, ``mfpt("B", s, "rare", rel_ci=0.3, max_wall_s=300)``):
-#: at sigma 0.0075 the replicates of every seed agree and the intervals overlap pairwise, where
-#: without it two of four seeds had disagreeing replicates and one interval was disjoint from the
-#: others; at sigma 0.01 no measurable change. Model A's hardest point (sigma 0.005) has light
-#: weight tails (Pareto k 0.33) and keeps the plain pilot. ``ladder_top=None`` turns it off.
+#: at sigma 0.0075 the five intervals overlap pairwise and four of five have agreeing
+#: replicates, where without it two of four seeds had disagreeing replicates and one interval
+#: was disjoint from the others; at sigma 0.01 no measurable change; all are still flagged
+#: (heavy weight tails). Model A's hardest point (sigma 0.005) has light weight tails (Pareto k
+#: 0.33) and keeps the plain pilot. ``ladder_top=None`` turns it off.
 WALKER_LADDER_TOP: dict[str, float] = {"B": 0.0125}
 #: Largest terrain texture (rad) accepted (the core's bound).
 MAX_SIGMA = 0.5

@@ -11,7 +11,7 @@
 //! only proposal that records the states), and its share `W / sum W F` of the pooled estimate.
 //! What it shows at Model B sigma 0.0075 (docs/MODEL.md section 9): the heaviest falls go
 //! through one to three downhill slopes of 1-2 std, a 6.5-7 std kick and about +2 std two steps
-//! later; the proposal's typical fall is a direct 9 std kick, e^17 lighter.
+//! later; the proposal's median fall is a direct kick of about 9 std, e^17 lighter.
 
 use serde::{Deserialize, Serialize};
 
