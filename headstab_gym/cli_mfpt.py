@@ -118,8 +118,9 @@ def is_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _ladder_in_effect(target: str, sigma: float, args: argparse.Namespace) -> float | None:
-    """The ladder top a point's importance sampling runs with (``None``: no ladder)."""
-    if _samples_no_proposal(args) or args.no_ladder:
+    """The ladder top a point's importance sampling runs with (``None``: no ladder; the
+    renewal estimator samples no proposal to fit)."""
+    if args.method not in ("rare", "auto") or args.no_ladder:
         return None
     if args.ladder_top is not None:
         return float(args.ladder_top)

@@ -222,6 +222,8 @@ def _parsed(*argv: str):
         (("--proposal", "mixture"), 0.01, None, {"proposal": "mixture"}),
         # the direct method samples no proposal: no ladder either
         (("--method", "direct", "--ladder-top", "0.02"), 0.01, None, {}),
+        # the renewal estimator fits no proposal: its key names no ladder
+        (("--method", "renewal"), 0.01, None, {}),
     ],
 )
 def test_the_sigma_ladder_in_effect_is_part_of_the_key(argv, sigma, key_top, passed) -> None:
