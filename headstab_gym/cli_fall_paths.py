@@ -55,10 +55,10 @@ def add_parser(sub: Any) -> None:
     add_is_options(p)
     p.add_argument("--out", type=ct.out_dir, default="results/fall_paths", help="output directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(method="rare")  # the estimator, for is_options
 
 
 def run(args: argparse.Namespace) -> int:
-    args.method = "rare"  # what is_options reads
     r = mfpt(
         args.model,
         args.sigma,

@@ -79,34 +79,41 @@ impl FallRecorder {
         states: &[[f64; NXI]],
         kernel: &Kernel,
     ) {
-        if !self.active() {
+        if !self.admits(log_weight) {
             return;
         }
-        if self.paths.len() == self.capacity
-            && self
-                .paths
-                .last()
-                .is_some_and(|last| last.log_weight >= log_weight)
-        {
-            return;
-        }
-        let at = self.paths.partition_point(|p| p.log_weight >= log_weight);
-        self.paths.insert(
-            at,
-            FallPath {
-                replicate: self.replicate,
-                log_weight,
-                weight_share: f64::NAN,
-                steps,
-                reason: reason.to_string(),
-                draws: draws.to_vec(),
-                log_ratios: log_ratios.to_vec(),
-                kernel_distance: states
-                    .iter()
-                    .map(|x| kernel.distance(x) / kernel.d0)
-                    .collect(),
-            },
-        );
+        self.insert(FallPath {
+            replicate: self.replicate,
+            log_weight,
+            weight_share: f64::NAN,
+            steps,
+            reason: reason.to_string(),
+            draws: draws.to_vec(),
+            log_ratios: log_ratios.to_vec(),
+            kernel_distance: states
+                .iter()
+                .map(|x| kernel.distance(x) / kernel.d0)
+                .collect(),
+        });
+    }
+
+    /// Whether a fall of weight `log_weight` would be kept (room left, or heavier than the
+    /// lightest kept; a tie keeps the earlier).
+    fn admits(&self, log_weight: f64) -> bool {
+        self.active()
+            && (self.paths.len() < self.capacity
+                || self
+                    .paths
+                    .last()
+                    .is_some_and(|last| last.log_weight < log_weight))
+    }
+
+    /// Insert `path` in weight order (after the equally heavy ones) and keep the capacity.
+    fn insert(&mut self, path: FallPath) {
+        let at = self
+            .paths
+            .partition_point(|p| p.log_weight >= path.log_weight);
+        self.paths.insert(at, path);
         self.paths.truncate(self.capacity);
     }
 
@@ -118,18 +125,9 @@ impl FallRecorder {
             return Vec::new();
         };
         let mut all = FallRecorder::new(first.capacity as u64, 0);
-        for r in recorders {
-            for p in &r.paths {
-                if all.paths.len() < all.capacity
-                    || all
-                        .paths
-                        .last()
-                        .is_some_and(|l| l.log_weight < p.log_weight)
-                {
-                    let at = all.paths.partition_point(|q| q.log_weight >= p.log_weight);
-                    all.paths.insert(at, p.clone());
-                    all.paths.truncate(all.capacity);
-                }
+        for p in recorders.iter().flat_map(|r| &r.paths) {
+            if all.admits(p.log_weight) {
+                all.insert(p.clone());
             }
         }
         for p in &mut all.paths {
