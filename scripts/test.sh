@@ -15,6 +15,6 @@ cargo test --release -p headstab -- --ignored
 RUSTDOCFLAGS="-D warnings" cargo doc -p headstab --no-deps --quiet
 python3 -m ruff check headstab_gym tests benchmarks agents
 python3 -m ruff format --check headstab_gym tests benchmarks agents
-python3 -m pytest -q
-python3 -m pytest -q -m slow
+python3 -m pytest -q --durations=10
+python3 -m pytest -q -m slow --durations=5
 bash scripts/check_dist.sh

@@ -126,11 +126,13 @@ def test_leaderboard_tiny_budget(tmp_path) -> None:
 
 
 def test_champion_loads_and_walks() -> None:
-    """The shipped champion walks further than Model B at sigma 0.03 (intervals separated)."""
+    """The shipped champion walks further than Model B at sigma 0.03 (intervals separated).
+    Its MFPT there is about 170 times Model B's (its README), so a dozen episodes separate the
+    intervals (each of its episodes is thousands of steps: 150 took three minutes here)."""
     path = AGENTS / "champion" / "policy.json"
     pol = NativePolicy.load(path)
     assert pol.meta.get("name") == "champion"
-    a = mfpt(pol, 0.03, "direct", episodes=150, seed=7)
+    a = mfpt(pol, 0.03, "direct", episodes=12, seed=7)
     b = mfpt("B", 0.03, "direct", episodes=150, seed=7)
     assert a.ci95[0] > b.ci95[1], (a.ci95, b.ci95)
 
