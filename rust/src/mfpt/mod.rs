@@ -49,8 +49,9 @@
 //!
 //! Layout: [`process`] (the [`StepProcess`] trait, [`Stream`], [`WalkerProcess`]), [`tilt`]
 //! (the changes of measure), [`chains`] (synthetic test chains), [`entrance`] (the start
-//! states of the excursions), [`fall_paths`] (the recorder of the heaviest falls), [`threshold`] (the fall-threshold proposal), [`tail_bins`] and
-//! [`state_tilt`] (two more importance-sampling proposals), the estimators
+//! states of the excursions), [`fall_paths`] (the recorder of the heaviest falls),
+//! [`threshold`] (the fall-threshold proposal), [`tail_bins`] and [`state_tilt`] (two more
+//! importance-sampling proposals), the estimators
 //! ([`direct`](mod@direct), [`renewal`](mod@renewal), [`ams`], [`importance`]) sharing this
 //! module's prologue (`EstimatorRun::start`: the sigma, start-state and count checks) and
 //! epilogue (`EstimatorRun::finish`: the [`MfptResult`]); the terrain noise the processes draw
