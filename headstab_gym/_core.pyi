@@ -19,6 +19,7 @@ IS_MIN_ESS: float
 IS_MAX_PARETO_K: float
 IS_DEFAULT_REPLICATES: int
 IS_MAX_RECORD_FALLS: int
+SUBSET_DEFAULT_RUNS: int
 
 class HeadstabError(Exception): ...
 
@@ -546,13 +547,14 @@ def summarize_direct(
 def mfpt_kernel_method(
     target: _MfptTarget,
     sigma: float,
-    which: Literal["renewal", "ams", "is"],
+    which: Literal["renewal", "ams", "subset", "is"],
     seed: int = 0,
     options: dict[str, float | bool | str] | None = None,
     params: _ParamsArg = None,
     progress: Callable[[int], object] | None = None,
 ) -> MfptResult:
-    """Renewal (``"renewal"``), AMS (``"ams"``) or importance-sampling (``"is"``) MFPT."""
+    """Renewal (``"renewal"``), AMS (``"ams"``), subset-simulation (``"subset"``) or
+    importance-sampling (``"is"``) MFPT."""
 
 def mfpt_mesh(
     target: str,

@@ -34,6 +34,7 @@ from headstab_gym import cli_types as ct
 from headstab_gym.mfpt import (
     METHODS,
     PROPOSALS,
+    RARE_METHODS,
     WALKER_LADDER_TOP,
     WALKER_PROPOSAL,
     MfptResult,
@@ -92,6 +93,7 @@ def run_mfpt(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         max_wall_s=args.max_wall_s,
         progress=not args.quiet,
+        rare_method=args.rare_method,
         **is_options(args),
     )
     _print(r)
@@ -106,6 +108,13 @@ def is_options(args: argparse.Namespace) -> dict[str, Any]:
     or ``--no-ladder`` was given (the estimator's defaults otherwise); the direct and mesh
     methods draw no importance samples, so they get none."""
     if _samples_no_proposal(args):
+        return {}
+    if getattr(args, "rare_method", "is") != "is":
+        if args.proposal is not None or args.no_ladder or args.ladder_top is not None:
+            raise SystemExit(
+                f"--proposal, --ladder-top and --no-ladder are importance-sampling options; "
+                f"--rare-method {args.rare_method} takes none"
+            )
         return {}
     out: dict[str, Any] = {}
     if args.proposal is not None:
@@ -410,6 +419,13 @@ def add_parsers(sub: Any) -> None:
     )
     m.add_argument("--sigma", type=ct.sigma, default=0.02, help="terrain texture (rad)")
     _estimator_options(m, rel_ci_default=0.1)
+    m.add_argument(
+        "--rare-method",
+        choices=RARE_METHODS,
+        default="is",
+        help="rare-event method of --method rare/auto: importance sampling, splitting of the "
+        "walker's state (ams) or subset simulation of the slope draws (subset)",
+    )
     m.add_argument("--json", type=ct.out_file, default=None, help="write the result here")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
     c = sub.add_parser(

@@ -9,8 +9,9 @@ The estimators run in Rust, in parallel, deterministic by seed whatever the thre
 - ``"renewal"``: the paper's limit-kernel estimator (excursions from the cycle to a fall or a
   return into the kernel);
 - ``"rare"``: renewal with the per-excursion fall probability estimated by a rare-event method
-  whose cost does not grow with the MFPT (importance sampling of the slopes, or adaptive
-  multilevel splitting with ``rare_method="ams"``);
+  whose cost does not grow with the MFPT (importance sampling of the slopes; adaptive
+  multilevel splitting with ``rare_method="ams"``; subset simulation in the space of the
+  slope draws with ``rare_method="subset"``);
 - ``"mesh"``: Byl and Tedrake's mesh method for the built-in walkers ``"A"`` and ``"B"``: the
   step-to-step chain discretised on a grid of the last few slopes (the state they lead to from
   the limit cycle), solved for its quasi-stationary leak; deterministic, no sampling, its
@@ -107,6 +108,9 @@ MIN_ESS: float = _core.IS_MIN_ESS
 #: (``diagnostics["pareto_k"]``, Vehtari et al.'s PSIS diagnostic) at or above this are flagged
 #: unreliable (the core's ``importance::MAX_PARETO_K``, with its measurements).
 MAX_PARETO_K: float = _core.IS_MAX_PARETO_K
+#: The rare-event methods (``rare_method``): importance sampling, splitting of the walker's
+#: state, subset simulation of the slope draws.
+RARE_METHODS: tuple[str, ...] = ("is", "ams", "subset")
 
 
 @dataclass(frozen=True)
@@ -159,9 +163,13 @@ class MfptResult:
         weights (Pareto tail index ``pareto_k`` >= ``MAX_PARETO_K``), and for a grown run
         also one whose weights (pooled and in every replicate) were not reliable at the last
         two sizes (``tail_reliable``) or whose independent replicates disagree
-        (``replicates_agree``); or splitting whose runs went extinct."""
+        (``replicates_agree``); or splitting whose runs went extinct; or subset simulation
+        whose runs' estimates are too uneven for their spread to be an interval (``runs_ess``
+        below half the runs) or that stopped at its level cap (``runs_reliable``)."""
         d = self.diagnostics
         if d.get("replicates_agree", 1.0) < 1.0 or d.get("tail_reliable", 1.0) < 1.0:
+            return False
+        if d.get("runs_reliable", 1.0) < 1.0:
             return False
         ess = self.diagnostics.get("ess_falls")
         if ess is not None and ess < MIN_ESS:
@@ -428,7 +436,9 @@ def mfpt(
     :param episodes: direct episodes (default: enough for ``rel_ci`` at the pilot's MFPT).
     :param max_steps: cap per direct episode; capped episodes are censored, never dropped.
     :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
-    :param rare_method: ``"is"`` (importance sampling) or ``"ams"`` (multilevel splitting).
+    :param rare_method: ``"is"`` (importance sampling), ``"ams"`` (multilevel splitting of the
+        walker's state) or ``"subset"`` (subset simulation of the slope draws; options
+        ``samples``, ``runs``, ``level_p``, ``rho``, ``max_levels``).
     :param max_wall_s: the rare-event sample doubles (``"rare"`` without an ``excursions``
         option, and ``"auto"`` from it; splitting under ``"auto"``: at most three times) until
         the interval is reliable and within ``rel_ci``, or this budget (s) is spent;
@@ -494,8 +504,8 @@ def mfpt(
             f"unknown options for the direct estimator: {sorted(options)} (options go to the "
             "renewal and rare-event estimators)"
         )
-    if rare_method not in ("is", "ams"):
-        raise ValueError(f"rare_method must be 'is' or 'ams', got {rare_method!r}")
+    if rare_method not in RARE_METHODS:
+        raise ValueError(f"rare_method must be 'is', 'ams' or 'subset', got {rare_method!r}")
     core_target, name = _resolve(target)
     no_ladder = "ladder_top" in options and options["ladder_top"] is None
     if no_ladder:
@@ -666,11 +676,17 @@ def _rare_grown(
     have not drawn them) and its independent replicates (``grow_replicates``) agree (a
     proposal fitted where it seldom samples a fall path reads high with light-looking
     weights). Splitting reruns, each run a
-    complete, independent estimate (the same seed, a larger sample); the last one is returned,
-    with the wall time of all of them."""
+    complete, independent estimate (the same seed, a larger sample: twice the excursions, or
+    for subset simulation twice the independent runs); the last one is returned, with the wall
+    time of all of them."""
     t0 = time.perf_counter()
     opts = dict(options)
-    opts.setdefault("excursions", _core.IS_DEFAULT_EXCURSIONS)
+    # what a rerun doubles: subset simulation's independent runs, the others' excursions
+    size_key = "runs" if rare_method == "subset" else "excursions"
+    opts.setdefault(
+        size_key,
+        _core.SUBSET_DEFAULT_RUNS if rare_method == "subset" else _core.IS_DEFAULT_EXCURSIONS,
+    )
     if rare_method == "is":
         opts["grow_rel_ci"] = rel_ci
         opts["grow_max_wall_s"] = max_wall_s
@@ -698,7 +714,7 @@ def _rare_grown(
         spent = time.perf_counter() - t0
         if (rounds is not None and runs > rounds) or spent + 2.0 * res.wall_time_s > max_wall_s:
             break
-        opts["excursions"] = int(opts["excursions"]) * 2
+        opts[size_key] = int(opts[size_key]) * 2
         res = _rare_or_renewal(
             core_target, name, sigma, seed, "rare", rare_method, params, opts, progress
         )
@@ -711,7 +727,9 @@ def _rare_grown(
             f"rare: requested relative CI {rel_ci:g} with a reliable weight diagnostic not "
             f"reached within max_wall_s = {max_wall_s:g} s ({runs} runs)"
         )
-    notes.append(f"rare: {runs} run(s), the sample doubled each time; wall time includes all")
+    notes.append(
+        f"rare: {runs} run(s), the sample ({size_key}) doubled each time; wall time includes all"
+    )
     return replace(res, notes=notes, wall_time_s=time.perf_counter() - t0)
 
 
@@ -731,13 +749,17 @@ def _rare_or_renewal(
     branches make theirs open-ended, so the bar shows the count and the rate)."""
     if sigma <= 0:
         raise ValueError("renewal and rare-event estimators need sigma > 0")
-    which: Literal["renewal", "is", "ams"]
+    which: Literal["renewal", "is", "ams", "subset"]
     if method == "renewal":
         which = "renewal"
-    elif rare_method in ("is", "ams"):
-        which = "is" if rare_method == "is" else "ams"
+    elif rare_method == "is":
+        which = "is"
+    elif rare_method == "ams":
+        which = "ams"
+    elif rare_method == "subset":
+        which = "subset"
     else:
-        raise ValueError(f"rare_method must be 'is' or 'ams', got {rare_method!r}")
+        raise ValueError(f"rare_method must be 'is', 'ams' or 'subset', got {rare_method!r}")
     n = options.get("excursions", 2000)  # the core's default for renewal
     total = int(n) if which == "renewal" and isinstance(n, int) else None
     bar = _progress(total, f"MFPT {name} sigma={sigma:g} ({which})", progress, unit="exc")

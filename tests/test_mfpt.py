@@ -130,6 +130,30 @@ def test_kernel_methods_run_and_validate_options() -> None:
         mfpt("A", 0.03, "rare", rare_method="magic")
 
 
+def test_subset_simulation_agrees_with_direct_and_names_bad_options() -> None:
+    """Subset simulation of the slope draws (one level deep here: Model A at sigma 0.0075, MFPT
+    near 190) agrees with direct Monte Carlo, a second method sharing none of its machinery,
+    within their joint 95 % intervals; the same seed gives the same estimate; bad options are
+    refused by name. Its coverage of an exact MFPT is tested on the AR(1) chain
+    (rust/tests/mfpt_coverage.rs)."""
+    sub = mfpt("A", 0.0075, "rare", rare_method="subset", samples=250, runs=6, seed=3)
+    assert sub.method == "rare_subset" and sub.diagnostics["levels_mean"] >= 1.0
+    assert sub.diagnostics["runs"] == 6.0 and "runs_ess" in sub.diagnostics
+    direct = mfpt("A", 0.0075, "direct", episodes=300, seed=3)
+    d = abs(math.log(sub.estimate / direct.estimate))
+    se = math.hypot(
+        math.log(sub.ci95[1] / sub.ci95[0]) / 3.92, math.log(direct.ci95[1] / direct.ci95[0]) / 3.92
+    )
+    assert d < 1.96 * se, (sub.estimate, sub.ci95, direct.estimate, direct.ci95)
+    again = mfpt("A", 0.0075, "rare", rare_method="subset", samples=250, runs=6, seed=3)
+    assert again.estimate == sub.estimate
+    for bad in ({"level_p": 0.9}, {"rho": 1.0}, {"samples": 5}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            mfpt("A", 0.0075, "rare", rare_method="subset", **bad)
+    with pytest.raises(SystemExit, match="importance-sampling options"):
+        cli_main(["mfpt", "--model", "B", "--rare-method", "subset", "--proposal", "mixture"])
+
+
 def test_every_argument_is_checked_before_any_work() -> None:
     """Real number types are accepted (numpy scalars); absurd textures, estimators that need rough
     terrain on flat ground, unknown options, bools and floats as counts are refused, each naming

@@ -110,9 +110,19 @@ impl TerrainNoise {
     /// recorded yet (recording stays on once a tilt was set).
     pub fn restart(&mut self, stream: Stream) {
         let record = self.source.record;
+        let script = self.source.script.clone();
         self.source = TiltedNormal::new(stream, self.tilt);
         self.source.bins = self.bins.clone();
         self.source.record = record;
+        self.source.script = script;
+    }
+
+    /// The first draws of the episodes started from now on ([`crate::mfpt::subset`]): these,
+    /// in order, then the stream's; recording on (a script is read against the draws recorded
+    /// so far, so it needs them).
+    pub fn set_script(&mut self, draws: std::sync::Arc<Vec<f64>>) {
+        self.source.script = draws;
+        self.source.record = true;
     }
 
     /// Slope texture (rad).

@@ -8,9 +8,10 @@ mod common;
 
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::{
-    direct, kernel::DEFAULT_RANK_TOL, mfpt_ams, rare_is, renewal, walker_kernel, AmsOptions,
-    Ar1Process, DirectOptions, GeometricProcess, IsOptions, IsProposal, Kernel, MfptResult,
-    RenewalOptions, StepOutcome, StepProcess, Stream, Tilt, WalkerProcess,
+    direct, kernel::DEFAULT_RANK_TOL, mfpt_ams, mfpt_subset, rare_is, renewal, walker_kernel,
+    AmsOptions, Ar1Process, DirectOptions, GeometricProcess, IsOptions, IsProposal, Kernel,
+    MfptResult, RenewalOptions, StepOutcome, StepProcess, Stream, SubsetOptions, Tilt,
+    WalkerProcess,
 };
 use headstab::{HeadstabError, Model, Walker};
 
@@ -309,7 +310,24 @@ fn deterministic_across_thread_counts() {
                     ..Default::default()
                 },
             );
-            [d.unwrap(), rn.unwrap(), am.unwrap(), is.unwrap()]
+            let ss = mfpt_subset(
+                &p,
+                &XI0,
+                &k,
+                &SubsetOptions {
+                    samples: 100,
+                    runs: 4,
+                    seed: 9,
+                    ..Default::default()
+                },
+            );
+            [
+                d.unwrap(),
+                rn.unwrap(),
+                am.unwrap(),
+                is.unwrap(),
+                ss.unwrap(),
+            ]
         })
     };
     let (a, b) = (run(1), run(2));
@@ -328,6 +346,17 @@ fn deterministic_across_thread_counts() {
     let r1 = pool(1).install(|| direct(&wp, &cycle.xi, &opts).unwrap());
     let r2 = pool(2).install(|| direct(&wp, &cycle.xi, &opts).unwrap());
     assert!(r1.same_as(&r2));
+    // and subset simulation on the walker, scored by its stance-leg rate
+    let k = walker_kernel(&w, &cycle, 0.03, 4.0, DEFAULT_RANK_TOL).unwrap();
+    let opts = SubsetOptions {
+        samples: 50,
+        runs: 3,
+        seed: 5,
+        ..Default::default()
+    };
+    let s1 = pool(1).install(|| mfpt_subset(&wp, &cycle.xi, &k, &opts).unwrap());
+    let s2 = pool(2).install(|| mfpt_subset(&wp, &cycle.xi, &k, &opts).unwrap());
+    assert!(s1.same_as(&s2) && s1.estimate.is_finite());
 }
 
 #[test]
@@ -790,4 +819,25 @@ fn direct_intervals_by_hand_from_tabulated_quantiles() {
     assert_eq!(r.fall_reasons["body_contact"], 1);
     assert_eq!(r.fall_reasons["stall"], 1);
     assert_eq!(r.fall_reasons["toppled"], 0);
+}
+
+/// Subset simulation's scripted draws are the slopes the walker walks (each step's next slope,
+/// in std units), then the stream's, all with likelihood ratio 1.
+#[test]
+fn scripted_draws_are_the_slopes_walked() {
+    use std::sync::Arc;
+    let w = Walker::paper(Model::B);
+    let cycle = paper_limit_cycle(&w).unwrap();
+    let mut p = WalkerProcess::new(&w, 0.01).unwrap();
+    p.set_script(Arc::new(vec![0.0; 11])).unwrap();
+    p.reset(&cycle.xi, Stream::derive(1, &[2])).unwrap();
+    for _ in 0..12 {
+        assert!(matches!(p.step().unwrap(), StepOutcome::Step(_)));
+    }
+    let d = p.noise_draws();
+    assert_eq!(d.len(), 13);
+    assert_eq!(&d[..11], &[0.0; 11][..]);
+    // after the script, nominal draws from the stream (not zero)
+    assert!(d[11] != 0.0 && d[12] != 0.0);
+    assert_eq!(p.noise_log_ratios().iter().sum::<f64>(), 0.0);
 }

@@ -707,3 +707,36 @@ fn the_entrance_pool_removes_the_restart_bias_of_a_wide_kernel() {
     });
     assert_band("IS from the entrance pool, wide kernel", c, SEEDS, BAND);
 }
+
+/// Subset simulation in draw space ([`headstab::mfpt::subset`]) on the AR(1) chain with the
+/// walkers' kernel width and a fall beyond `|x| > 5` (4.3 stationary sd; the exact MFPT, by
+/// Nystrom, is about 2e5 steps): its intervals cover the exact value at the nominal rate.
+#[test]
+fn subset_simulation_covers_a_rare_ar1_mfpt() {
+    use headstab::mfpt::{mfpt_subset, SubsetOptions};
+    let p = Ar1Process::new(0.5, 1.0, 5.0).unwrap();
+    let var = p.stationary_variance();
+    let k = Kernel::new(vec![0], vec![0.0], &[vec![var]], 4.0, 0.0, "AR(1) wide").unwrap();
+    let radius = (4.0 * var).sqrt();
+    let (m0, _) = ar1_exact(0.5, 1.0, 5.0, radius, 64);
+    let (m0h, _) = ar1_exact(0.5, 1.0, 5.0, radius, 32);
+    assert!((m0 / m0h - 1.0).abs() < 1e-9, "{m0} vs {m0h}");
+    let flagged = std::sync::Mutex::new((0u64, 0u64)); // (flagged, flagged among the misses)
+    let c = coverage("subset simulation, AR(1) |x| > 5", m0, SEEDS, |s| {
+        let opts = SubsetOptions {
+            seed: s,
+            ..Default::default()
+        };
+        let r = mfpt_subset(&p, &XI0, &k, &opts).unwrap();
+        assert!(r.diagnostics["levels_mean"] >= 2.0, "{:?}", r.diagnostics);
+        if r.diagnostics["runs_reliable"] < 1.0 {
+            let mut f = flagged.lock().unwrap();
+            f.0 += 1;
+            f.1 += !r.covers(m0) as u64;
+        }
+        r
+    });
+    let (f, fm) = *flagged.lock().unwrap();
+    eprintln!("subset simulation, AR(1): {f} runs flagged, {fm} of them among the misses");
+    assert_band("subset simulation, AR(1) |x| > 5", c, SEEDS, BAND);
+}

@@ -29,10 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
 use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
-use super::stats::{mean_var, t975, Z975};
-use super::{
-    empty_reasons, renewal_mfpt, EstimatorRun, Kernel, MfptResult, StepProcess, Stream, Tally,
-};
+use super::{empty_reasons, pool_runs, EstimatorRun, Kernel, MfptResult, StepProcess, Stream};
 use crate::error::Result;
 use crate::section::NXI;
 
@@ -282,42 +279,12 @@ fn combine(
     opts: &AmsOptions,
     run: EstimatorRun,
 ) -> MfptResult {
-    let ps: Vec<f64> = runs.iter().map(|r| r.p_f).collect();
-    let (p, var_p) = mean_var(&ps);
     let nr = runs.len() as f64;
-    let se_p = (var_p / nr).sqrt();
-    let returns: u64 = runs.iter().map(|r| r.init_returns).sum();
-    let ret_steps: u64 = runs.iter().map(|r| r.init_return_steps).sum();
-    let n_l = ret_steps as f64 / returns.max(1) as f64;
-    let fallen: Vec<f64> = runs
-        .iter()
-        .flat_map(|r| r.fallen_steps.iter().map(|&s| s as f64))
-        .collect();
-    let (n_f, var_f) = mean_var(&fallen);
-    let n_f = if fallen.is_empty() { 0.0 } else { n_f };
-    let se_f = if fallen.len() > 1 {
-        (var_f / fallen.len() as f64).sqrt()
-    } else {
-        0.0
-    };
-    // Returning initial lengths: approximate their s.e. by the geometric-like sd ~ mean.
-    let se_nl = n_l / (returns.max(1) as f64).sqrt();
-    let mut reasons = empty_reasons();
-    for r in runs {
-        for (k, v) in &r.reasons {
-            *reasons.entry(k.clone()).or_default() += v;
-        }
-    }
-    // Log-normal interval; the p_f part uses Student t with R - 1 d.o.f.
-    let tq = t975(runs.len() - 1);
-    let (estimate, ci, r_ret) = renewal_mfpt((p, se_p, tq / Z975), (n_l, se_nl), (n_f, se_f));
-    let mut diag = BTreeMap::new();
-    diag.insert("p_f".into(), p);
-    diag.insert("p_f_se".into(), se_p);
-    diag.insert("p_f_rel_se".into(), se_p / p);
-    diag.insert("r".into(), r_ret);
-    diag.insert("n_l".into(), n_l);
-    diag.insert("n_f".into(), n_f);
+    let pooled = pool_runs(runs.iter().map(|r| {
+        let f = &r.fallen_steps[..];
+        (r.p_f, r.init_returns, r.init_return_steps, f, &r.reasons)
+    }));
+    let mut diag = pooled.diagnostics(kernel, pool);
     diag.insert("particles".into(), opts.particles as f64);
     diag.insert("runs".into(), nr);
     diag.insert(
@@ -330,21 +297,15 @@ fn combine(
     );
     let extinct = runs.iter().filter(|r| r.extinct).count();
     diag.insert("runs_extinct".into(), extinct as f64);
-    diag.insert("d0".into(), kernel.d0);
-    diag.insert("entrance_states".into(), pool.len() as f64);
-    diag.insert("entrance_generations".into(), pool.generations as f64);
-    diag.insert("entrance_mean_distance".into(), pool.mean_distance(kernel));
-    let total_steps: u64 = pool.steps + runs.iter().map(|r| r.steps).sum::<u64>();
     run.finish(
         "rare_ams",
-        (estimate, ci),
-        Tally {
-            episodes: opts.particles * opts.runs,
-            falls: fallen.len() as u64,
-            censored: runs.iter().map(|r| r.censored).sum(),
-            total_steps,
-            fall_reasons: reasons,
-        },
+        (pooled.estimate, pooled.ci),
+        pooled.tally(
+            opts.particles * opts.runs,
+            runs.iter().map(|r| r.censored).sum(),
+            pool,
+            runs.iter().map(|r| r.steps).sum(),
+        ),
         diag,
         vec![
             format!("kernel: {}", kernel.source),

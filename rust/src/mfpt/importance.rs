@@ -43,7 +43,7 @@ use serde::{Deserialize, Serialize};
 
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
 use super::fall_paths::FallRecorder;
-use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
+use super::renewal::{excursion_from, Excursion, ExcursionEnd};
 use super::state_tilt::{FitSample, StateTilt};
 use super::stats::{chi2_quantile, clustered_se, mean_var, pareto_k};
 use super::tail_bins::{SharedTailBins, TailBins};
@@ -333,16 +333,13 @@ fn weighted_excursion<P: StepProcess>(
     keep_draws: bool,
 ) -> Result<WeightedExcursion> {
     let mut p = proto.clone();
-    p.reset(start, stream)?;
-    let d = kernel.distance(start);
-    let ex = continue_excursion(
+    let ex = excursion_from(
         &mut p,
+        start,
         kernel,
-        d >= kernel.d0,
-        d,
+        stream,
         opts.require_exit,
         opts.max_excursion_steps,
-        |_, _| {},
     )?;
     // the falls' draws feed the fits (the pilots', and the final ones' when growing); every
     // other excursion needs only its weight and length

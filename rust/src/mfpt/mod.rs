@@ -36,6 +36,14 @@
 //!   sigma >= 0.02); on the walkers at small sigma the distance does not anticipate a fall (the
 //!   map contracts fast and the fall is driven by the next slopes), the population degenerates
 //!   onto tied levels and the runs go extinct (estimate 0 => MFPT infinite): do not use it there.
+//! - [`subset`] ([`mfpt_subset()`], `rare_method = "subset"` in Python; `method =
+//!   "rare_subset"`): renewal + subset simulation of `p_f` in the space of an excursion's slope
+//!   draws and start state (Markov-chain moves on the draws themselves, so a kick can grow inside
+//!   one step, which splitting in state space cannot do), scored by the kernel distance; its
+//!   interval from independent runs. Unbiased up to `O(1 / N)`, and its intervals cover the
+//!   exact MFPT of a rare AR(1) chain and direct Monte Carlo on Model B at sigma 0.02 and
+//!   0.0175; below sigma 0.015 its runs' estimates spread widely and it is flagged
+//!   (docs/MODEL.md section 9).
 //!
 //! - [`mesh`] ([`mfpt_mesh()`], `method = "mesh"`): Byl and Tedrake's mesh method, no sampling:
 //!   the step-to-step chain discretised on a grid of the leading principal directions of the
@@ -52,7 +60,7 @@
 //! states of the excursions), [`fall_paths`] (the recorder of the heaviest falls),
 //! [`threshold`] (the fall-threshold proposal), [`tail_bins`] and [`state_tilt`] (two more
 //! importance-sampling proposals), the estimators
-//! ([`direct`](mod@direct), [`renewal`](mod@renewal), [`ams`], [`importance`]) sharing this
+//! ([`direct`](mod@direct), [`renewal`](mod@renewal), [`ams`], [`subset`], [`importance`]) sharing this
 //! module's prologue (`EstimatorRun::start`: the sigma, start-state and count checks) and
 //! epilogue (`EstimatorRun::finish`: the [`MfptResult`]); the terrain noise the processes draw
 //! from is [`crate::terrain::TerrainNoise`].
@@ -69,6 +77,7 @@ pub mod process;
 pub mod renewal;
 pub mod state_tilt;
 pub mod stats;
+pub mod subset;
 pub mod tail_bins;
 pub mod threshold;
 pub mod tilt;
@@ -92,6 +101,7 @@ pub use kernel::{walker_kernel, Kernel};
 pub use mesh::{mfpt_mesh, MeshOptions};
 pub use process::{StepOutcome, StepProcess, Stream, WalkerProcess};
 pub use renewal::{renewal, RenewalOptions};
+pub use subset::{mfpt_subset, SubsetOptions};
 pub use tail_bins::{SharedTailBins, TailBins};
 pub use threshold::{fall_thresholds, FallThresholds, ThresholdProposal};
 pub use tilt::{Kick, TailKick, Tilt, TiltedNormal};
@@ -286,4 +296,109 @@ pub(crate) fn renewal_mfpt(
     let rel_rest = ((r * se_nl).powi(2) + se_f * se_f).sqrt() / estimate;
     let rel = (rel_p * rel_p + rel_rest * rel_rest).sqrt();
     (estimate, stats::lognormal_ci95(estimate, rel, p > 0.0), r)
+}
+
+/// What independent rare-event runs (AMS, subset simulation) pool into one renewal estimate.
+pub(crate) struct RunsPooled {
+    /// Mean of the runs' `p_f` estimates and its standard error (their spread).
+    pub p: f64,
+    pub se_p: f64,
+    /// Mean returning length of the runs' plain first excursions, and the mean fall length.
+    pub n_l: f64,
+    pub n_f: f64,
+    /// `(1 - p) / p`.
+    pub r: f64,
+    pub estimate: f64,
+    pub ci: (f64, f64),
+    /// The falls counted in `n_f`, by reason.
+    pub falls: u64,
+    pub reasons: BTreeMap<String, u64>,
+}
+
+impl RunsPooled {
+    /// The pooled numbers as diagnostics (`p_f`, its s.e. and relative s.e., `r`, `n_l`, `n_f`),
+    /// with the kernel's threshold and the entrance pool's size, depth and mean distance.
+    pub(crate) fn diagnostics(
+        &self,
+        kernel: &Kernel,
+        pool: &EntrancePool,
+    ) -> BTreeMap<String, f64> {
+        BTreeMap::from([
+            ("p_f".into(), self.p),
+            ("p_f_se".into(), self.se_p),
+            ("p_f_rel_se".into(), self.se_p / self.p),
+            ("r".into(), self.r),
+            ("n_l".into(), self.n_l),
+            ("n_f".into(), self.n_f),
+            ("d0".into(), kernel.d0),
+            ("entrance_states".into(), pool.len() as f64),
+            ("entrance_generations".into(), pool.generations as f64),
+            ("entrance_mean_distance".into(), pool.mean_distance(kernel)),
+        ])
+    }
+
+    /// The tally of `episodes` excursions a level (`censored` of them capped) and `steps`
+    /// walking steps after the pool's.
+    pub(crate) fn tally(
+        self,
+        episodes: u64,
+        censored: u64,
+        pool: &EntrancePool,
+        steps: u64,
+    ) -> Tally {
+        Tally {
+            episodes,
+            falls: self.falls,
+            censored,
+            total_steps: pool.steps + steps,
+            fall_reasons: self.reasons,
+        }
+    }
+}
+
+/// One run for [`pool_runs`]: its `p_f` estimate, its plain excursions that returned and their
+/// steps, the steps of each fall of its last population, and those falls' reasons.
+pub(crate) type RunPart<'a> = (f64, u64, u64, &'a [u64], &'a BTreeMap<String, u64>);
+
+/// Pool independent runs (Student t with `runs - 1` d.o.f. for the interval of `p_f`). The
+/// returning lengths' s.e. approximates their sd by their mean (a geometric length's).
+pub(crate) fn pool_runs<'a>(runs: impl Iterator<Item = RunPart<'a>>) -> RunsPooled {
+    let (mut ps, mut fallen) = (Vec::new(), Vec::new());
+    let (mut returns, mut return_steps) = (0u64, 0u64);
+    let mut all = empty_reasons();
+    for (p, ret, ret_steps, falls, reasons) in runs {
+        ps.push(p);
+        returns += ret;
+        return_steps += ret_steps;
+        fallen.extend(falls.iter().map(|&s| s as f64));
+        for (k, v) in reasons {
+            *all.entry(k.clone()).or_default() += v;
+        }
+    }
+    let ps = &ps[..];
+    let fallen = &fallen[..];
+    let (p, var_p) = stats::mean_var(ps);
+    let se_p = (var_p / ps.len() as f64).sqrt();
+    let n_l = return_steps as f64 / returns.max(1) as f64;
+    let (n_f, var_f) = stats::mean_var(fallen);
+    let n_f = if fallen.is_empty() { 0.0 } else { n_f };
+    let se_f = if fallen.len() > 1 {
+        (var_f / fallen.len() as f64).sqrt()
+    } else {
+        0.0
+    };
+    let se_nl = n_l / (returns.max(1) as f64).sqrt();
+    let tq = stats::t975(ps.len() - 1);
+    let (estimate, ci, r) = renewal_mfpt((p, se_p, tq / stats::Z975), (n_l, se_nl), (n_f, se_f));
+    RunsPooled {
+        p,
+        se_p,
+        n_l,
+        n_f,
+        r,
+        estimate,
+        ci,
+        falls: fallen.len() as u64,
+        reasons: all,
+    }
 }

@@ -145,6 +145,21 @@ pub trait StepProcess: Clone + Send + Sync {
             )),
         }
     }
+    /// The first standardised draws of the episodes reset from now on (the rest from the
+    /// stream), recording them: the excursion as a function of its draws, for subset
+    /// simulation ([`super::subset`]).
+    fn set_script(&mut self, draws: Arc<Vec<f64>>) -> Result<()> {
+        match self.noise_mut() {
+            Some(n) => {
+                n.set_script(draws);
+                Ok(())
+            }
+            None => Err(HeadstabError::arg(
+                "rare_method",
+                "this process has no slope noise to script",
+            )),
+        }
+    }
     /// Log likelihood ratio (nominal / tilted) of the draws since `reset`.
     fn log_weight(&self) -> f64 {
         self.noise().map_or(0.0, TerrainNoise::log_weight)

@@ -163,10 +163,23 @@ pub fn run_excursion<P: StepProcess>(
     max_steps: u64,
 ) -> Result<Excursion> {
     let mut p = proto.clone();
-    p.reset(xi_l, stream)?;
-    let d = kernel.distance(xi_l);
+    excursion_from(&mut p, xi_l, kernel, stream, require_exit, max_steps)
+}
+
+/// Reset `p` at `start` on `stream` and run its excursion to a return, a fall or the cap (whether
+/// it has left the kernel already is `start`'s distance); `p` is left at its end.
+pub(crate) fn excursion_from<P: StepProcess>(
+    p: &mut P,
+    start: &[f64; NXI],
+    kernel: &Kernel,
+    stream: Stream,
+    require_exit: bool,
+    max_steps: u64,
+) -> Result<Excursion> {
+    p.reset(start, stream)?;
+    let d = kernel.distance(start);
     continue_excursion(
-        &mut p,
+        p,
         kernel,
         d >= kernel.d0,
         d,

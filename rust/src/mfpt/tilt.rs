@@ -2,6 +2,8 @@
 //! defensive Gaussian mixture) and the [`TiltedNormal`] source that draws under it and
 //! accumulates the likelihood ratio.
 
+use std::sync::Arc;
+
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -210,6 +212,9 @@ pub struct TiltedNormal {
     pub(crate) kick: Option<TailKick>,
     /// A state-independent log-tail histogram measure, overriding `tilt` (not `kick`).
     pub(crate) bins: Option<SharedTailBins>,
+    /// Draws given in advance ([`super::subset`]): the first draws are these, in order, with
+    /// log likelihood ratio 0; the ones after them come from the stream as usual.
+    pub(crate) script: Arc<Vec<f64>>,
 }
 
 impl TiltedNormal {
@@ -224,6 +229,7 @@ impl TiltedNormal {
             log_ratios: Vec::new(),
             kick: None,
             bins: None,
+            script: Arc::new(Vec::new()),
         }
     }
 
@@ -231,7 +237,9 @@ impl TiltedNormal {
     pub fn draw(&mut self) -> f64 {
         let z: f64 = StandardNormal.sample(&mut self.rng);
         let t = self.tilt;
-        let (e, lr) = if let Some(k) = self.kick {
+        let (e, lr) = if let Some(&e) = self.script.get(self.draws.len()) {
+            (e, 0.0)
+        } else if let Some(k) = self.kick {
             let (u, v): (f64, f64) = (self.rng.random(), self.rng.random());
             // v in (0, 1]: the truncated draw needs ln v finite
             let e = k.draw(z, u, 1.0 - v);

@@ -21,8 +21,9 @@ use crate::mfpt::direct::{run_one, summarize, Episode};
 use crate::mfpt::importance::{SigmaLadder, DEFAULT_LADDER_RATIO, DEFAULT_REPLICATES};
 use crate::mfpt::kernel::{linearized_covariance, DEFAULT_Q, DEFAULT_RANK_TOL};
 use crate::mfpt::{
-    mfpt_ams, rare_is, rare_is_threshold, renewal, threshold, walker_kernel, AmsOptions, IsGrowth,
-    IsOptions, IsProposal, MfptResult, RenewalOptions, Stream, ThresholdProposal, WalkerProcess,
+    mfpt_ams, mfpt_subset, rare_is, rare_is_threshold, renewal, threshold, walker_kernel,
+    AmsOptions, IsGrowth, IsOptions, IsProposal, MfptResult, RenewalOptions, Stream, SubsetOptions,
+    ThresholdProposal, WalkerProcess,
 };
 use crate::model::Model;
 use crate::params::WalkerParams;
@@ -433,6 +434,7 @@ struct KernelOptions {
     kick_horizon: u64,
     renewal: RenewalOptions,
     ams: AmsOptions,
+    subset: SubsetOptions,
     is: IsOptions,
 }
 
@@ -455,6 +457,10 @@ fn kernel_options(
         ams: AmsOptions {
             seed,
             ..AmsOptions::default()
+        },
+        subset: SubsetOptions {
+            seed,
+            ..SubsetOptions::default()
         },
         is: IsOptions {
             seed,
@@ -484,6 +490,7 @@ fn kernel_options(
                 let n = int(&value)?;
                 k.renewal.max_excursion_steps = n;
                 k.ams.max_excursion_steps = n;
+                k.subset.max_excursion_steps = n;
                 k.is.max_excursion_steps = n;
             }
             "require_exit" => {
@@ -492,18 +499,21 @@ fn kernel_options(
                     .map_err(|_| arg_err(py, &key, "must be a bool"))?;
                 k.renewal.require_exit = b;
                 k.ams.require_exit = b;
+                k.subset.require_exit = b;
                 k.is.require_exit = b;
             }
             "entrance_states" => {
                 let n = int(&value)?;
                 k.renewal.entrance.states = n;
                 k.ams.entrance.states = n;
+                k.subset.entrance.states = n;
                 k.is.entrance.states = n;
             }
             "entrance_generations" => {
                 let n = int(&value)?;
                 k.renewal.entrance.generations = n;
                 k.ams.entrance.generations = n;
+                k.subset.entrance.generations = n;
                 k.is.entrance.generations = n;
             }
             "proposal" => {
@@ -529,7 +539,15 @@ fn kernel_options(
             "kick_margin" => k.kick_margin = float(&value)?,
             "kick_horizon" => k.kick_horizon = int(&value)?,
             "particles" => k.ams.particles = int(&value)?,
-            "runs" => k.ams.runs = int(&value)?,
+            "runs" => {
+                let n = int(&value)?;
+                k.ams.runs = n;
+                k.subset.runs = n;
+            }
+            "samples" => k.subset.samples = int(&value)?,
+            "level_p" => k.subset.level_p = float(&value)?,
+            "rho" => k.subset.rho = float(&value)?,
+            "max_levels" => k.subset.max_levels = int(&value)?,
             "max_iter" => k.ams.max_iter = int(&value)?,
             "pilot" => k.is.pilot = int(&value)?,
             "ce_iters" => k.is.ce_iters = int(&value)?,
@@ -566,7 +584,8 @@ fn kernel_options(
                     py,
                     &key,
                     "unknown option (q, rank_tol, excursions, max_excursion_steps, require_exit, \
-                     entrance_states, entrance_generations, particles, runs, max_iter, pilot, \
+                     entrance_states, entrance_generations, particles, runs, max_iter, samples, \
+                     level_p, rho, max_levels, pilot, \
                      ce_iters, ce_updates, elite, proposal, kick_weight, kick_margin, \
                      kick_horizon, grow_rel_ci, grow_max_wall_s, grow_max_doublings, \
                      grow_replicates, ladder_top, ladder_ratio, record_falls)",
@@ -597,11 +616,11 @@ fn mfpt_kernel_method(
     progress: Option<Py<PyAny>>,
 ) -> PyResult<PyMfptResult> {
     check_rough_sigma(sigma, "a rare-event estimator").map_err(|e| to_py(py, e))?;
-    if !matches!(which, "renewal" | "ams" | "is") {
+    if !matches!(which, "renewal" | "ams" | "subset" | "is") {
         return Err(arg_err(
             py,
             "which",
-            format!("expected 'renewal', 'ams' or 'is', got {which:?}"),
+            format!("expected 'renewal', 'ams', 'subset' or 'is', got {which:?}"),
         ));
     }
     let opts = kernel_options(py, seed, options)?;
@@ -655,6 +674,7 @@ fn mfpt_kernel_method(
         let r = with_process!(&target, sigma, |p| match (which.as_str(), &proposal) {
             ("renewal", _) => renewal(&p, &xi, &kernel, &opts.renewal)?,
             ("ams", _) => mfpt_ams(&p, &xi, &kernel, &opts.ams)?,
+            ("subset", _) => mfpt_subset(&p, &xi, &kernel, &opts.subset)?,
             (_, Some(tp)) => rare_is_threshold(&p, &xi, &kernel, &opts.is, tp.clone())?,
             _ => rare_is(&p, &xi, &kernel, &opts.is)?,
         });
@@ -777,6 +797,8 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("IS_MIN_ESS", crate::mfpt::importance::MIN_ESS)?;
     m.add("IS_MAX_PARETO_K", crate::mfpt::importance::MAX_PARETO_K)?;
     m.add("IS_DEFAULT_REPLICATES", DEFAULT_REPLICATES)?;
+    // subset simulation's run count, which the Python layer doubles
+    m.add("SUBSET_DEFAULT_RUNS", SubsetOptions::default().runs)?;
     m.add(
         "IS_MAX_RECORD_FALLS",
         crate::mfpt::importance::MAX_RECORD_FALLS,
