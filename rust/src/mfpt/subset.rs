@@ -21,7 +21,7 @@
 //! section 9): on Model B it covers direct Monte Carlo at sigma 0.02 and 0.0175 and is
 //! consistent with importance sampling at 0.0125 and 0.01; but the levels rank the direct
 //! kicks in ordinary states above the rarer precursor paths that carry most of `p_f`, so below
-//! sigma 0.015 the runs' estimates spread over orders of magnitude (at 0.0075 the mean is 65
+//! sigma 0.015 the runs' estimates spread over orders of magnitude (at 0.0075 the mean is ten
 //! times importance sampling's), and [`MIN_RUNS_ESS_SHARE`] flags it.
 //!
 //! **One run** (Au and Beck's subset simulation, level probability `p0`): `N` independent
@@ -30,7 +30,10 @@
 //! the `n_k` excursions scoring at least `b` are the seeds, and each seed grows a chain of
 //! `N / n_k` (rounded so that the chains hold `N` in all) by a Metropolis kernel that leaves the
 //! nominal law conditioned on `score >= b` invariant: with probability [`START_MOVE_SHARE`] a new
-//! uniform start with the same draws, else the preconditioned Crank-Nicolson move
+//! uniform start with the same draws; with [`COORDINATE_MOVE_SHARE`] one of the `L` draws read
+//! moved by a random walk, accepted by Metropolis-Hastings against N(0, 1) with the proposal
+//! ratio `L / L'` of the index (`L'` the draws the candidate reads, which must include it);
+//! else the preconditioned Crank-Nicolson move
 //! `e' = rho e + sqrt(1 - rho^2) xi` on the draws read so far (the draws not read yet are fresh
 //! nominal ones: independent of the score, their pCN move is a nominal draw), accepted if the new
 //! excursion still scores at least `b`. `rho` adapts between levels to an acceptance near
@@ -287,25 +290,33 @@ pub fn subset_run<P: StepProcess>(
                 if k > 0 {
                     let u: f64 = rng.random();
                     let mut pcn = false;
+                    // the one-draw move: (index moved, log acceptance before the length factor)
+                    let mut one_draw: Option<(usize, f64)> = None;
                     let (start, draws) = if u < START_MOVE_SHARE {
                         (rng.random_range(0..pool.len()), Some(cur.draws.clone()))
                     } else if u < START_MOVE_SHARE + COORDINATE_MOVE_SHARE {
-                        // one draw by a symmetric random walk, Metropolis against N(0, 1)
+                        // one of the L draws read, by a symmetric random walk: Metropolis-
+                        // Hastings against N(0, 1) with the index's proposal ratio L / L'
+                        // (L' the draws the candidate reads; it must read draw i to move back)
                         let mut d = (*cur.draws).clone();
-                        if d.is_empty() {
-                            (cur.start, None)
-                        } else {
-                            let i = rng.random_range(0..d.len());
-                            let s = COORDINATE_STEPS[rng.random_range(0..COORDINATE_STEPS.len())];
-                            let xi: f64 = StandardNormal.sample(&mut rng);
-                            let e = d[i] + s * xi;
-                            let log_a = 0.5 * (d[i] * d[i] - e * e);
-                            if rng.random::<f64>().ln() < log_a {
-                                d[i] = e;
-                                (cur.start, Some(Arc::new(d)))
-                            } else {
-                                (cur.start, None)
+                        let i = rng.random_range(0..d.len().max(1));
+                        let s = COORDINATE_STEPS[rng.random_range(0..COORDINATE_STEPS.len())];
+                        let xi: f64 = StandardNormal.sample(&mut rng);
+                        let log_u = rng.random::<f64>().ln();
+                        match d.get(i).copied() {
+                            Some(e0) => {
+                                let e = e0 + s * xi;
+                                let log_a = 0.5 * (e0 * e0 - e * e) + (d.len() as f64).ln();
+                                // L' >= i + 1: reject early where even that cannot pass
+                                if log_u < log_a - ((i + 1) as f64).ln() {
+                                    d[i] = e;
+                                    one_draw = Some((i, log_a - log_u));
+                                    (cur.start, Some(Arc::new(d)))
+                                } else {
+                                    (cur.start, None)
+                                }
                             }
+                            None => (cur.start, None),
                         }
                     } else {
                         pcn = true;
@@ -326,7 +337,14 @@ pub fn subset_run<P: StepProcess>(
                         if cand.ex.end == ExcursionEnd::Censored {
                             censored += 1;
                         }
-                        let ok = cand.score() >= level;
+                        let ok = cand.score() >= level
+                            && match one_draw {
+                                Some((i, margin)) => {
+                                    let l = cand.draws.len();
+                                    i < l && (l as f64).ln() < margin
+                                }
+                                None => true,
+                            };
                         if pcn {
                             proposed += 1;
                             accepted += ok as u64;
