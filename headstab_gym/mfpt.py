@@ -32,7 +32,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -749,17 +749,11 @@ def _rare_or_renewal(
     branches make theirs open-ended, so the bar shows the count and the rate)."""
     if sigma <= 0:
         raise ValueError("renewal and rare-event estimators need sigma > 0")
-    which: Literal["renewal", "is", "ams", "subset"]
-    if method == "renewal":
-        which = "renewal"
-    elif rare_method == "is":
-        which = "is"
-    elif rare_method == "ams":
-        which = "ams"
-    elif rare_method == "subset":
-        which = "subset"
-    else:
+    if method != "renewal" and rare_method not in RARE_METHODS:
         raise ValueError(f"rare_method must be 'is', 'ams' or 'subset', got {rare_method!r}")
+    which = cast(
+        Literal["renewal", "is", "ams", "subset"], "renewal" if method == "renewal" else rare_method
+    )
     n = options.get("excursions", 2000)  # the core's default for renewal
     total = int(n) if which == "renewal" and isinstance(n, int) else None
     bar = _progress(total, f"MFPT {name} sigma={sigma:g} ({which})", progress, unit="exc")

@@ -28,8 +28,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
-use super::renewal::{continue_excursion, Excursion, ExcursionEnd};
-use super::{empty_reasons, pool_runs, EstimatorRun, Kernel, MfptResult, StepProcess, Stream};
+use super::renewal::{continue_excursion, falls_of, Excursion, ExcursionEnd};
+use super::{pool_runs, EstimatorRun, Kernel, MfptResult, StepProcess, Stream};
 use crate::error::Result;
 use crate::section::NXI;
 
@@ -211,14 +211,7 @@ pub fn ams_run<P: StepProcess>(
         }
         iter += 1;
     }
-    let mut reasons = empty_reasons();
-    let mut fallen_steps = Vec::new();
-    for p in &parts {
-        if let ExcursionEnd::Fall(f) = p.ex.end {
-            fallen_steps.push(p.ex.steps);
-            *reasons.entry(f.reason.name().to_string()).or_default() += 1;
-        }
-    }
+    let (fallen_steps, reasons) = falls_of(parts.iter().map(|p| &p.ex));
     let p_f = if extinct {
         0.0
     } else {

@@ -59,9 +59,8 @@
 //! (the changes of measure), [`chains`] (synthetic test chains), [`entrance`] (the start
 //! states of the excursions), [`fall_paths`] (the recorder of the heaviest falls),
 //! [`threshold`] (the fall-threshold proposal), [`tail_bins`] and [`state_tilt`] (two more
-//! importance-sampling proposals), the estimators
-//! ([`direct`](mod@direct), [`renewal`](mod@renewal), [`ams`], [`subset`], [`importance`]) sharing this
-//! module's prologue (`EstimatorRun::start`: the sigma, start-state and count checks) and
+//! importance-sampling proposals), the estimators ([`direct`](mod@direct),
+//! [`renewal`](mod@renewal), [`ams`], [`subset`], [`importance`]) sharing this module's prologue (`EstimatorRun::start`: the sigma, start-state and count checks) and
 //! epilogue (`EstimatorRun::finish`: the [`MfptResult`]); the terrain noise the processes draw
 //! from is [`crate::terrain::TerrainNoise`].
 
@@ -375,12 +374,10 @@ pub(crate) fn pool_runs<'a>(runs: impl Iterator<Item = RunPart<'a>>) -> RunsPool
             *all.entry(k.clone()).or_default() += v;
         }
     }
-    let ps = &ps[..];
-    let fallen = &fallen[..];
-    let (p, var_p) = stats::mean_var(ps);
+    let (p, var_p) = stats::mean_var(&ps);
     let se_p = (var_p / ps.len() as f64).sqrt();
     let n_l = return_steps as f64 / returns.max(1) as f64;
-    let (n_f, var_f) = stats::mean_var(fallen);
+    let (n_f, var_f) = stats::mean_var(&fallen);
     let n_f = if fallen.is_empty() { 0.0 } else { n_f };
     let se_f = if fallen.len() > 1 {
         (var_f / fallen.len() as f64).sqrt()

@@ -189,6 +189,22 @@ pub(crate) fn excursion_from<P: StepProcess>(
     )
 }
 
+/// The steps of each fall among `ex`, and the falls by reason (the last population of a
+/// splitting run).
+pub(crate) fn falls_of<'a>(
+    ex: impl Iterator<Item = &'a Excursion>,
+) -> (Vec<u64>, BTreeMap<String, u64>) {
+    let mut reasons = empty_reasons();
+    let mut steps = Vec::new();
+    for e in ex {
+        if let ExcursionEnd::Fall(f) = e.end {
+            steps.push(e.steps);
+            *reasons.entry(f.reason.name().to_string()).or_default() += 1;
+        }
+    }
+    (steps, reasons)
+}
+
 /// Summary numbers of a set of excursions.
 pub(crate) struct ExcursionStats {
     pub n: u64,

@@ -58,9 +58,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
-use super::renewal::{excursion_from, Excursion, ExcursionEnd};
+use super::renewal::{excursion_from, falls_of, Excursion, ExcursionEnd};
 use super::stats::mean_var;
-use super::{empty_reasons, pool_runs, EstimatorRun, Kernel, MfptResult, StepProcess, Stream};
+use super::{pool_runs, EstimatorRun, Kernel, MfptResult, StepProcess, Stream};
 use crate::error::{HeadstabError, Result};
 use crate::section::NXI;
 
@@ -79,8 +79,8 @@ pub const TARGET_ACCEPTANCE: f64 = 0.3;
 /// A run set is reliable when the Kish effective number of its runs' `p_f` estimates,
 /// `(sum p)^2 / sum p^2`, is at least this share of the runs (module docs).
 pub const MIN_RUNS_ESS_SHARE: f64 = 0.5;
-/// Bounds of the pCN correlation `rho`.
-const RHO_RANGE: (f64, f64) = (0.0, 0.995);
+/// Largest pCN correlation `rho` the adaptation may reach.
+const MAX_RHO: f64 = 0.995;
 
 /// Options of [`mfpt_subset`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -156,13 +156,12 @@ struct Sample {
     /// The standardised draws it read, in order.
     draws: Arc<Vec<f64>>,
     ex: Excursion,
-    /// Its score (`+inf` for a fall).
-    score: f64,
 }
 
 impl Sample {
+    /// The largest kernel distance reached (`+inf` for a fall).
     fn score(&self) -> f64 {
-        self.score
+        self.ex.max_distance
     }
     fn fell(&self) -> bool {
         matches!(self.ex.end, ExcursionEnd::Fall(_))
@@ -192,7 +191,6 @@ fn evaluate<P: StepProcess>(
     Ok(Sample {
         start,
         draws: Arc::new(p.noise_draws().to_vec()),
-        score: ex.max_distance,
         ex,
     })
 }
@@ -365,18 +363,11 @@ pub fn subset_run<P: StepProcess>(
         acceptance.push(acc);
         // adapt the move's size: a larger step (smaller rho) when it is accepted often
         let step = (sd * (acc - TARGET_ACCEPTANCE).exp()).clamp(1e-3, 1.0);
-        rho = (1.0 - step * step).sqrt().clamp(RHO_RANGE.0, RHO_RANGE.1);
+        rho = (1.0 - step * step).sqrt().min(MAX_RHO);
         samples = next;
         levels += 1;
     }
-    let mut reasons = empty_reasons();
-    let mut fallen_steps = Vec::new();
-    for s in &samples {
-        if let ExcursionEnd::Fall(f) = s.ex.end {
-            fallen_steps.push(s.ex.steps);
-            *reasons.entry(f.reason.name().to_string()).or_default() += 1;
-        }
-    }
+    let (fallen_steps, reasons) = falls_of(samples.iter().map(|s| &s.ex));
     let p_f = log_p.exp() * fallen_steps.len() as f64 / n as f64;
     Ok(SubsetRun {
         p_f,
