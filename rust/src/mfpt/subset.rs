@@ -7,9 +7,12 @@
 //! (an entry `j` of the kernel's entrance pool, [`super::entrance`], uniform) and of its
 //! standardised slope draws `e_1, e_2, ..` (i.i.d. N(0, 1)), of which it reads a random, finite
 //! number. Its score is the largest kernel distance it reaches, `+inf` for a fall (the score of
-//! [`super::ams`]). `p_f = P(score = inf)`. Two physical scores of the walker were tried in its
-//! place and dropped (docs/MODEL.md section 9): the smallest stance-leg rate `-min phi'` and the
-//! largest `|phi|` (the toppling criterion's own quantity) spread the runs as much or more.
+//! [`super::ams`]). `p_f = P(score = inf)`. Three other scores were tried in its place and
+//! dropped (docs/MODEL.md section 9): the smallest stance-leg rate `-min phi'` and the largest
+//! `|phi|` (the toppling criterion's own quantity) spread the runs as much or more, and a
+//! committor fitted by logistic regression on pilot walks at a texture where falls are common
+//! pruned the rare precursor paths harder still (its runs read high, one of them reliable and
+//! four times off).
 //!
 //! **Why in draw space.** At small texture a fall is one large slope (7 std at sigma 0.0075 on
 //! Model B) met in a state whose threshold it reaches, then a short cascade. Splitting in state
