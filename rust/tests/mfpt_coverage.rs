@@ -642,24 +642,29 @@ fn coverage_2000_seeds() {
     }
 }
 
-/// The AR(1) chain of [`ar1`] with a kernel as wide as the walkers' (`|x| < 2` sd, `d0 = 4`,
-/// like `q = 4`): returns land all over it, so restarting each excursion at 0 (the paper's
-/// renewal approximation) is biased, and the entrance pool must remove that bias.
-fn ar1_wide() -> (Ar1Process, Kernel, f64, f64) {
-    let p = Ar1Process::new(0.5, 1.0, 3.5).unwrap();
+/// The AR(1) chain of [`ar1`] (falling beyond `|x| > limit`) with a kernel as wide as the
+/// walkers' (`|x| < 2` sd, `d0 = 4`, like `q = 4`): returns land all over it, so restarting
+/// each excursion at 0 (the paper's renewal approximation) is biased, and the entrance pool
+/// must remove that bias. Returns the chain, the kernel, the exact MFPT from 0 and the renewal
+/// target, both converged under halving the Nystrom nodes.
+fn ar1_wide(limit: f64) -> (Ar1Process, Kernel, f64, f64) {
+    let p = Ar1Process::new(0.5, 1.0, limit).unwrap();
     let var = p.stationary_variance();
     let k = Kernel::new(vec![0], vec![0.0], &[vec![var]], 4.0, 0.0, "AR(1) wide").unwrap();
     let radius = (4.0 * var).sqrt();
-    let (m0, ren) = ar1_exact(0.5, 1.0, 3.5, radius, 64);
-    let (m0h, renh) = ar1_exact(0.5, 1.0, 3.5, radius, 32);
-    assert!((m0 / m0h - 1.0).abs() < 1e-9 && (ren / renh - 1.0).abs() < 1e-9);
+    let (m0, ren) = ar1_exact(0.5, 1.0, limit, radius, 64);
+    let (m0h, renh) = ar1_exact(0.5, 1.0, limit, radius, 32);
+    assert!(
+        (m0 / m0h - 1.0).abs() < 1e-9 && (ren / renh - 1.0).abs() < 1e-9,
+        "{m0} vs {m0h}, {ren} vs {renh}"
+    );
     (p, k, m0, ren)
 }
 
 #[test]
 fn the_entrance_pool_removes_the_restart_bias_of_a_wide_kernel() {
     use headstab::mfpt::EntranceOptions;
-    let (p, k, m0, ren) = ar1_wide();
+    let (p, k, m0, ren) = ar1_wide(3.5);
     eprintln!("AR(1), wide kernel: m(0) = {m0:.3}, restart-at-0 target = {ren:.3}");
     // The restart approximation is material here (exact, by Nystrom) ...
     assert!((ren / m0 - 1.0).abs() > 0.03, "{m0} vs {ren}");
@@ -710,17 +715,11 @@ fn the_entrance_pool_removes_the_restart_bias_of_a_wide_kernel() {
 
 /// Subset simulation in draw space ([`headstab::mfpt::subset`]) on the AR(1) chain with the
 /// walkers' kernel width and a fall beyond `|x| > 5` (4.3 stationary sd; the exact MFPT, by
-/// Nystrom, is about 2e5 steps): its intervals cover the exact value at the nominal rate.
+/// Nystrom, is about 6.8e4 steps): its intervals cover the exact value at the nominal rate.
 #[test]
 fn subset_simulation_covers_a_rare_ar1_mfpt() {
     use headstab::mfpt::{mfpt_subset, SubsetOptions};
-    let p = Ar1Process::new(0.5, 1.0, 5.0).unwrap();
-    let var = p.stationary_variance();
-    let k = Kernel::new(vec![0], vec![0.0], &[vec![var]], 4.0, 0.0, "AR(1) wide").unwrap();
-    let radius = (4.0 * var).sqrt();
-    let (m0, _) = ar1_exact(0.5, 1.0, 5.0, radius, 64);
-    let (m0h, _) = ar1_exact(0.5, 1.0, 5.0, radius, 32);
-    assert!((m0 / m0h - 1.0).abs() < 1e-9, "{m0} vs {m0h}");
+    let (p, k, m0, _) = ar1_wide(5.0);
     let flagged = std::sync::Mutex::new((0u64, 0u64)); // (flagged, flagged among the misses)
     let c = coverage("subset simulation, AR(1) |x| > 5", m0, SEEDS, |s| {
         let opts = SubsetOptions {
