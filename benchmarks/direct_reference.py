@@ -31,10 +31,20 @@ from headstab_gym import _core
 from headstab_gym.mfpt import MfptResult
 
 
-def _load(path: Path) -> list[dict[str, Any]]:
+def _load(path: Path, repair: bool = False) -> list[dict[str, Any]]:
+    """The JSON lines of ``path``. With ``repair``, a last line cut short (the run was killed
+    while appending it) is dropped from the file, so that the next chunk appends cleanly."""
     if not path.exists():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    try:
+        rows = [json.loads(line) for line in lines]
+    except json.JSONDecodeError:
+        if not repair:
+            raise
+        rows = [json.loads(line) for line in lines[:-1]]
+        path.write_text("".join(line + "\n" for line in lines[:-1]))
+    return rows
 
 
 def _check_settings(chunks: list[dict[str, Any]], settings: dict[str, Any], path: Path) -> None:
@@ -116,7 +126,7 @@ def main() -> None:
         raise SystemExit("--chunk and --max-steps must be >= 1, --budget-s >= 0, --sigma > 0")
     out = a.out or Path(f"direct_{a.model}_{a.sigma:g}.jsonl")
     settings = {"model": a.model, "sigma": a.sigma, "seed": a.seed, "max_steps": a.max_steps}
-    chunks = _load(out)
+    chunks = _load(out, repair=True)
     _check_settings(chunks, settings, out)
     first = max((c["first"] + c["count"] for c in chunks), default=0)
     falls = sum(r is not None for c in chunks for r in c["reasons"])
@@ -146,11 +156,10 @@ def main() -> None:
         raise SystemExit(f"{out} holds no episodes yet")
     res = estimate(chunks, a.model, a.seed, a.sigma)
     lo, hi = res.ci95
-    total = sum(sum(c["steps"]) for c in chunks)
     print(
         f"{a.model} sigma {a.sigma:g}: direct MFPT {res.estimate:.4g} [{lo:.4g}, {hi:.4g}] "
         f"(relative half-width {res.relative_ci:.3f}) from {res.episodes} episodes, "
-        f"{res.falls} falls, {res.censored} censored, {total:.3g} walking steps, "
+        f"{res.falls} falls, {res.censored} censored, {res.total_steps:.3g} walking steps, "
         f"{res.wall_time_s:.0f} s of walking"
     )
     if a.compare:

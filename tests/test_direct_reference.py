@@ -51,3 +51,21 @@ def test_other_settings_refuse_the_file(tmp_path, change) -> None:
     refused = _run(*args)
     assert refused.returncode != 0
     assert "other settings" in refused.stderr
+
+
+def test_a_chunk_cut_short_by_a_kill_is_dropped_and_rerun(tmp_path) -> None:
+    out = tmp_path / "direct.jsonl"
+    common = ["--model", "B", "--sigma", "0.03", "--seed", "3", "--out", str(out)]
+    assert _run(*common, "--chunk", "4", "--budget-s", "0.3").returncode == 0
+    whole = out.read_text().splitlines()
+    assert len(whole) >= 2
+    # the last chunk half written, as a kill during the append leaves it
+    out.write_text("\n".join(whole[:-1]) + "\n" + whole[-1][: len(whole[-1]) // 2])
+    resumed = _run(*common, "--chunk", "4", "--budget-s", "0")
+    assert resumed.returncode == 0, resumed.stderr
+    assert out.read_text().splitlines() == whole[:-1]
+    again = _run(*common, "--chunk", "4", "--budget-s", "0.3")
+    assert again.returncode == 0, again.stderr
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert json.loads(whole[-1])["first"] in [r["first"] for r in rows]
+    assert [r["first"] for r in rows] == [4 * i for i in range(len(rows))]
