@@ -13,7 +13,8 @@
     an interrupted run resumes where it stopped and a run with other settings computes its own
     points; the CSV and the plot show the points of the current settings only (a policy file
     labelled by its file name). ``--ladder-top`` / ``--no-ladder`` set the state tilt's sigma
-    ladder (default ``WALKER_LADDER_TOP``)
+    ladder (default ``WALKER_LADDER_TOP``); ``--path-template`` adds importance sampling's
+    fall-path template (``path_template=True``)
 """
 
 from __future__ import annotations
@@ -104,16 +105,22 @@ def run_mfpt(args: argparse.Namespace) -> int:
 
 
 def is_options(args: argparse.Namespace) -> dict[str, Any]:
-    """``proposal=`` and ``ladder_top=`` for ``mfpt()`` when ``--proposal``, ``--ladder-top``
-    or ``--no-ladder`` was given (the estimator's defaults otherwise); the direct and mesh
+    """``proposal=``, ``ladder_top=`` and ``path_template=`` for ``mfpt()`` when
+    ``--proposal``, ``--ladder-top``, ``--no-ladder`` or ``--path-template`` was given (the
+    estimator's defaults otherwise); the direct and mesh
     methods draw no importance samples, so they get none."""
     if _samples_no_proposal(args):
         return {}
     if getattr(args, "rare_method", "is") != "is":
-        if args.proposal is not None or args.no_ladder or args.ladder_top is not None:
+        if (
+            args.proposal is not None
+            or args.no_ladder
+            or args.ladder_top is not None
+            or args.path_template
+        ):
             raise SystemExit(
-                f"--proposal, --ladder-top and --no-ladder are importance-sampling options; "
-                f"--rare-method {args.rare_method} takes none"
+                f"--proposal, --ladder-top, --no-ladder and --path-template are "
+                f"importance-sampling options; --rare-method {args.rare_method} takes none"
             )
         return {}
     out: dict[str, Any] = {}
@@ -123,6 +130,8 @@ def is_options(args: argparse.Namespace) -> dict[str, Any]:
         out["ladder_top"] = None
     elif args.ladder_top is not None:
         out["ladder_top"] = args.ladder_top
+    if args.path_template:
+        out["path_template"] = True
     return out
 
 
@@ -219,6 +228,8 @@ def curve_key(t: dict[str, Any], sigma: float, args: argparse.Namespace) -> dict
         # the sigma ladder in effect, named only where there is one (points without keep their
         # keys)
         **({"ladder_top": top} if (top := _ladder_in_effect(t["target"], sigma, args)) else {}),
+        # the fall-path template, named only where it is on
+        **({"path_template": True} if is_options(args).get("path_template") else {}),
         # a grown importance-sampling point's independent replicates
         **({} if _samples_no_proposal(args) else {"replicates": _core.IS_DEFAULT_REPLICATES}),
     }
@@ -388,8 +399,8 @@ def _estimator_options(p: argparse.ArgumentParser, rel_ci_default: float) -> Non
 
 
 def add_is_options(p: argparse.ArgumentParser) -> None:
-    """The importance-sampling options: ``--proposal`` and the sigma ladder (``--ladder-top``,
-    ``--no-ladder``), read back by ``is_options``."""
+    """The importance-sampling options: ``--proposal``, the sigma ladder (``--ladder-top``,
+    ``--no-ladder``) and ``--path-template``, read back by ``is_options``."""
     p.add_argument(
         "--proposal",
         choices=PROPOSALS,
@@ -408,6 +419,12 @@ def add_is_options(p: argparse.ArgumentParser) -> None:
     )
     ladder.add_argument(
         "--no-ladder", action="store_true", help="fit the state tilt at sigma itself"
+    )
+    p.add_argument(
+        "--path-template",
+        action="store_true",
+        help="add the fall-path template over the proposal (precursors, kick and the slopes "
+        "after it proposed together; docs/MODEL.md section 9)",
     )
 
 

@@ -477,7 +477,10 @@ def mfpt(
         walker below its ``WALKER_LADDER_TOP`` entry gets that top unless ``ladder_top`` is
         given (``None``: no ladder); ``record_falls`` (importance sampling: keep that many of
         the final sample's heaviest falls, draw by draw, in ``MfptResult.fall_paths``, to see
-        which paths carry ``p_f``; recording changes no result).
+        which paths carry ``p_f``; recording changes no result); ``path_template`` (bool,
+        importance sampling: a hidden Markov fall-path template over the fitted proposal,
+        proposing precursor slopes, kick and the slopes after it together, fitted by
+        cross-entropy after the pilot and refitted as the sample grows; off by default).
     :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
     """
     if method not in METHODS:

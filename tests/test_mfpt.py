@@ -350,6 +350,30 @@ def test_state_tilt_proposal_agrees_with_direct_monte_carlo() -> None:
     assert any("state tilt" in n for n in st.notes)
 
 
+def test_path_template_agrees_with_direct_monte_carlo_and_names_a_bad_value() -> None:
+    """Importance sampling with a fall-path template over the state tilt (a hidden Markov
+    proposal of the draws around the kick, its likelihood ratios from the forward filter)
+    against a second method, direct Monte Carlo on Model A at sigma 0.01 (MFPT about 49): the
+    two intervals overlap; the fitted template is reported (its kick the largest entry, a start
+    probability within its bounds); a value that is not a bool, and a proposal it does not go
+    over, are refused by name."""
+    pt = mfpt("A", 0.01, "rare", excursions=10_000, seed=3, path_template=True)
+    direct = mfpt("A", 0.01, "direct", episodes=3000, seed=3)
+    assert pt.ci95[0] < direct.ci95[1] and direct.ci95[0] < pt.ci95[1], (pt, direct)
+    d = pt.diagnostics
+    entries = {k: v for k, v in d.items() if k.startswith("template_entry") and "mean" in k}
+    assert len(entries) == 6 and max(entries, key=entries.get) == "template_entry+0_mean"
+    assert 0.005 - 1e-12 <= d["template_start"] <= 0.1 + 1e-12
+    assert any("fall-path template" in n for n in pt.notes), pt.notes
+    plain = mfpt("A", 0.01, "rare", excursions=200, pilot=200, entrance_states=100, seed=1)
+    assert "template_start" not in plain.diagnostics
+    with pytest.raises(InvalidArgumentError, match="path_template"):
+        mfpt("A", 0.01, "rare", excursions=100, path_template="yes")
+    for other in ("tail_bins", "threshold"):
+        with pytest.raises(InvalidArgumentError, match="path_template"):
+            mfpt("A", 0.01, "rare", excursions=100, path_template=True, proposal=other)
+
+
 def test_sigma_ladder_agrees_with_direct_monte_carlo_and_names_bad_rungs() -> None:
     """The state tilt fitted down a sigma ladder (rungs 0.0125 and 0.0112 rad for Model A at
     0.01) against a second method, direct Monte Carlo: the intervals overlap, the rungs are

@@ -233,6 +233,21 @@ def test_the_sigma_ladder_in_effect_is_part_of_the_key(argv, sigma, key_top, pas
     assert cli_mfpt.is_options(args) == passed
 
 
+def test_the_path_template_is_passed_and_part_of_the_key_only_where_it_samples() -> None:
+    """``--path-template`` reaches ``mfpt()`` and a curve point's key (so a checkpoint of a run
+    without it is not reused); the direct method samples no proposal, so it gets neither."""
+    for method in ("auto", "rare"):
+        args = _parsed("--path-template", "--method", method)
+        assert cli_mfpt.is_options(args) == {"path_template": True}
+        key = cli_mfpt.curve_key(cli_mfpt._curve_target("B"), 0.01, args)
+        assert key["path_template"] is True
+    plain = cli_mfpt.curve_key(cli_mfpt._curve_target("B"), 0.01, _parsed())
+    assert "path_template" not in plain
+    args = _parsed("--path-template", "--method", "direct")
+    assert cli_mfpt.is_options(args) == {}
+    assert "path_template" not in cli_mfpt.curve_key(cli_mfpt._curve_target("B"), 0.01, args)
+
+
 def test_ladder_top_and_no_ladder_exclude_each_other() -> None:
     with pytest.raises(SystemExit):
         _parsed("--ladder-top", "0.02", "--no-ladder")

@@ -13,7 +13,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{HeadstabError, Result};
-use crate::mfpt::{SharedTailBins, Stream, TailKick, Tilt, TiltedNormal};
+use crate::mfpt::{PathTemplate, SharedTailBins, Stream, TailKick, Tilt, TiltedNormal};
+use std::sync::Arc;
 
 /// Where the slopes of successive steps come from.
 pub trait SlopeSource {
@@ -90,6 +91,7 @@ pub struct TerrainNoise {
     sigma: f64,
     tilt: Tilt,
     bins: Option<SharedTailBins>,
+    template: Option<Arc<PathTemplate>>,
     source: TiltedNormal,
 }
 
@@ -102,6 +104,7 @@ impl TerrainNoise {
             sigma,
             tilt: Tilt::IDENTITY,
             bins: None,
+            template: None,
             source: TiltedNormal::new(Stream::episode(0, 0), Tilt::IDENTITY),
         })
     }
@@ -113,6 +116,7 @@ impl TerrainNoise {
         let script = self.source.script.clone();
         self.source = TiltedNormal::new(stream, self.tilt);
         self.source.bins = self.bins.clone();
+        self.source.set_template(self.template.clone());
         self.source.record = record;
         self.source.script = script;
     }
@@ -209,6 +213,19 @@ impl TerrainNoise {
         Ok(())
     }
 
+    /// Draw under the fall-path template `template` over the other measures
+    /// ([`crate::mfpt::path_template`]; `None` removes it) from the next draw on, its phase
+    /// starting afresh, in this episode and the next ones; recording on.
+    pub fn set_path_template(&mut self, template: Option<Arc<PathTemplate>>) -> Result<()> {
+        if let Some(t) = &template {
+            t.check()?;
+        }
+        self.source.set_template(template.clone());
+        self.template = template;
+        self.source.record = true;
+        Ok(())
+    }
+
     /// Log likelihood ratio (nominal / tilted) of the draws of this episode.
     pub fn log_weight(&self) -> f64 {
         self.source.log_w
@@ -252,6 +269,7 @@ impl LookaheadSlopes {
             sigma,
             tilt: Tilt::IDENTITY,
             bins: None,
+            template: None,
             source: TiltedNormal::new(Stream::episode(seed, episode), Tilt::IDENTITY),
         };
         LookaheadSlopes::over(noise)

@@ -430,6 +430,48 @@ fn is_state_tilt_covers_ar1() {
     assert_band("IS state tilt AR(1)", c, SEEDS, BAND);
 }
 
+/// The state tilt with a fall-path template over it (`path_template`: a hidden Markov proposal
+/// of the draws around the kick, fitted on the pilot's falls and refitted as the sample grows):
+/// its likelihood ratios come from the forward filter of the hidden phase, so its intervals must
+/// cover the exact MFPT as the state tilt's do, fixed-size and grown in place.
+#[test]
+fn is_state_tilt_with_a_path_template_covers_ar1() {
+    let (p, k, m0, _) = ar1();
+    let fitted = std::cell::Cell::new(0u64);
+    let c = coverage("IS state tilt + path template, AR(1)", m0, SEEDS, |s| {
+        let opts = IsOptions {
+            path_template: true,
+            ..is_ar1_options(s, IsProposal::StateTilt)
+        };
+        let r = rare_is(&p, &XI0, &k, &opts).unwrap();
+        assert!(
+            r.diagnostics.contains_key("template_start"),
+            "{s}: no template fitted"
+        );
+        r
+    });
+    assert_band("IS state tilt + path template, AR(1)", c, SEEDS, BAND);
+    let c = coverage("IS grown, path template, AR(1)", m0, SEEDS / 2, |s| {
+        let mut opts = IsOptions {
+            path_template: true,
+            ..is_ar1_options(s, IsProposal::StateTilt)
+        };
+        opts.excursions = 1000;
+        opts.grow = Some(IsGrowth {
+            rel_ci: GROWN_REL_CI,
+            max_wall_s: f64::INFINITY,
+            max_doublings: 8,
+            replicates: 1,
+        });
+        let r = rare_is(&p, &XI0, &k, &opts).unwrap();
+        fitted.set(fitted.get() + r.diagnostics.contains_key("template_start") as u64);
+        r
+    });
+    // 100 seeds: Binomial(100, 0.95) lies in [88, 100] with probability 0.998
+    assert_band("IS grown, path template, AR(1)", c, SEEDS / 2, (88, 100));
+    assert_eq!(fitted.get(), SEEDS / 2);
+}
+
 /// The state tilt fitted down a sigma ladder (the chain's slopes 1.6, 1.37 and 1.17 times its
 /// own, each rung with its own kernel and entrance pool): the pilot moves, the estimate must
 /// still cover the exact MFPT at the chain's texture.

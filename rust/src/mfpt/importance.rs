@@ -43,6 +43,7 @@ use serde::{Deserialize, Serialize};
 
 use super::entrance::{entrance_note, EntranceOptions, EntrancePool};
 use super::fall_paths::FallRecorder;
+use super::path_template::PathTemplate;
 use super::renewal::{excursion_from, Excursion, ExcursionEnd};
 use super::state_tilt::{FitSample, StateTilt};
 use super::stats::{chi2_quantile, clustered_se, mean_var, pareto_k};
@@ -60,6 +61,7 @@ const TAG_IS: u64 = 0x6973_6973;
 const TAG_STATE: u64 = 0x7374_6174;
 const TAG_REPLICATE: u64 = 0x7265_706C;
 const TAG_LADDER: u64 = 0x6c61_6464;
+const TAG_TEMPLATE: u64 = 0x7470_6c74;
 /// Scale factor of the inflation phase.
 const INFLATE: f64 = 1.3;
 /// Smallest weight of the nominal component in the fitted mixture (likelihood ratio of a
@@ -108,6 +110,10 @@ pub struct IsOptions {
     /// result.
     #[serde(default)]
     pub record_falls: u64,
+    /// Add a fall-path template over the fitted proposal ([`super::path_template`]): fitted
+    /// by `ce_updates` more cross-entropy iterations after the pilot, refitted with it.
+    #[serde(default)]
+    pub path_template: bool,
 }
 
 /// A ladder of textures for the state tilt's cross-entropy pilot: the mixture and the state
@@ -309,6 +315,7 @@ impl Default for IsOptions {
             grow: None,
             ladder: None,
             record_falls: 0,
+            path_template: false,
         }
     }
 }
@@ -595,6 +602,21 @@ fn elite(pilot: &[WeightedExcursion]) -> (Vec<&WeightedExcursion>, Vec<f64>) {
     (falls, wts)
 }
 
+/// The fall-path template fitted by cross-entropy on the falls among `excursions`
+/// ([`PathTemplate::fit`]; `None` with fewer than 10 falls or none with a kick).
+fn fit_template(excursions: &[WeightedExcursion]) -> Option<PathTemplate> {
+    let (falls, wts) = elite(excursions);
+    if falls.len() < 10 {
+        return None;
+    }
+    let samples: Vec<(f64, &[f64])> = wts
+        .iter()
+        .zip(&falls)
+        .map(|(&w, ex)| (w, ex.draws.as_slice()))
+        .collect();
+    PathTemplate::fit(&samples)
+}
+
 /// Add a batch's steps and censored excursions to the run's tally.
 fn count(batch: &[WeightedExcursion], total_steps: &mut u64, censored: &mut u64) {
     for w in batch {
@@ -638,6 +660,8 @@ struct Replicate<P: StepProcess> {
     tilt: Tilt,
     state_tilt: Option<Arc<StateTilt>>,
     bins: Option<SharedTailBins>,
+    /// The fall-path template over the proposal ([`IsOptions::path_template`]).
+    template: Option<Arc<PathTemplate>>,
     /// The falls the growth's refits fit on (the cross-entropy pilots', then the final ones).
     fit_pool: FitPool,
     /// The untilted first pilot iteration's returns (`n_l`), grown with the final sample.
@@ -845,20 +869,22 @@ impl<P: StepProcess> Replicate<P> {
             proc_ = proto.clone();
             proc_.set_threshold_proposal(Some(p.clone()))?;
         }
-        Ok(Replicate {
+        Replicate {
             opts: *opts,
             pool,
             proc_,
             tilt,
             state_tilt,
             bins,
+            template: None,
             fit_pool,
             returns,
             fin: FinalSample::new(),
             tally,
             refit_failures: 0,
             recorder: FallRecorder::default(),
-        })
+        }
+        .with_template(kernel, deadline)
     }
 
     /// The pilot down a [`SigmaLadder`] (`ladder`, its rungs from the top down): `n_l`'s
@@ -888,6 +914,7 @@ impl<P: StepProcess> Replicate<P> {
         let rung_opts = |j: usize| IsOptions {
             seed: rung_seed(opts.seed, j),
             ladder: None,
+            path_template: false,
             ..opts
         };
         let top = &ladder[0];
@@ -933,7 +960,7 @@ impl<P: StepProcess> Replicate<P> {
             &mut tally,
             &mut fit_pool,
         )?;
-        Ok(Replicate {
+        Replicate {
             opts,
             pool,
             proc_,
@@ -941,13 +968,49 @@ impl<P: StepProcess> Replicate<P> {
             tilt: fitted.tilt,
             state_tilt: Some(st),
             bins: None,
+            template: None,
             fit_pool,
             returns,
             fin: FinalSample::new(),
             tally,
             refit_failures: 0,
             recorder: FallRecorder::default(),
-        })
+        }
+        .with_template(kernel, deadline)
+    }
+
+    /// With [`IsOptions::path_template`]: the template fitted on the pilot's falls, then
+    /// `ce_updates` cross-entropy iterations of it over the fitted proposal (none started that
+    /// would end past `deadline`); their falls join the fit pool. Without a fall to fit on, no
+    /// template.
+    fn with_template(mut self, kernel: &Kernel, deadline: Option<Instant>) -> Result<Self> {
+        if !self.opts.path_template {
+            return Ok(self);
+        }
+        let Some(first) = fit_template(&self.fit_pool.falls) else {
+            return Ok(self);
+        };
+        let mut tpl = Arc::new(first);
+        self.proc_.set_path_template(Some(tpl.clone()))?;
+        for u in 0..self.opts.ce_updates {
+            if would_end_past(deadline, self.tally.last_iteration) {
+                self.tally.pilot_cut = true;
+                break;
+            }
+            let (proc_, pool, opts) = (&self.proc_, &self.pool, &self.opts);
+            let pilot = self.tally.iteration(|| {
+                batch(proc_, pool, kernel, opts, opts.pilot, true, |i| {
+                    vec![TAG_TEMPLATE, u, i]
+                })
+            })?;
+            if let Some(next) = fit_template(&pilot) {
+                tpl = Arc::new(next);
+                self.proc_.set_path_template(Some(tpl.clone()))?;
+            }
+            self.fit_pool.keep(pilot);
+        }
+        self.template = Some(tpl);
+        Ok(self)
     }
 
     /// `chunk` more final excursions, on the next stream indices `(seed, TAG_IS, i)`; with
@@ -1002,6 +1065,13 @@ impl<P: StepProcess> Replicate<P> {
         } else {
             self.tilt = fit_mixture(&falls, &wts, Some(self.tilt));
             self.proc_.set_tilt(self.tilt)?;
+        }
+        if self.template.is_some() {
+            if let Some(next) = fit_template(&self.fit_pool.falls) {
+                let next = Arc::new(next);
+                self.proc_.set_path_template(Some(next.clone()))?;
+                self.template = Some(next);
+            }
         }
         Ok(())
     }
@@ -1199,6 +1269,13 @@ fn is_estimate<P: StepProcess>(
         return Err(HeadstabError::arg(
             "elite",
             format!("must be in (0, 1), got {}", opts.elite),
+        ));
+    }
+    if opts.path_template && (proposal.is_some() || opts.proposal == IsProposal::TailBins) {
+        return Err(HeadstabError::arg(
+            "path_template",
+            "the fall-path template goes over the cross-entropy mixture or the state tilt \
+             (proposal 'mixture' or 'state_tilt')",
         ));
     }
     if proposal.is_none() && opts.proposal == IsProposal::StateTilt {
@@ -1445,6 +1522,14 @@ fn is_estimate<P: StepProcess>(
             diag.insert(format!("tilt_kick{c}_scale"), k.scale);
         }
     }
+    if let Some(tpl) = &rep0.template {
+        diag.insert("template_start".into(), tpl.start);
+        for (r, (m, s)) in tpl.means.iter().zip(&tpl.scales).enumerate() {
+            let at = r as i64 - tpl.kick as i64;
+            diag.insert(format!("template_entry{at:+}_mean"), *m);
+            diag.insert(format!("template_entry{at:+}_scale"), *s);
+        }
+    }
     diag.insert("ce_iterations".into(), rep0.tally.ce_done as f64);
     diag.insert("ladder_rungs".into(), ladder.len() as f64);
     // where the wall time went (s): the entrance pool, the pilots (all replicates), the refits
@@ -1547,6 +1632,14 @@ fn is_estimate<P: StepProcess>(
                 rungs.join(", "),
                 proto.sigma(),
                 proto.sigma()
+            )
+        }))
+        .chain(rep0.template.as_ref().map(|tpl| {
+            format!(
+                "a fall-path template over it (hidden Markov, start {:.3} a draw, kick {:.2} \
+                 +- {:.2} std), fitted by cross-entropy on the falls aligned at their largest \
+                 draw",
+                tpl.start, tpl.means[tpl.kick], tpl.scales[tpl.kick]
             )
         }))
         .chain((pilots_cut > 0).then(|| {

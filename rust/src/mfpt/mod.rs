@@ -59,7 +59,8 @@
 //! (the changes of measure), [`chains`] (synthetic test chains), [`entrance`] (the start
 //! states of the excursions), [`fall_paths`] (the recorder of the heaviest falls),
 //! [`threshold`] (the fall-threshold proposal), [`tail_bins`] and [`state_tilt`] (two more
-//! importance-sampling proposals), the estimators ([`direct`](mod@direct),
+//! importance-sampling proposals), [`path_template`] (a fall-path template over them), the
+//! estimators ([`direct`](mod@direct),
 //! [`renewal`](mod@renewal), [`ams`], [`subset`], [`importance`]) sharing this module's prologue (`EstimatorRun::start`: the sigma, start-state and count checks) and
 //! epilogue (`EstimatorRun::finish`: the [`MfptResult`]); the terrain noise the processes draw
 //! from is [`crate::terrain::TerrainNoise`].
@@ -72,6 +73,7 @@ pub mod fall_paths;
 pub mod importance;
 pub mod kernel;
 pub mod mesh;
+pub mod path_template;
 pub mod process;
 pub mod renewal;
 pub mod state_tilt;
@@ -98,6 +100,7 @@ pub use fall_paths::FallPath;
 pub use importance::{rare_is, rare_is_threshold, IsGrowth, IsOptions, IsProposal};
 pub use kernel::{walker_kernel, Kernel};
 pub use mesh::{mfpt_mesh, MeshOptions};
+pub use path_template::PathTemplate;
 pub use process::{StepOutcome, StepProcess, Stream, WalkerProcess};
 pub use renewal::{renewal, RenewalOptions};
 pub use subset::{mfpt_subset, SubsetOptions};

@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 
 use std::sync::Arc;
 
+use super::path_template::PathTemplate;
 use super::state_tilt::StateTilt;
 use super::tail_bins::SharedTailBins;
 use super::threshold::ThresholdProposal;
@@ -141,6 +142,17 @@ pub trait StepProcess: Clone + Send + Sync {
             Some(n) => n.set_tail_bins(bins),
             None => Err(HeadstabError::arg(
                 "proposal",
+                "this process does not support importance sampling",
+            )),
+        }
+    }
+    /// Draw the noise under the fall-path template ([`super::path_template`]) over the other
+    /// measures (`None`: without it); kept across `reset`, applied as `set_tilt` is.
+    fn set_path_template(&mut self, template: Option<Arc<PathTemplate>>) -> Result<()> {
+        match self.noise_mut() {
+            Some(n) => n.set_path_template(template),
+            None => Err(HeadstabError::arg(
+                "path_template",
                 "this process does not support importance sampling",
             )),
         }

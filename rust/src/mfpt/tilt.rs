@@ -8,6 +8,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use super::path_template::PathTemplate;
 use super::process::Stream;
 use super::stats::{ln_normal_sf, normal_quantile};
 use super::tail_bins::SharedTailBins;
@@ -215,6 +216,9 @@ pub struct TiltedNormal {
     /// Draws given in advance ([`super::subset`]): the first draws are these, in order, with
     /// log likelihood ratio 0; the ones after them come from the stream as usual.
     pub(crate) script: Arc<Vec<f64>>,
+    /// A fall-path template over the measure above ([`super::path_template`]), and the law of
+    /// its hidden phase at the next draw.
+    pub(crate) template: Option<(Arc<PathTemplate>, Vec<f64>)>,
 }
 
 impl TiltedNormal {
@@ -230,6 +234,29 @@ impl TiltedNormal {
             kick: None,
             bins: None,
             script: Arc::new(Vec::new()),
+            template: None,
+        }
+    }
+
+    /// Draw under `template` over the current measure from the next draw on (its phase law
+    /// starts as at an excursion's first draw); `None` removes it.
+    pub(crate) fn set_template(&mut self, template: Option<Arc<PathTemplate>>) {
+        self.template = template.map(|t| {
+            let pi = t.initial();
+            (t, pi)
+        });
+    }
+
+    /// `log N(e; 0, 1) - log b(e)` of the measure under the template (kick, bins or tilt).
+    fn base_log_ratio(&self, e: f64) -> f64 {
+        if let Some(k) = self.kick {
+            k.log_ratio(e)
+        } else if let Some(b) = &self.bins {
+            b.log_ratio(e)
+        } else if self.tilt == Tilt::IDENTITY {
+            0.0
+        } else {
+            self.tilt.log_ratio(e)
         }
     }
 
@@ -237,8 +264,21 @@ impl TiltedNormal {
     pub fn draw(&mut self) -> f64 {
         let z: f64 = StandardNormal.sample(&mut self.rng);
         let t = self.tilt;
-        let (e, lr) = if let Some(&e) = self.script.get(self.draws.len()) {
+        let scripted = self.script.get(self.draws.len()).copied();
+        // under a template, the draw first picks its component (the base measure or an entry)
+        let entry = match (&self.template, scripted) {
+            (Some((tpl, pi)), None) => {
+                let u: f64 = self.rng.random();
+                tpl.pick(pi, u)
+            }
+            _ => None,
+        };
+        let (e, lr) = if let Some(e) = scripted {
             (e, 0.0)
+        } else if let (Some(p), Some((tpl, _))) = (entry, &self.template) {
+            let v: f64 = self.rng.random();
+            let e = tpl.entry_draw(p, &self.draws, z, v);
+            (e, self.base_log_ratio(e))
         } else if let Some(k) = self.kick {
             let (u, v): (f64, f64) = (self.rng.random(), self.rng.random());
             // v in (0, 1]: the truncated draw needs ln v finite
@@ -260,6 +300,11 @@ impl TiltedNormal {
                 t.kicks[1].mean + t.kicks[1].scale * z
             };
             (e, t.log_ratio(e))
+        };
+        // the template's predictive mixture: `lr` so far is the base measure's
+        let lr = match (&mut self.template, scripted) {
+            (Some((tpl, pi)), None) => tpl.observe(pi, &self.draws, -lr, e),
+            _ => lr,
         };
         self.log_w += lr;
         if self.record {

@@ -554,6 +554,11 @@ fn kernel_options(
             "ce_updates" => k.is.ce_updates = int(&value)?,
             "elite" => k.is.elite = float(&value)?,
             "record_falls" => k.is.record_falls = int(&value)?,
+            "path_template" => {
+                k.is.path_template = value
+                    .extract()
+                    .map_err(|_| arg_err(py, &key, "must be a bool"))?;
+            }
             "ladder_top" | "ladder_ratio" => {
                 let l = k.is.ladder.get_or_insert(SigmaLadder {
                     top: f64::NAN,
@@ -588,7 +593,7 @@ fn kernel_options(
                      level_p, rho, max_levels, pilot, \
                      ce_iters, ce_updates, elite, proposal, kick_weight, kick_margin, \
                      kick_horizon, grow_rel_ci, grow_max_wall_s, grow_max_doublings, \
-                     grow_replicates, ladder_top, ladder_ratio, record_falls)",
+                     grow_replicates, ladder_top, ladder_ratio, record_falls, path_template)",
                 ))
             }
         }
