@@ -64,11 +64,6 @@ pub const START_MAX: f64 = 0.1;
 /// and 2.5 at 0.6): noisy, not tuned further.
 pub const MIN_SCALE: f64 = 0.4;
 
-/// `ln phi(x)`, the standard normal log density.
-fn ln_normal_pdf(x: f64) -> f64 {
-    -0.5 * x * x - 0.918_938_533_204_672_8
-}
-
 /// A fall-path template (module docs): the per-draw probability that a template starts, and
 /// the normal law of each of its entries (standardised units).
 #[derive(Debug, Clone, PartialEq)]
@@ -149,12 +144,12 @@ impl PathTemplate {
     /// `ln(f_p(e) / phi(e))` of entry `p` (0-based) after `history` (in logs: far from the
     /// entry's mean the ratio of the densities over- or underflows).
     fn ln_entry_ratio(&self, p: usize, history: &[f64], e: f64) -> f64 {
-        let mean = self.entry_mean(p, history);
-        let ln_n = ln_normal_pdf((e - mean) / self.scales[p]) - self.scales[p].ln();
-        log_add(
-            (1.0 - DEFENSIVE).ln() + ln_n - ln_normal_pdf(e),
-            DEFENSIVE.ln(),
-        )
+        // ln N(e; mean, s^2) - ln phi(e): the normalising constants cancel (as in
+        // `Tilt::log_ratio`)
+        let s = self.scales[p];
+        let u = (e - self.entry_mean(p, history)) / s;
+        let ln_n_over_phi = 0.5 * e * e - 0.5 * u * u - s.ln();
+        log_add((1.0 - DEFENSIVE).ln() + ln_n_over_phi, DEFENSIVE.ln())
     }
 
     /// Which component a draw takes, from the uniform `u`: `None` the base measure, `Some(p)`
