@@ -480,7 +480,9 @@ def mfpt(
         which paths carry ``p_f``; recording changes no result); ``path_template`` (bool,
         importance sampling: a hidden Markov fall-path template over the fitted proposal,
         proposing precursor slopes, kick and the slopes after it together, fitted by
-        cross-entropy after the pilot and refitted as the sample grows; off by default).
+        cross-entropy after the pilot and refitted as the sample grows; off by default;
+        ``diagnostics['template_replicates']`` counts the replicates that drew with one, and a
+        note names those that never saw enough falls to fit it).
     :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
     """
     if method not in METHODS:

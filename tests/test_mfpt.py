@@ -355,8 +355,9 @@ def test_path_template_agrees_with_direct_monte_carlo_and_names_a_bad_value() ->
     proposal of the draws around the kick, its likelihood ratios from the forward filter)
     against a second method, direct Monte Carlo on Model A at sigma 0.01 (MFPT about 49): the
     two intervals overlap; the fitted template is reported (its kick the largest entry, a start
-    probability within its bounds); a value that is not a bool, and a proposal it does not go
-    over, are refused by name."""
+    probability within its bounds); a run whose pilot is too short to see ten falls with a kick
+    draws without one and says so (``template_replicates`` 0, and a note); a value that is not a
+    bool, and a proposal it does not go over, are refused by name."""
     pt = mfpt("A", 0.01, "rare", excursions=10_000, seed=3, path_template=True)
     direct = mfpt("A", 0.01, "direct", episodes=3000, seed=3)
     assert pt.ci95[0] < direct.ci95[1] and direct.ci95[0] < pt.ci95[1], (pt, direct)
@@ -365,8 +366,26 @@ def test_path_template_agrees_with_direct_monte_carlo_and_names_a_bad_value() ->
     assert len(entries) == 6 and max(entries, key=entries.get) == "template_entry+0_mean"
     assert 0.005 - 1e-12 <= d["template_start"] <= 0.1 + 1e-12
     assert any("fall-path template" in n for n in pt.notes), pt.notes
+    assert d["template_replicates"] == 1
+    assert not any("drew without" in n for n in pt.notes), pt.notes
+    short = mfpt(
+        "B",
+        0.0075,
+        "rare",
+        seed=1,
+        path_template=True,
+        pilot=20,
+        entrance_states=100,
+        excursions=200,
+    )
+    assert short.diagnostics["template_replicates"] == 0
+    assert "template_start" not in short.diagnostics
+    assert any("1 of 1 replicate(s) drew without a fall-path" in n for n in short.notes), (
+        short.notes
+    )
     plain = mfpt("A", 0.01, "rare", excursions=200, pilot=200, entrance_states=100, seed=1)
     assert "template_start" not in plain.diagnostics
+    assert "template_replicates" not in plain.diagnostics
     with pytest.raises(InvalidArgumentError, match="path_template"):
         mfpt("A", 0.01, "rare", excursions=100, path_template="yes")
     for other in ("tail_bins", "threshold"):

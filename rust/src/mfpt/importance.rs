@@ -1066,7 +1066,9 @@ impl<P: StepProcess> Replicate<P> {
             self.tilt = fit_mixture(&falls, &wts, Some(self.tilt));
             self.proc_.set_tilt(self.tilt)?;
         }
-        if self.template.is_some() {
+        // a template requested but not fitted yet (its pilot cut, or without enough falls with a
+        // kick) is fitted here, once the final sample's falls allow it
+        if self.opts.path_template {
             if let Some(next) = fit_template(&self.fit_pool.falls) {
                 let next = Arc::new(next);
                 self.proc_.set_path_template(Some(next.clone()))?;
@@ -1466,6 +1468,12 @@ fn is_estimate<P: StepProcess>(
     let final_n: u64 = reps.iter().map(|r| r.fin.n()).sum();
     let returns_n: u64 = reps.iter().map(|r| r.returns.n).sum();
     let refit_failures: u64 = reps.iter().map(|r| r.refit_failures).sum();
+    // replicates that asked for a fall-path template and drew without one to the end
+    let templates_missing = if opts.path_template {
+        reps.iter().filter(|r| r.template.is_none()).count() as u64
+    } else {
+        0
+    };
     let max_weight_share = reps
         .iter()
         .map(|r| r.fin.wf.iter().cloned().fold(0.0, f64::max))
@@ -1521,6 +1529,12 @@ fn is_estimate<P: StepProcess>(
             diag.insert(format!("tilt_kick{c}_mean"), k.mean);
             diag.insert(format!("tilt_kick{c}_scale"), k.scale);
         }
+    }
+    if opts.path_template {
+        diag.insert(
+            "template_replicates".into(),
+            (replicates - templates_missing) as f64,
+        );
     }
     if let Some(tpl) = &rep0.template {
         diag.insert("template_start".into(), tpl.start);
@@ -1640,6 +1654,19 @@ fn is_estimate<P: StepProcess>(
                  +- {:.2} std), fitted by cross-entropy on the falls aligned at their largest \
                  draw",
                 tpl.start, tpl.means[tpl.kick], tpl.scales[tpl.kick]
+            )
+        }))
+        .chain((templates_missing > 0).then(|| {
+            format!(
+                "path_template: {templates_missing} of {replicates} replicate(s) drew without a \
+                 fall-path template (fewer than 10 falls with a draw of at least {:.0} std to fit \
+                 it on{})",
+                super::path_template::KICK_MIN_STD,
+                if pilots_cut > 0 {
+                    "; a pilot stopped at its share of max_wall_s"
+                } else {
+                    ""
+                }
             )
         }))
         .chain((pilots_cut > 0).then(|| {
