@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -356,8 +357,9 @@ def test_path_template_agrees_with_direct_monte_carlo_and_names_a_bad_value() ->
     against a second method, direct Monte Carlo on Model A at sigma 0.01 (MFPT about 49): the
     two intervals overlap; the fitted template is reported (its kick the largest entry, a start
     probability within its bounds); a run whose pilot is too short to see ten falls with a kick
-    draws without one and says so (``template_replicates`` 0, and a note); a value that is not a
-    bool, and a proposal it does not go over, are refused by name."""
+    draws without one and says so (``template_replicates`` 0, and a note), and grown in place
+    gets one at the refit before a doubling; a value that is not a bool, and a proposal it does
+    not go over, are refused by name."""
     pt = mfpt("A", 0.01, "rare", excursions=10_000, seed=3, path_template=True)
     direct = mfpt("A", 0.01, "direct", episodes=3000, seed=3)
     assert pt.ci95[0] < direct.ci95[1] and direct.ci95[0] < pt.ci95[1], (pt, direct)
@@ -368,21 +370,41 @@ def test_path_template_agrees_with_direct_monte_carlo_and_names_a_bad_value() ->
     assert any("fall-path template" in n for n in pt.notes), pt.notes
     assert d["template_replicates"] == 1
     assert not any("drew without" in n for n in pt.notes), pt.notes
-    short = mfpt(
-        "B",
-        0.0075,
-        "rare",
-        seed=1,
-        path_template=True,
-        pilot=20,
-        entrance_states=100,
-        excursions=200,
-    )
+    # Model B at sigma 0.0075: a 20-excursion pilot sees too few falls with a kick
+    short_pilot: dict[str, Any] = {
+        "seed": 1,
+        "path_template": True,
+        "pilot": 20,
+        "entrance_states": 100,
+        "excursions": 200,
+    }
+    short = mfpt("B", 0.0075, "rare", **short_pilot)
     assert short.diagnostics["template_replicates"] == 0
     assert "template_start" not in short.diagnostics
     assert any("1 of 1 replicate(s) drew without a fall-path" in n for n in short.notes), (
         short.notes
     )
+    # grown in place, the same short pilot: one of two replicates saw too few kick falls; the
+    # refit before the one doubling fits it on the final sample's falls
+    grown = {
+        dbl: mfpt(
+            "B",
+            0.0075,
+            "rare",
+            **short_pilot,
+            grow_rel_ci=0.01,
+            grow_max_wall_s=1e9,
+            grow_max_doublings=dbl,
+        )
+        for dbl in (0, 1)
+    }
+    assert grown[0].diagnostics["replicates"] == 2
+    assert grown[0].diagnostics["template_replicates"] == 1
+    assert any("1 of 2 replicate(s) drew without" in n for n in grown[0].notes), grown[0].notes
+    assert grown[1].diagnostics["doublings"] == 1
+    assert grown[1].diagnostics["template_replicates"] == 2
+    assert "template_start" in grown[1].diagnostics
+    assert not any("drew without" in n for n in grown[1].notes), grown[1].notes
     plain = mfpt("A", 0.01, "rare", excursions=200, pilot=200, entrance_states=100, seed=1)
     assert "template_start" not in plain.diagnostics
     assert "template_replicates" not in plain.diagnostics
