@@ -482,7 +482,7 @@ def mfpt(
         proposing precursor slopes, kick and the slopes after it together, fitted by
         cross-entropy after the pilot and refitted as the sample grows; off by default;
         ``diagnostics['template_replicates']`` counts the replicates that drew with one, and a
-        note names those that never saw enough falls to fit it).
+        note counts those that never saw enough falls to fit it).
     :raises ValueError: bad arguments (``InvalidArgumentError`` names the argument).
     """
     if method not in METHODS:
