@@ -71,6 +71,9 @@ pub(crate) const MIN_BASE: f64 = 0.9;
 pub const MAX_RECORD_FALLS: u64 = 100_000;
 /// Nominal weight of the equal-mass start of the tail-bin proposal.
 const BINS_START_BASE: f64 = 0.95;
+/// Fewest falls a cross-entropy fit (of the proposal or the fall-path template) is made on;
+/// with fewer, the proposal (or the template) is kept as it was.
+const MIN_FIT_FALLS: usize = 10;
 
 /// Options of [`rare_is`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -603,10 +606,10 @@ fn elite(pilot: &[WeightedExcursion]) -> (Vec<&WeightedExcursion>, Vec<f64>) {
 }
 
 /// The fall-path template fitted by cross-entropy on the falls among `excursions`
-/// ([`PathTemplate::fit`]; `None` with fewer than 10 falls or none with a kick).
+/// ([`PathTemplate::fit`]; `None` with fewer than [`MIN_FIT_FALLS`] falls or none with a kick).
 fn fit_template(excursions: &[WeightedExcursion]) -> Option<PathTemplate> {
     let (falls, wts) = elite(excursions);
-    if falls.len() < 10 {
+    if falls.len() < MIN_FIT_FALLS {
         return None;
     }
     let samples: Vec<(f64, &[f64])> = wts
@@ -716,7 +719,8 @@ impl PilotTally {
 
 /// `ce_updates` cross-entropy iterations of the state tilt from `st` on `proc_` (its state
 /// tilt set to each fit), none started that would end past `deadline` (`pilot_cut`); the
-/// iterations' falls join `fit_pool`. An iteration with fewer than 10 falls keeps the proposal.
+/// iterations' falls join `fit_pool`. An iteration with fewer than [`MIN_FIT_FALLS`] falls keeps
+/// the proposal.
 #[allow(clippy::too_many_arguments)]
 fn state_tilt_updates<P: StepProcess>(
     proc_: &mut P,
@@ -740,7 +744,7 @@ fn state_tilt_updates<P: StepProcess>(
             })
         })?;
         let (falls, wts) = elite(&pilot);
-        if falls.len() >= 10 {
+        if falls.len() >= MIN_FIT_FALLS {
             st = Arc::new(st.fit(&state_samples(&falls, &wts))?);
             proc_.set_state_tilt(Some(st.clone()))?;
         } // else too few falls to fit: another pilot under the same proposal
@@ -808,7 +812,7 @@ impl<P: StepProcess> Replicate<P> {
                     bins = Some(b);
                     continue;
                 }
-                if falls < 10 {
+                if falls < MIN_FIT_FALLS {
                     continue; // too few falls to fit: another pilot under the same proposal
                 }
                 let (falls, wts) = elite(&pilot);
@@ -1049,7 +1053,7 @@ impl<P: StepProcess> Replicate<P> {
 
     /// Refit the proposal (state tilt or mixture) by cross-entropy on the falls so far.
     fn refit(&mut self) -> Result<()> {
-        if self.fit_pool.falls.len() < 10 {
+        if self.fit_pool.falls.len() < MIN_FIT_FALLS {
             return Ok(());
         }
         let (falls, wts) = elite(&self.fit_pool.falls);
@@ -1659,8 +1663,8 @@ fn is_estimate<P: StepProcess>(
         .chain((templates_missing > 0).then(|| {
             format!(
                 "path_template: {templates_missing} of {replicates} replicate(s) drew without a \
-                 fall-path template (fewer than 10 falls with a draw of at least {:.0} std to fit \
-                 it on{})",
+                 fall-path template (fewer than {MIN_FIT_FALLS} falls, or none with a draw of at \
+                 least {:.0} std, to fit it on{})",
                 super::path_template::KICK_MIN_STD,
                 if pilots_cut > 0 {
                     "; a pilot stopped at its share of max_wall_s"
