@@ -6,10 +6,15 @@
     excursions=..., record_falls=top)``) and its ``top`` heaviest falls, draw by draw:
     ``fall_paths.csv`` (one row per draw: rank, replicate, ``ln W``, share of ``p_f``, step,
     standardised draw, slope in rad, the draw's log likelihood ratio, the kernel distance of
-    the state it was drawn in), ``fall_paths.json`` (the whole result) and ``fall_paths.png``
-    (the paths' draws aligned at their largest draw, shaded by weight, and the cumulative share
-    of ``p_f`` against rank). When a few falls carry most of ``p_f`` (the result's
-    ``pareto_k`` near or above 0.7), their draws show the path the proposal under-samples.
+    the state it was drawn in), ``fall_paths_by_kick.csv`` (the recorded falls binned by their
+    largest draw, 0.5 std wide: how many falls each bin holds, its share of ``p_f`` and its
+    effective falls), ``fall_paths.json`` (the whole result, and the bins under ``by_kick``)
+    and ``fall_paths.png`` (the paths' draws aligned at their largest draw, shaded by weight;
+    the cumulative share of ``p_f`` against rank; the bins' shares of the falls and of
+    ``p_f``). When a few falls carry most of ``p_f`` (the result's ``pareto_k`` near or above
+    0.7), their draws show the path the proposal under-samples, and the bins show where the
+    proposal spends its falls against where ``p_f`` lies. With ``--top`` at least the run's
+    falls, every fall is recorded and the bins cover the whole final sample.
 """
 
 from __future__ import annotations
@@ -28,6 +33,9 @@ from headstab_gym.mfpt import MfptResult, mfpt
 
 #: Largest ``--top``: the core's bound on recorded falls.
 MAX_TOP: int = _core.IS_MAX_RECORD_FALLS
+
+#: Width of the largest-draw bins of ``fall_paths_by_kick.csv`` (std units).
+KICK_BIN_STD: float = 0.5
 
 
 def top_count(text: str) -> int:
@@ -71,12 +79,57 @@ def run(args: argparse.Namespace) -> int:
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "fall_paths.json").write_text(json.dumps(r.to_dict(), indent=1))
+    bins = by_kick(r)
+    (out / "fall_paths.json").write_text(json.dumps({**r.to_dict(), "by_kick": bins}, indent=1))
     write_csv(r, out / "fall_paths.csv")
-    plot(r, out / "fall_paths.png")
-    print(summary(r))
-    print(f"wrote {out / 'fall_paths.csv'}, {out / 'fall_paths.json'} and {out / 'fall_paths.png'}")
+    write_bins(bins, out / "fall_paths_by_kick.csv")
+    plot(r, bins, out / "fall_paths.png")
+    print(summary(r, bins))
+    print(
+        f"wrote {out / 'fall_paths.csv'}, {out / 'fall_paths_by_kick.csv'}, "
+        f"{out / 'fall_paths.json'} and {out / 'fall_paths.png'}"
+    )
     return 0
+
+
+def by_kick(r: MfptResult, width: float = KICK_BIN_STD) -> list[dict[str, float]]:
+    """The recorded falls binned by their largest draw (``width`` std wide bins, empty ones
+    left out): per bin its edges, the falls in it, their share of the recorded falls, their
+    share of ``p_f`` (from the falls' ``weight_share``) and their Kish effective number
+    ``(sum W)^2 / sum W^2``."""
+    acc: dict[int, list[float]] = {}
+    top = max((p["log_weight"] for p in r.fall_paths), default=0.0)
+    for p in r.fall_paths:
+        if not p["draws"]:
+            continue
+        b = math.floor(max(p["draws"]) / width)
+        w = math.exp(p["log_weight"] - top)
+        a = acc.setdefault(b, [0.0, 0.0, 0.0, 0.0])
+        a[0] += 1
+        a[1] += p["weight_share"]
+        a[2] += w
+        a[3] += w * w
+    n = sum(a[0] for a in acc.values())
+    return [
+        {
+            "kick_lo": b * width,
+            "kick_hi": (b + 1) * width,
+            "falls": int(a[0]),
+            "share_of_falls": a[0] / n,
+            "share_of_p_f": a[1],
+            "effective_falls": a[2] * a[2] / a[3],
+        }
+        for b, a in sorted(acc.items())
+    ]
+
+
+def write_bins(bins: list[dict[str, float]], path: Path) -> None:
+    """One row per largest-draw bin."""
+    keys = ["kick_lo", "kick_hi", "falls", "share_of_falls", "share_of_p_f", "effective_falls"]
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(bins)
 
 
 def write_csv(r: MfptResult, path: Path) -> None:
@@ -114,8 +167,8 @@ def write_csv(r: MfptResult, path: Path) -> None:
                 )
 
 
-def summary(r: MfptResult) -> str:
-    """The estimate, its weight diagnostics and the heaviest falls in one table."""
+def summary(r: MfptResult, bins: list[dict[str, float]]) -> str:
+    """The estimate, its weight diagnostics, the heaviest falls and the largest-draw bins."""
     d = r.diagnostics
     paths = r.fall_paths
     lines = [
@@ -134,18 +187,40 @@ def summary(r: MfptResult) -> str:
             f"{rank:4d}  {100 * p['weight_share']:7.3f}  {p['log_weight']:6.1f}  {p['steps']:6d}"
             f"  {e[k] if e else math.nan:18.2f}  {around}"
         )
+    recorded = sum(b["falls"] for b in bins)
+    of = "every fall" if recorded >= r.falls else f"the {recorded} heaviest of {r.falls} falls"
+    lines.append(f"{of}, by largest draw (std): falls, % of them, % of p_f, effective falls")
+    # the bins above the last one with 0.1 % of p_f are printed as one row (the CSV has them)
+    heavy = [i for i, b in enumerate(bins) if b["share_of_p_f"] >= 1e-3]
+    last = heavy[-1] if heavy else len(bins) - 1
+    for b in bins[: last + 1]:
+        lines.append(
+            f"  [{b['kick_lo']:5.1f}, {b['kick_hi']:5.1f})  {b['falls']:7d}"
+            f"  {100 * b['share_of_falls']:6.1f}  {100 * b['share_of_p_f']:6.1f}"
+            f"  {b['effective_falls']:8.1f}"
+        )
+    rest = bins[last + 1 :]
+    if rest:
+        lines.append(
+            f"  [{rest[0]['kick_lo']:5.1f}, {rest[-1]['kick_hi']:5.1f})"
+            f"  {sum(b['falls'] for b in rest):7d}"
+            f"  {100 * sum(b['share_of_falls'] for b in rest):6.1f}"
+            f"  {100 * sum(b['share_of_p_f'] for b in rest):6.1f}  (in {len(rest)} bins)"
+        )
     return "\n".join(lines)
 
 
-def plot(r: MfptResult, path: Path) -> None:
-    """The paths' draws aligned at their largest draw (darker: heavier), and the cumulative
-    share of ``p_f`` against rank."""
+def plot(r: MfptResult, bins: list[dict[str, float]], path: Path) -> None:
+    """The paths' draws aligned at their largest draw (darker: heavier), the cumulative share
+    of ``p_f`` against rank, and the largest-draw bins' shares of the falls and of ``p_f``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 4), gridspec_kw={"width_ratios": [2, 1]})
+    fig, (ax, ax2, ax3) = plt.subplots(
+        1, 3, figsize=(14, 4), gridspec_kw={"width_ratios": [2, 1, 1]}
+    )
     paths = r.fall_paths
     top = paths[0]["log_weight"] if paths else 0.0
     for p in reversed(paths):  # the heaviest drawn last, on top
@@ -176,6 +251,14 @@ def plot(r: MfptResult, path: Path) -> None:
     ax2.set_xlabel("rank")
     ax2.set_ylabel("cumulative share of p_f")
     ax2.set_title(f"pareto_k {r.diagnostics.get('pareto_k', math.nan):.2f}")
+    mid = [0.5 * (b["kick_lo"] + b["kick_hi"]) for b in bins]
+    wd = 0.4 * KICK_BIN_STD
+    ax3.bar([m - wd / 2 for m in mid], [b["share_of_falls"] for b in bins], wd, label="falls")
+    ax3.bar([m + wd / 2 for m in mid], [b["share_of_p_f"] for b in bins], wd, label="p_f")
+    ax3.set_xlabel("largest draw of the fall (std)")
+    ax3.set_ylabel("share")
+    ax3.set_title("where the falls are, where p_f is")
+    ax3.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -31,6 +31,36 @@ def test_fall_paths_writes_one_csv_row_per_recorded_draw(tmp_path, capsys) -> No
     assert "heaviest falls carry" in printed and "pareto_k" in printed
 
 
+def test_largest_draw_bins_hold_every_fall_and_give_back_the_runs_effective_falls(
+    tmp_path, capsys
+) -> None:
+    # every fall recorded (--top above the run's falls): the bins hold them all, their shares
+    # of p_f (the core's weight shares) add up to 1, and the effective falls of the whole
+    # sample follow from the bins alone, 1 / sum_b share_b^2 / ess_b, since a bin's Kish number
+    # is share_b^2 / sum_{i in b} share_i^2: they must give back the estimator's own
+    # `ess_falls`, computed by the core from the final sample's weights
+    out = tmp_path / "fp"
+    argv = ["fall-paths", "--model", "A", "--sigma", "0.01", "--top", "100000"]
+    argv += ["--excursions", "1500", "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    result = json.loads((out / "fall_paths.json").read_text())
+    bins = result["by_kick"]
+    assert result["falls"] > 50 and sum(b["falls"] for b in bins) == result["falls"]
+    assert abs(sum(b["share_of_p_f"] for b in bins) - 1.0) < 1e-9
+    for b in bins:
+        assert 1.0 - 1e-9 <= b["effective_falls"] <= b["falls"] + 1e-9
+    pooled = 1.0 / sum(b["share_of_p_f"] ** 2 / b["effective_falls"] for b in bins)
+    ess = result["diagnostics"]["ess_falls"]
+    assert abs(pooled / ess - 1.0) < 1e-6, (pooled, ess)
+    # each fall sits in the bin of its largest draw
+    for p in result["fall_paths"]:
+        k = max(p["draws"])
+        assert any(b["kick_lo"] <= k < b["kick_hi"] for b in bins)
+    with open(out / "fall_paths_by_kick.csv", newline="") as f:
+        assert len(list(csv.DictReader(f))) == len(bins)
+    assert "every fall, by largest draw" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize(
     "bad",
     [
