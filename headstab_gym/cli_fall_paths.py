@@ -95,20 +95,17 @@ def run(args: argparse.Namespace) -> int:
 def by_kick(r: MfptResult, width: float = KICK_BIN_STD) -> list[dict[str, float]]:
     """The recorded falls binned by their largest draw (``width`` std wide bins, empty ones
     left out): per bin its edges, the falls in it, their share of the recorded falls, their
-    share of ``p_f`` (from the falls' ``weight_share``) and their Kish effective number
-    ``(sum W)^2 / sum W^2``."""
+    share of ``p_f`` and their Kish effective number ``(sum W)^2 / sum W^2``, both from the
+    falls' ``weight_share`` (``W`` over a common sum; 0 where every share in the bin underflows
+    to 0)."""
     acc: dict[int, list[float]] = {}
-    top = max((p["log_weight"] for p in r.fall_paths), default=0.0)
     for p in r.fall_paths:
         if not p["draws"]:
             continue
-        b = math.floor(max(p["draws"]) / width)
-        w = math.exp(p["log_weight"] - top)
-        a = acc.setdefault(b, [0.0, 0.0, 0.0, 0.0])
+        a = acc.setdefault(math.floor(max(p["draws"]) / width), [0.0, 0.0, 0.0])
         a[0] += 1
         a[1] += p["weight_share"]
-        a[2] += w
-        a[3] += w * w
+        a[2] += p["weight_share"] ** 2
     n = sum(a[0] for a in acc.values())
     return [
         {
@@ -117,7 +114,7 @@ def by_kick(r: MfptResult, width: float = KICK_BIN_STD) -> list[dict[str, float]
             "falls": int(a[0]),
             "share_of_falls": a[0] / n,
             "share_of_p_f": a[1],
-            "effective_falls": a[2] * a[2] / a[3],
+            "effective_falls": a[1] * a[1] / a[2] if a[2] > 0 else 0.0,
         }
         for b, a in sorted(acc.items())
     ]

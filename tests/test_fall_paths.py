@@ -11,12 +11,17 @@ import pytest
 from headstab_gym.cli import main
 
 
+def run_model_a(out, top: int, excursions: int) -> dict:
+    """``headstab fall-paths`` on Model A at sigma 0.01, as a user calls it; its JSON."""
+    argv = ["fall-paths", "--model", "A", "--sigma", "0.01", "--top", str(top)]
+    argv += ["--excursions", str(excursions), "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    return json.loads((out / "fall_paths.json").read_text())
+
+
 def test_fall_paths_writes_one_csv_row_per_recorded_draw(tmp_path, capsys) -> None:
     out = tmp_path / "fp"
-    argv = ["fall-paths", "--model", "A", "--sigma", "0.01", "--top", "4"]
-    argv += ["--excursions", "2000", "--out", str(out), "--quiet"]
-    assert main(argv) == 0
-    result = json.loads((out / "fall_paths.json").read_text())
+    result = run_model_a(out, top=4, excursions=2000)
     paths = result["fall_paths"]
     assert len(paths) == 4
     with open(out / "fall_paths.csv", newline="") as f:
@@ -40,10 +45,7 @@ def test_largest_draw_bins_hold_every_fall_and_give_back_the_runs_effective_fall
     # is share_b^2 / sum_{i in b} share_i^2: they must give back the estimator's own
     # `ess_falls`, computed by the core from the final sample's weights
     out = tmp_path / "fp"
-    argv = ["fall-paths", "--model", "A", "--sigma", "0.01", "--top", "100000"]
-    argv += ["--excursions", "1500", "--out", str(out), "--quiet"]
-    assert main(argv) == 0
-    result = json.loads((out / "fall_paths.json").read_text())
+    result = run_model_a(out, top=100_000, excursions=1500)
     bins = result["by_kick"]
     assert result["falls"] > 50 and sum(b["falls"] for b in bins) == result["falls"]
     assert abs(sum(b["share_of_p_f"] for b in bins) - 1.0) < 1e-9
