@@ -165,7 +165,13 @@ class MfptResult:
         two sizes (``tail_reliable``) or whose independent replicates disagree
         (``replicates_agree``); or splitting whose runs went extinct; or subset simulation
         whose runs' estimates are too uneven for their spread to be an interval (``runs_ess``
-        below half the runs) or that stopped at its level cap (``runs_reliable``)."""
+        below half the runs) or that stopped at its level cap (``runs_reliable``).
+
+        A necessary screen, not a test that finds the misses: weights a sample never drew cannot
+        show in its diagnostics, and a fixed-size run (``excursions=``) whose effective falls sit
+        near ``MIN_ESS`` passes more often when it reads high (measured where direct Monte Carlo
+        can tell: ``benchmarks/flag_discrimination.py``, docs/MODEL.md section 9). The grown
+        call (no ``excursions``) requires the rules at two sizes and agreeing replicates."""
         d = self.diagnostics
         if d.get("replicates_agree", 1.0) < 1.0 or d.get("tail_reliable", 1.0) < 1.0:
             return False

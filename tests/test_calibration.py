@@ -59,7 +59,11 @@ def test_rare_event_intervals_cover_the_direct_value(
     ]
     # the reference is much tighter than a single rare-event run
     assert ref.relative_ci < 0.5 * statistics.median(r.relative_ci for r in runs)
-    covered = sum(r.ci95[0] <= ref.estimate <= r.ci95[1] for r in runs)
+    covers = [r.ci95[0] <= ref.estimate <= r.ci95[1] for r in runs]
+    covered = sum(covers)
+    # whether `reliable` flagged the runs that miss (benchmarks/flag_discrimination.py tabulates
+    # this over many short runs); recorded, not asserted: 20 runs hold about one miss
+    flagged_misses = sum(not c and not r.reliable for c, r in zip(covers, runs, strict=True))
     logs = [math.log(r.estimate) for r in runs]
     stated = statistics.mean(math.log(r.ci95[1] / r.ci95[0]) / 2 / 1.96 for r in runs)
     spread = statistics.stdev(logs)
@@ -68,7 +72,8 @@ def test_rare_event_intervals_cover_the_direct_value(
     summary = (
         f"{label}, sigma {sigma}: direct {ref.estimate:.1f} {ref.ci95}; rare mean "
         f"{mean:.1f}, covered {covered}/{SEEDS}, log sd {spread:.3f} vs stated {stated:.3f}; "
-        f"reliable {sum(r.reliable for r in runs)}/{SEEDS}"
+        f"reliable {sum(r.reliable for r in runs)}/{SEEDS}; of the {SEEDS - covered} misses "
+        f"{flagged_misses} flagged"
     )
     print(summary)
     assert covered >= 17, summary
