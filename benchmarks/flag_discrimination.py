@@ -49,15 +49,15 @@ RULES = {
 
 
 def _load(path: Path) -> list[dict[str, Any]]:
+    """The runs in ``path``; a last line cut short by a kill (no newline) is dropped from the
+    file, so that its seed reruns and the next run appends cleanly."""
     if not path.exists():
         return []
-    rows = []
-    for line in path.read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:  # a line cut short by a kill: rerun that seed
-            continue
-    return rows
+    text = path.read_text()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+        path.write_text(text)
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
 
 
 def reference(out: Path, model: str, sigma: float, episodes: int) -> dict[str, Any]:

@@ -86,3 +86,15 @@ def test_a_short_run_writes_its_table_and_resumes(tmp_path) -> None:
     assert len((out / "runs.jsonl").read_text().splitlines()) == 3
     assert (out / "flag_discrimination.md").read_text() == table
     assert "direct reference" not in again.stdout  # read back, not recomputed
+    # a run killed while appending its line: the cut line is dropped and that seed rerun, to
+    # the same result (each run is deterministic by its seed)
+    lines = (out / "runs.jsonl").read_text().splitlines(keepends=True)
+    (out / "runs.jsonl").write_text("".join(lines[:2]) + lines[2][:40])
+    third = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert third.returncode == 0, third.stderr
+    rerun = [json.loads(x) for x in (out / "runs.jsonl").read_text().splitlines()]
+    before = [json.loads(x) for x in lines]
+    assert [(r["seed"], r["estimate"], r["ci95"]) for r in rerun] == [
+        (r["seed"], r["estimate"], r["ci95"]) for r in before
+    ]
+    assert (out / "flag_discrimination.md").read_text() == table
