@@ -1,7 +1,8 @@
 """Does ``reliable`` flag the rare-event runs that miss? Where direct Monte Carlo can check them
 (Model B at sigma 0.02 or 0.0175), many short runs of the user's rare-event call, each against a
 direct reference much tighter than they are, sorted into a 2 x 2 table: covering or missing the
-reference, flagged or not; then each rule of ``MfptResult.reliable`` on its own.
+reference, flagged or not; then each rule of ``MfptResult.reliable`` (``RELIABILITY_RULES``)
+on its own.
 
 ``python benchmarks/flag_discrimination.py --model B --sigma 0.02 --seeds 200
 [--options '{"excursions": 1000, "pilot": 300}'] [--reference-episodes 16000]
@@ -37,15 +38,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from headstab_gym.mfpt import MAX_PARETO_K, MIN_ESS, mfpt  # noqa: E402
-
-# the rules of `MfptResult.reliable` that a fixed-size importance-sampling run can trip
-RULES = {
-    f"effective falls < {MIN_ESS}": lambda d: d.get("ess_falls", math.inf) < MIN_ESS,
-    f"pareto_k >= {MAX_PARETO_K}": lambda d: not d.get("pareto_k", 0.0) < MAX_PARETO_K,
-    "replicates disagree": lambda d: d.get("replicates_agree", 1.0) < 1.0,
-    "tail not light at two sizes": lambda d: d.get("tail_reliable", 1.0) < 1.0,
-}
+from headstab_gym.mfpt import (  # noqa: E402
+    MAX_PARETO_K,
+    MIN_ESS,
+    RELIABILITY_RULES,
+    mfpt,
+    unreliable_because,
+)
 
 
 def _load(path: Path) -> list[dict[str, Any]]:
@@ -106,8 +105,9 @@ def table(ref: dict[str, Any], rows: list[dict[str, Any]]) -> str:
         "| rule | runs it flags | misses it flags | miss rate among them |",
         "|---|---|---|---|",
     ]
-    for name, rule in RULES.items():
-        idx = [i for i in range(n) if rule(rows[i]["diagnostics"])]
+    failed = [unreliable_because(r["diagnostics"]) for r in rows]
+    for name in RELIABILITY_RULES:
+        idx = [i for i in range(n) if name in failed[i]]
         k = sum(miss[i] for i in idx)
         out.append(f"| {name} | {len(idx)} | {frac(k, k_all)} | {frac(k, len(idx))} |")
     return "\n".join(out)

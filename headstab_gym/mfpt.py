@@ -108,6 +108,34 @@ MIN_ESS: float = _core.IS_MIN_ESS
 #: (``diagnostics["pareto_k"]``, Vehtari et al.'s PSIS diagnostic) at or above this are flagged
 #: unreliable (the core's ``importance::MAX_PARETO_K``, with its measurements).
 MAX_PARETO_K: float = _core.IS_MAX_PARETO_K
+#: The rules behind ``MfptResult.reliable``, by the names ``unreliable_because`` gives.
+RELIABILITY_RULES: tuple[str, ...] = (
+    "replicates disagree",
+    "tail not light at two sizes",
+    "subset runs uneven or at the level cap",
+    f"effective falls < {MIN_ESS:g}",
+    f"pareto_k >= {MAX_PARETO_K:g}",
+    "splitting runs extinct",
+)
+
+
+def unreliable_because(diagnostics: dict[str, float]) -> list[str]:
+    """The rules of ``RELIABILITY_RULES`` that an estimate's ``diagnostics`` fail (empty: the
+    estimate is reliable; see ``MfptResult.reliable``). Works on the diagnostics of a result
+    read back from JSON as well."""
+    d = diagnostics
+    ess, k = d.get("ess_falls"), d.get("pareto_k")
+    failed = (
+        d.get("replicates_agree", 1.0) < 1.0,
+        d.get("tail_reliable", 1.0) < 1.0,
+        d.get("runs_reliable", 1.0) < 1.0,
+        ess is not None and ess < MIN_ESS,
+        k is not None and not k < MAX_PARETO_K,  # NaN (too few falls to fit) is unreliable
+        d.get("runs_extinct", 0) > 0,
+    )
+    return [name for name, f in zip(RELIABILITY_RULES, failed, strict=True) if f]
+
+
 #: The rare-event methods (``rare_method``): importance sampling, splitting of the walker's
 #: state, subset simulation of the slope draws.
 RARE_METHODS: tuple[str, ...] = ("is", "ams", "subset")
@@ -172,18 +200,7 @@ class MfptResult:
         near ``MIN_ESS`` passes more often when it reads high (measured where direct Monte Carlo
         can tell: ``benchmarks/flag_discrimination.py``, docs/MODEL.md section 9). The grown
         call (no ``excursions``) requires the rules at two sizes and agreeing replicates."""
-        d = self.diagnostics
-        if d.get("replicates_agree", 1.0) < 1.0 or d.get("tail_reliable", 1.0) < 1.0:
-            return False
-        if d.get("runs_reliable", 1.0) < 1.0:
-            return False
-        ess = self.diagnostics.get("ess_falls")
-        if ess is not None and ess < MIN_ESS:
-            return False
-        k = self.diagnostics.get("pareto_k")
-        if k is not None and not k < MAX_PARETO_K:  # NaN (too few falls to fit) is unreliable
-            return False
-        return not self.diagnostics.get("runs_extinct", 0) > 0
+        return not unreliable_because(self.diagnostics)
 
     @property
     def relative_ci(self) -> float:
@@ -787,4 +804,4 @@ def _rare_or_renewal(
     return MfptResult._from_core(core_result, name, time.perf_counter() - t0)
 
 
-__all__ = ["METHODS", "MfptResult", "mfpt", "mfpt_mesh"]
+__all__ = ["METHODS", "RELIABILITY_RULES", "MfptResult", "mfpt", "mfpt_mesh", "unreliable_because"]

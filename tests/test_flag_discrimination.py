@@ -46,8 +46,9 @@ def test_the_table_counts_covering_and_missing_runs_by_flag() -> None:
     assert "| flagged | 1 | 2 | 2/3 (67 %) |" in text
     assert "| all | 2 | 3 | 3/5 (60 %) |" in text
     # ESS flags rows 3 and 4, one of them a miss; k flags rows 4 and 5, one a miss
-    assert f"| effective falls < {mod.MIN_ESS} | 2 | 1/3 (33 %) | 1/2 (50 %) |" in text
-    assert f"| pareto_k >= {mod.MAX_PARETO_K} | 2 | 1/3 (33 %) | 1/2 (50 %) |" in text
+    assert "| effective falls < 100 | 2 | 1/3 (33 %) | 1/2 (50 %) |" in text
+    assert "| pareto_k >= 0.7 | 2 | 1/3 (33 %) | 1/2 (50 %) |" in text
+    assert "| replicates disagree | 0 | 0/3 (0 %) | 0/0 |" in text
 
 
 def test_a_short_run_writes_its_table_and_resumes(tmp_path) -> None:

@@ -479,3 +479,26 @@ def test_recorded_fall_paths_add_up_to_their_weights_and_change_no_result() -> N
     for bad in (-1, 10**6, 1.5):
         with pytest.raises(InvalidArgumentError, match="record_falls"):
             mfpt("A", 0.01, "rare", record_falls=bad, **kw)
+
+
+def test_unreliable_because_names_each_failed_rule_and_reliable_follows_it() -> None:
+    from headstab_gym.mfpt import MAX_PARETO_K, MIN_ESS, RELIABILITY_RULES, unreliable_because
+
+    clean = {"ess_falls": 2 * MIN_ESS, "pareto_k": 0.5 * MAX_PARETO_K}
+    assert unreliable_because(clean) == []
+    # each rule tripped alone, by a hand-made diagnostic, in the order of RELIABILITY_RULES
+    trips = [
+        {"replicates_agree": 0.0},
+        {"tail_reliable": 0.0},
+        {"runs_reliable": 0.0},
+        {"ess_falls": MIN_ESS - 1},
+        {"pareto_k": MAX_PARETO_K},
+        {"runs_extinct": 1.0},
+    ]
+    for name, trip in zip(RELIABILITY_RULES, trips, strict=True):
+        d = {**clean, **trip}
+        assert unreliable_because(d) == [name]
+        res = MfptResult("B", "rare_is", 1.0, (0.5, 2.0), 1, 1, 0, 1, 0.0, 0, 0.01, diagnostics=d)
+        assert not res.reliable
+    assert unreliable_because({"pareto_k": math.nan}) == [f"pareto_k >= {MAX_PARETO_K:g}"]
+    assert MfptResult("B", "direct", 1.0, (0.5, 2.0), 1, 1, 0, 1, 0.0, 0, 0.01).reliable
