@@ -72,6 +72,7 @@ pub mod entrance;
 pub mod fall_paths;
 pub mod importance;
 pub mod kernel;
+pub mod kick_cmc;
 pub mod mesh;
 pub mod path_template;
 pub mod process;

@@ -1,0 +1,86 @@
+//! Conditional Monte Carlo over the kick ([`headstab::mfpt::kick_cmc`]) for Model B, at one
+//! texture, for several scan resolutions on the same excursions.
+//!
+//! ```text
+//! cargo run --release --example kick_cmc -- [sigma (0.0075)] [excursions (800)] [seed (1)]
+//!     [cells (0.1,0.05,0.025,0.0125)] [level (0.033 rad / sigma)]
+//! ```
+//! Each row is one run of `excursions` final excursions after two cross-entropy pilot rounds of
+//! 400 (the same streams in every row: only the scan's cell width differs). The proposals start
+//! from the fall path of docs/MODEL.md section 9 (precursors of -0.35, -1.55 and -1.58 std
+//! before the kick, -1.2 and +2.2 std after it at sigma 0.0075), scaled to the texture as
+//! `0.0075 / sigma`. The level defaults to 0.033 rad, half the flat-ground fall threshold at the
+//! limit cycle ([`headstab::mfpt::threshold`]).
+use headstab::limit_cycle::paper_limit_cycle;
+use headstab::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
+use headstab::mfpt::kick_cmc::{kick_cmc, KickCmcOptions, SlopeProposal};
+use headstab::mfpt::{walker_kernel, EntranceOptions, EntrancePool, WalkerProcess};
+use headstab::{Model, Walker};
+use std::time::Instant;
+
+fn main() {
+    let a: Vec<String> = std::env::args().skip(1).collect();
+    let arg = |i: usize, d: &str| a.get(i).cloned().unwrap_or_else(|| d.to_string());
+    let sigma: f64 = arg(0, "0.0075").parse().expect("sigma");
+    let excursions: u64 = arg(1, "800").parse().expect("excursions");
+    let seed: u64 = arg(2, "1").parse().expect("seed");
+    let cells: Vec<f64> = arg(3, "0.1,0.05,0.025,0.0125")
+        .split(',')
+        .map(|c| c.parse().expect("cell"))
+        .collect();
+    let level: f64 = a
+        .get(4)
+        .map_or(0.033 / sigma, |s| s.parse().expect("level"));
+    let w = Walker::paper(Model::B);
+    let c = paper_limit_cycle(&w).expect("limit cycle");
+    let kernel = walker_kernel(&w, &c, sigma, DEFAULT_Q, DEFAULT_RANK_TOL).expect("kernel");
+    let proc_ = WalkerProcess::new(&w, sigma).expect("process");
+    let pool = EntrancePool::build(
+        &proc_,
+        &c.xi,
+        &kernel,
+        &EntranceOptions::default(),
+        seed,
+        true,
+        100_000,
+    )
+    .expect("entrance pool");
+    let s = 0.0075 / sigma;
+    let prop = |m: f64, sc: f64| SlopeProposal {
+        mean: m * s,
+        scale: sc,
+    };
+    println!("B sigma {sigma}, {excursions} excursions, seed {seed}, level {level:.2} std");
+    println!("cell (std) | p_f | rel. half-width | MFPT | ESS | pareto_k | step maps | wall (s)");
+    for cell in cells {
+        let o = KickCmcOptions {
+            sigma,
+            excursions,
+            seed,
+            level,
+            k_max: 14.0,
+            horizon: 4,
+            cell,
+            span: 1.2,
+            defensive: 0.1,
+            pre: vec![prop(-0.35, 1.0), prop(-1.55, 1.0), prop(-1.58, 1.1)],
+            after: vec![prop(-1.2, 0.8), prop(2.2, 0.8)],
+            pilot_rounds: 2,
+            pilot: 400,
+            max_excursion_steps: 100_000,
+            require_exit: true,
+        };
+        let t0 = Instant::now();
+        let r = kick_cmc(&w, &kernel, &pool, &o).expect("kick_cmc");
+        println!(
+            "{cell} | {:.3e} | {:.3} | {:.3e} | {:.1} | {:.2} | {} | {:.1}",
+            r.p_f,
+            1.96 * r.se / r.p_f,
+            r.mfpt,
+            r.ess,
+            r.pareto_k,
+            r.step_maps,
+            t0.elapsed().as_secs_f64()
+        );
+    }
+}

@@ -1,0 +1,719 @@
+//! Rare-event fall probability with the kick integrated out: conditional Monte Carlo over the
+//! first large slope of an excursion, with the slopes around it importance sampled.
+//!
+//! **Why.** At small texture every fall of Model B passes through one uphill slope of 6-10 std
+//! (the kick). Importance sampling draws the kick from a Gaussian or a tail; the nominal law
+//! falls off as `e^{-k^2/2}`, so a fall's likelihood ratio moves by `e^{k}` per std of its kick,
+//! and no fixed proposal follows a fall threshold that moves with the state and with the slopes
+//! after it (docs/MODEL.md section 9: thirteen reshapings of the proposal left the effective
+//! falls at sigma 0.0075 in one band). Here the kick is not drawn blindly: the set of kicks that
+//! fell the walker, given the state they meet and the slopes that follow, is scanned, and the
+//! kick is drawn from the nominal law restricted to it.
+//!
+//! **The decomposition.** Standardised slope draws `e_1, e_2, ...` of an excursion (from a start
+//! state of the kernel's entrance pool to a return, a fall or the cap, as in
+//! [`super::renewal`](mod@super::renewal)); `a` a level (std). With `tau` the first draw above
+//! `a`, `p_f = sum_t P(fall, tau = t) + P(fall, no draw above a)`. The **base path** draws every
+//! slope from `N(0, 1)` truncated to `e <= a`; after `t` draws its weight is `(1 - Q(a))^t` (`Q`
+//! the normal tail), the nominal probability that none exceeded `a`. From each of its states it
+//! runs one **kick evaluation**, an unbiased estimate of `P(fall, tau = t)` for the `tau` it
+//! stands for:
+//! 1. the [`KickCmcOptions::pre`] precursor slopes (a fall or a return among them scores 0; a
+//!    precursor above `a` scores 0);
+//! 2. the [`KickCmcOptions::after`] slopes right after the kick, then nominal ones; the
+//!    precursors and these are importance sampled, each from `(1 - d) N(m, s^2) + d N(0, 1)`;
+//! 3. with those slopes fixed, the kick's **fall cells** ([`FallCells`]): a coarse scan of the
+//!    kick from `a` up to its first fall within `horizon` steps, then a fine scan of width
+//!    `cell` from one coarse step below it to `span` above it, the tail beyond one cell;
+//! 4. the kick drawn from `(1 - defensive)` the nominal law restricted to the cells and
+//!    `defensive` the nominal law above `a`; the excursion run honestly from there to its end.
+//!    It scores the likelihood ratios of its draws if it fell.
+//!
+//! At the base path's first state the evaluations with 0, 1, ... `pre.len()` precursors cover
+//! `tau = 1 ... pre.len() + 1`; from the state after `t >= 1` base draws, the one with every
+//! precursor covers `tau = t + pre.len() + 1`. A base path that falls with no draw above `a`
+//! scores its own weight. Excursion `i`'s score `y_i` is the sum; `p_f = mean(y)`, unbiased
+//! whatever the scans find (the defensive share covers every kick above `a`, the mixtures every
+//! slope), its standard error clustered on the start states.
+//!
+//! **What the scans found: fall slivers from the scuff rule.** The set of falling kicks is not
+//! an interval. Below the main fall region (kicks of about 6.5-7.5 std at sigma 0.0075) lie
+//! slivers 0.005-0.05 std wide, up to 1.5 std lower: there, in the third step from the kick,
+//! the swing toe touches the ground just after the inter-leg angle passes the clearance
+//! threshold `theta_c`, and the contract (MODEL.md section 5) counts that scuff as a heel strike
+//! (a step of 0.16 s instead of 0.43 s), after which the walker topples.
+//! A kick a hundredth of a std either side scuffs just before `theta_c` (ignored) and walks on.
+//! The slivers persist under RK4 at 0.1 ms, so they are the contract's, not the integrator's.
+//! Being low in the tail they carry most of `p_f`: a sliver 0.01 std wide at 5.6 std holds
+//! `phi(5.6) 0.01`, 170 times the `Q(6.75)` of the main region behind it. A scan finds the
+//! slivers wider than its cells; the rest are reached only through the defensive share, so a
+//! coarse scan reads low while its weights look light. docs/MODEL.md section 9 has the
+//! measurements.
+//!
+//! Excursion `i` of the final sample starts at pool entry `i mod states` on stream `(seed,
+//! TAG_KICK, i)`; pilot round `r` (cross-entropy refits of `pre` and `after`) on `(seed,
+//! TAG_KICK_PILOT, r, i)`.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+use super::entrance::EntrancePool;
+use super::kernel::Kernel;
+use super::stats::{clustered_se, ln_normal_sf, normal_sf, pareto_k};
+use super::tilt::{log_add, upper_tail_draw};
+use super::Stream;
+use crate::error::{HeadstabError, Result};
+use crate::section::NXI;
+use crate::walker::Walker;
+
+const TAG_KICK: u64 = 0x6b69_636b;
+const TAG_KICK_PILOT: u64 = 0x6b70_696c;
+/// Nominal share of the proposal of each precursor and after-kick slope.
+pub const SLOPE_DEFENSIVE: f64 = 0.1;
+/// Fine cells per step of the coarse scan.
+pub const COARSE: u64 = 4;
+/// Bounds of a cross-entropy refit's scales (std).
+const FIT_SCALE: (f64, f64) = (0.5, 1.5);
+/// Fewest falling evaluations a refit is made on.
+const MIN_FIT: u64 = 10;
+
+/// The proposal of one importance-sampled slope: `(1 - SLOPE_DEFENSIVE) N(mean, scale^2) +
+/// SLOPE_DEFENSIVE N(0, 1)`, standardised units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlopeProposal {
+    /// Mean (std).
+    pub mean: f64,
+    /// Scale (std, > 0).
+    pub scale: f64,
+}
+
+impl SlopeProposal {
+    /// A draw and its log likelihood ratio `ln phi(u) - ln q(u)`.
+    fn draw(&self, rng: &mut ChaCha8Rng) -> (f64, f64) {
+        let z = std_normal(rng);
+        let u = if rng.random::<f64>() < SLOPE_DEFENSIVE {
+            z
+        } else {
+            self.mean + self.scale * z
+        };
+        (u, self.ln_ratio(u))
+    }
+
+    /// `ln phi(u) - ln q(u)`.
+    pub fn ln_ratio(&self, u: f64) -> f64 {
+        let zt = (u - self.mean) / self.scale;
+        let ln_q = log_add(
+            (1.0 - SLOPE_DEFENSIVE).ln() - 0.5 * zt * zt - self.scale.ln(),
+            SLOPE_DEFENSIVE.ln() - 0.5 * u * u,
+        );
+        -0.5 * u * u - ln_q
+    }
+}
+
+/// Options of [`kick_cmc`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct KickCmcOptions {
+    /// Texture (rad, > 0).
+    pub sigma: f64,
+    /// Final excursions (>= 2).
+    pub excursions: u64,
+    /// Run seed.
+    pub seed: u64,
+    /// Level `a` (std): a draw above it is a kick.
+    pub level: f64,
+    /// Largest kick scanned (std, above `level`).
+    pub k_max: f64,
+    /// Steps after the kick within which a scanned kick counts as falling (>= 1).
+    pub horizon: u64,
+    /// Width of a fine cell of the scan (std, > 0).
+    pub cell: f64,
+    /// How far above the first fall the fine scan goes (std, >= 0).
+    pub span: f64,
+    /// Share of the kick proposal on the nominal law above `level`, in (0, 1).
+    pub defensive: f64,
+    /// Proposals of the precursor slopes, oldest first.
+    pub pre: Vec<SlopeProposal>,
+    /// Proposals of the slopes right after the kick.
+    pub after: Vec<SlopeProposal>,
+    /// Cross-entropy pilot rounds refitting `pre` and `after` before the final sample.
+    pub pilot_rounds: u64,
+    /// Excursions per pilot round.
+    pub pilot: u64,
+    /// Step cap per excursion (>= 1).
+    pub max_excursion_steps: u64,
+    /// A return needs a previous exit from the kernel.
+    pub require_exit: bool,
+}
+
+impl KickCmcOptions {
+    /// Whether the options are usable.
+    pub fn check(&self) -> Result<()> {
+        let bad = |name: &str, what: &str| Err(HeadstabError::arg(name, what.to_string()));
+        if !(self.sigma.is_finite() && self.sigma > 0.0) {
+            return bad("sigma", "must be finite and > 0");
+        }
+        if self.excursions < 2 {
+            return bad("excursions", "must be >= 2");
+        }
+        if !(self.level.is_finite() && self.k_max.is_finite() && self.k_max > self.level) {
+            return bad("k_max", "must be finite and above level");
+        }
+        if self.horizon < 1 || self.max_excursion_steps < 1 {
+            return bad("horizon", "horizon and max_excursion_steps must be >= 1");
+        }
+        if !(self.cell.is_finite() && self.cell > 0.0 && self.span.is_finite() && self.span >= 0.0)
+        {
+            return bad("cell", "cell must be finite and > 0, span finite and >= 0");
+        }
+        if !(self.defensive > 0.0 && self.defensive < 1.0) {
+            return bad("defensive", "must be in (0, 1)");
+        }
+        let ok = |p: &SlopeProposal| p.mean.is_finite() && p.scale.is_finite() && p.scale > 0.0;
+        if !self.pre.iter().chain(&self.after).all(ok) {
+            return bad("pre", "slope proposals need finite means and scales > 0");
+        }
+        if self.pilot_rounds > 0 && self.pilot < 2 {
+            return bad("pilot", "must be >= 2 when pilot rounds run");
+        }
+        Ok(())
+    }
+}
+
+/// The kick's fall cells from one scan: disjoint intervals `[lo, hi)` of the kick (std, `hi`
+/// infinite for the tail), in order, with their nominal masses `Q(lo) - Q(hi)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FallCells {
+    /// The intervals.
+    pub cells: Vec<(f64, f64)>,
+    ln_mass: Vec<f64>,
+    ln_total: f64,
+}
+
+impl FallCells {
+    /// Cells from their intervals (disjoint, in order).
+    pub fn new(cells: Vec<(f64, f64)>) -> Self {
+        let ln_mass: Vec<f64> = cells
+            .iter()
+            .map(|&(lo, hi)| {
+                let lq = ln_normal_sf(lo);
+                if hi.is_infinite() {
+                    lq
+                } else {
+                    lq + (-(ln_normal_sf(hi) - lq).exp()).ln_1p()
+                }
+            })
+            .collect();
+        let ln_total = ln_mass
+            .iter()
+            .fold(f64::NEG_INFINITY, |a, m| log_add(a, *m));
+        FallCells {
+            cells,
+            ln_mass,
+            ln_total,
+        }
+    }
+
+    /// `ln` of the nominal mass of all cells.
+    pub fn ln_total(&self) -> f64 {
+        self.ln_total
+    }
+
+    /// A kick from `(1 - defensive) phi | cells + defensive phi | k > level` (only the latter
+    /// without cells).
+    pub fn draw(&self, rng: &mut ChaCha8Rng, defensive: f64, level: f64) -> f64 {
+        let mut u01 = || rng.random::<f64>().max(f64::MIN_POSITIVE);
+        if self.cells.is_empty() || u01() < defensive {
+            return upper_tail_draw(level, u01());
+        }
+        let mut v = u01();
+        let mut pick = self.cells.len() - 1;
+        for (c, m) in self.ln_mass.iter().enumerate() {
+            let share = (m - self.ln_total).exp();
+            if v < share {
+                pick = c;
+                break;
+            }
+            v -= share;
+        }
+        let (lo, hi) = self.cells[pick];
+        if hi.is_infinite() {
+            return upper_tail_draw(lo, u01());
+        }
+        // Q(k) uniform on (Q(hi), Q(lo))
+        let r = (ln_normal_sf(hi) - ln_normal_sf(lo)).exp();
+        upper_tail_draw(lo, r + u01() * (1.0 - r)).clamp(lo, hi)
+    }
+
+    /// `ln phi(k) - ln q(k)` of that proposal for a kick `k > level`.
+    pub fn ln_ratio(&self, k: f64, defensive: f64, level: f64) -> f64 {
+        let ln_q_level = ln_normal_sf(level);
+        if self.cells.is_empty() {
+            return ln_q_level;
+        }
+        let inside = self.cells.iter().any(|&(lo, hi)| k >= lo && k < hi);
+        let a1 = if inside {
+            (1.0 - defensive).ln() - self.ln_total
+        } else {
+            f64::NEG_INFINITY
+        };
+        -log_add(a1, defensive.ln() - ln_q_level)
+    }
+}
+
+/// Result of [`kick_cmc`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct KickCmcRun {
+    /// Estimated per-excursion fall probability.
+    pub p_f: f64,
+    /// Its standard error (clustered on start states).
+    pub se: f64,
+    /// Mean steps of the base paths that returned (`n_l`; their draws are truncated at the
+    /// level, which shortens them by a relative `O(n_l Q(a))`).
+    pub n_l: f64,
+    /// Score-weighted mean steps of the falls (`n_f`).
+    pub n_f: f64,
+    /// `MFPT = r n_l + n_f`, `r = (1 - p_f) / p_f`.
+    pub mfpt: f64,
+    /// Effective number of scores `(sum y)^2 / sum y^2`.
+    pub ess: f64,
+    /// Pareto tail index of the positive scores.
+    pub pareto_k: f64,
+    /// Positive scores.
+    pub positive: u64,
+    /// Kick evaluations of the final sample.
+    pub evaluations: u64,
+    /// Step-map calls of the final sample.
+    pub step_maps: u64,
+    /// The proposals the final sample drew from (after the pilot's refits).
+    pub pre: Vec<SlopeProposal>,
+    /// See [`KickCmcRun::pre`].
+    pub after: Vec<SlopeProposal>,
+    /// The per-excursion scores.
+    pub scores: Vec<f64>,
+}
+
+fn std_normal(rng: &mut ChaCha8Rng) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+enum End {
+    Fall(u64),
+    Return,
+    Censored,
+}
+
+/// One excursion's score, its fall-weighted draw sums and counters.
+struct ExScore {
+    y: f64,
+    y_len: f64,
+    returned: Option<u64>,
+    evaluations: u64,
+    maps: u64,
+    fit_w: f64,
+    fit_n: u64,
+    fit_sum: Vec<f64>,
+    fit_sq: Vec<f64>,
+}
+
+struct Ctx<'a> {
+    walker: &'a Walker,
+    kernel: &'a Kernel,
+    o: &'a KickCmcOptions,
+    pre: &'a [SlopeProposal],
+    after: &'a [SlopeProposal],
+}
+
+/// One step of an excursion.
+enum Step {
+    Fell,
+    Returned,
+    /// The next pre-impact state and whether the excursion has left the kernel.
+    Moved([f64; NXI], bool),
+}
+
+impl Ctx<'_> {
+    /// One step from `x` onto a slope of `e` std (`left`: the excursion has left the kernel).
+    fn advance(&self, x: &[f64; NXI], left: bool, e: f64, maps: &mut u64) -> Result<Step> {
+        let (res, next) = self.walker.step_map(x, self.o.sigma * e)?;
+        *maps += 1;
+        if res.fall.is_some() {
+            return Ok(Step::Fell);
+        }
+        let d = self.kernel.distance(&next);
+        if d < self.kernel.d0 && (left || !self.o.require_exit) {
+            return Ok(Step::Returned);
+        }
+        Ok(Step::Moved(next, left || d >= self.kernel.d0))
+    }
+
+    /// Walk from `x` (pre-impact; `left`: the excursion has left the kernel; `t` draws made)
+    /// on the slopes `draws`, then `more()`, until the excursion ends or `limit` draws.
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &self,
+        x: &[f64; NXI],
+        mut left: bool,
+        mut t: u64,
+        draws: &[f64],
+        mut more: impl FnMut() -> f64,
+        limit: u64,
+        maps: &mut u64,
+    ) -> Result<End> {
+        let mut x = *x;
+        let mut j = 0usize;
+        loop {
+            if t >= limit {
+                return Ok(End::Censored);
+            }
+            let e = if j < draws.len() { draws[j] } else { more() };
+            j += 1;
+            t += 1;
+            match self.advance(&x, left, e, maps)? {
+                Step::Fell => return Ok(End::Fall(t - 1)),
+                Step::Returned => return Ok(End::Return),
+                Step::Moved(next, l) => (x, left) = (next, l),
+            }
+        }
+    }
+
+    /// The fall cells of the kick from `x` with the slopes `draws[1..]` after it.
+    fn scan(
+        &self,
+        x: &[f64; NXI],
+        left: bool,
+        t: u64,
+        draws: &mut [f64],
+        maps: &mut u64,
+    ) -> Result<FallCells> {
+        let o = self.o;
+        let limit = (t + draws.len() as u64).min(o.max_excursion_steps);
+        let mut falls_at = |k: f64, maps: &mut u64| -> Result<bool> {
+            draws[0] = k;
+            Ok(matches!(
+                self.run(x, left, t, draws, || 0.0, limit, maps)?,
+                End::Fall(_)
+            ))
+        };
+        let hc = o.cell * COARSE as f64;
+        let mut first = None;
+        let mut g = o.level;
+        while g <= o.k_max {
+            if falls_at(g, maps)? {
+                first = Some(g);
+                break;
+            }
+            g += hc;
+        }
+        let mut cells: Vec<(f64, f64)> = Vec::new();
+        if let Some(fc) = first {
+            let mut g = (fc - hc).max(o.level);
+            let mut prev = g == fc || falls_at(g, maps)?;
+            let stop = (fc + o.span).min(o.k_max);
+            while g < stop {
+                let g2 = g + o.cell;
+                let f2 = falls_at(g2, maps)?;
+                if prev || f2 {
+                    match cells.last_mut() {
+                        Some(c) if c.1 == g => c.1 = g2,
+                        _ => cells.push((g, g2)),
+                    }
+                }
+                prev = f2;
+                g = g2;
+            }
+            match cells.last_mut() {
+                Some(c) if c.1 == g => c.1 = f64::INFINITY,
+                _ => cells.push((g, f64::INFINITY)),
+            }
+        }
+        Ok(FallCells::new(cells))
+    }
+
+    /// A kick evaluation from the base path's state `x` (`t` draws made, log weight `ln_w`)
+    /// with the last `n_pre` precursors (module docs).
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate(
+        &self,
+        x: &[f64; NXI],
+        left: bool,
+        t: u64,
+        ln_w: f64,
+        n_pre: usize,
+        rng: &mut ChaCha8Rng,
+        out: &mut ExScore,
+    ) -> Result<()> {
+        let o = self.o;
+        out.evaluations += 1;
+        let np = self.pre.len();
+        let mut pre = vec![0.0; np];
+        let (mut x, mut left, mut t) = (*x, left, t);
+        let mut ln_p = 0.0;
+        for j in np - n_pre..np {
+            let (p, lr) = self.pre[j].draw(rng);
+            if p > o.level || t >= o.max_excursion_steps {
+                return Ok(());
+            }
+            ln_p += lr;
+            pre[j] = p;
+            t += 1;
+            match self.advance(&x, left, p, &mut out.maps)? {
+                Step::Moved(next, l) => (x, left) = (next, l),
+                // a fall or a return before the kick: not this evaluation's event
+                _ => return Ok(()),
+            }
+        }
+        let h = o.horizon as usize + 1;
+        let mut draws = Vec::with_capacity(h.max(self.after.len() + 1));
+        draws.push(0.0);
+        let mut ln_u = 0.0;
+        for a in self.after {
+            let (u, lr) = a.draw(rng);
+            ln_u += lr;
+            draws.push(u);
+        }
+        while draws.len() < h {
+            draws.push(std_normal(rng));
+        }
+        let cont_seed: u64 = rng.random();
+        let cells = self.scan(&x, left, t, &mut draws[..h], &mut out.maps)?;
+        let k = cells.draw(rng, o.defensive, o.level);
+        let ln_k = cells.ln_ratio(k, o.defensive, o.level);
+        draws[0] = k;
+        let mut cont: ChaCha8Rng = rand::SeedableRng::seed_from_u64(cont_seed);
+        let end = self.run(
+            &x,
+            left,
+            t,
+            &draws,
+            move || std_normal(&mut cont),
+            o.max_excursion_steps,
+            &mut out.maps,
+        )?;
+        if let End::Fall(len) = end {
+            let s = (ln_w + ln_p + ln_k + ln_u).exp();
+            out.y += s;
+            out.y_len += s * len as f64;
+            if n_pre == np {
+                out.fit_w += s;
+                out.fit_n += 1;
+                let all = pre.iter().chain(&draws[1..=self.after.len()]);
+                for (j, v) in all.enumerate() {
+                    out.fit_sum[j] += s * v;
+                    out.fit_sq[j] += s * v * v;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn excursion(&self, start: &[f64; NXI], stream: Stream) -> Result<ExScore> {
+        let o = self.o;
+        let mut rng = stream.rng();
+        let ln_keep = (-normal_sf(o.level)).ln_1p();
+        let (mut x, mut t, mut ln_w) = (*start, 0u64, 0.0f64);
+        let mut left = self.kernel.distance(start) >= self.kernel.d0;
+        let nfit = self.pre.len() + self.after.len();
+        let mut out = ExScore {
+            y: 0.0,
+            y_len: 0.0,
+            returned: None,
+            evaluations: 0,
+            maps: 0,
+            fit_w: 0.0,
+            fit_n: 0,
+            fit_sum: vec![0.0; nfit],
+            fit_sq: vec![0.0; nfit],
+        };
+        let np = self.pre.len();
+        while t < o.max_excursion_steps {
+            let lo = if t == 0 { 0 } else { np };
+            for n_pre in lo..=np {
+                self.evaluate(&x, left, t, ln_w, n_pre, &mut rng, &mut out)?;
+            }
+            // the base path's next draw: N(0, 1) truncated to e <= a
+            let e = loop {
+                let e = std_normal(&mut rng);
+                if e <= o.level {
+                    break e;
+                }
+            };
+            ln_w += ln_keep;
+            t += 1;
+            match self.advance(&x, left, e, &mut out.maps)? {
+                Step::Fell => {
+                    out.y += ln_w.exp();
+                    out.y_len += ln_w.exp() * (t - 1) as f64;
+                    break;
+                }
+                Step::Returned => {
+                    out.returned = Some(t);
+                    break;
+                }
+                Step::Moved(next, l) => (x, left) = (next, l),
+            }
+        }
+        crate::cancel::tick();
+        Ok(out)
+    }
+
+    fn sample(
+        &self,
+        pool: &EntrancePool,
+        n: u64,
+        stream: impl Fn(u64) -> Stream + Sync,
+    ) -> Result<Vec<ExScore>> {
+        crate::cancel::check()?;
+        (0..n)
+            .into_par_iter()
+            .map(|i| self.excursion(pool.start(i), stream(i)))
+            .collect()
+    }
+}
+
+/// The score-weighted means and stds of the precursor and after-kick draws of the falling
+/// evaluations (the cross-entropy projection), scales clamped to [`FIT_SCALE`]; `None` with
+/// fewer than [`MIN_FIT`] of them.
+fn refit(scores: &[ExScore], n: usize) -> Option<Vec<SlopeProposal>> {
+    let w: f64 = scores.iter().map(|s| s.fit_w).sum();
+    let count: u64 = scores.iter().map(|s| s.fit_n).sum();
+    if count < MIN_FIT || !(w > 0.0 && w.is_finite()) {
+        return None;
+    }
+    Some(
+        (0..n)
+            .map(|j| {
+                let m = scores.iter().map(|s| s.fit_sum[j]).sum::<f64>() / w;
+                let q = scores.iter().map(|s| s.fit_sq[j]).sum::<f64>() / w;
+                SlopeProposal {
+                    mean: m,
+                    scale: (q - m * m).max(0.0).sqrt().clamp(FIT_SCALE.0, FIT_SCALE.1),
+                }
+            })
+            .collect(),
+    )
+}
+
+/// The per-excursion fall probability by conditional Monte Carlo over the kick (module docs),
+/// and the MFPT it gives. Deterministic in `o.seed` whatever the thread count.
+pub fn kick_cmc(
+    walker: &Walker,
+    kernel: &Kernel,
+    pool: &EntrancePool,
+    o: &KickCmcOptions,
+) -> Result<KickCmcRun> {
+    o.check()?;
+    let (mut pre, mut after) = (o.pre.clone(), o.after.clone());
+    for r in 0..o.pilot_rounds {
+        let cx = Ctx {
+            walker,
+            kernel,
+            o,
+            pre: &pre,
+            after: &after,
+        };
+        let s = cx.sample(pool, o.pilot, |i| {
+            Stream::derive(o.seed, &[TAG_KICK_PILOT, r, i])
+        })?;
+        if let Some(fit) = refit(&s, pre.len() + after.len()) {
+            let (p, a) = fit.split_at(pre.len());
+            (pre, after) = (p.to_vec(), a.to_vec());
+        }
+    }
+    let cx = Ctx {
+        walker,
+        kernel,
+        o,
+        pre: &pre,
+        after: &after,
+    };
+    let scores = cx.sample(pool, o.excursions, |i| {
+        Stream::derive(o.seed, &[TAG_KICK, i])
+    })?;
+    let y: Vec<f64> = scores.iter().map(|s| s.y).collect();
+    let n = y.len() as f64;
+    let s1: f64 = y.iter().sum();
+    let s2: f64 = y.iter().map(|v| v * v).sum();
+    let p_f = s1 / n;
+    let positive: Vec<f64> = y.iter().copied().filter(|v| *v > 0.0).collect();
+    let rets: Vec<u64> = scores.iter().filter_map(|s| s.returned).collect();
+    let n_l = rets.iter().sum::<u64>() as f64 / rets.len().max(1) as f64;
+    let n_f = scores.iter().map(|s| s.y_len).sum::<f64>() / s1;
+    Ok(KickCmcRun {
+        p_f,
+        se: clustered_se(&y, pool.clusters(y.len())),
+        n_l,
+        n_f,
+        mfpt: (1.0 - p_f) / p_f * n_l + n_f,
+        ess: s1 * s1 / s2,
+        pareto_k: pareto_k(&positive),
+        positive: positive.len() as u64,
+        evaluations: scores.iter().map(|s| s.evaluations).sum(),
+        step_maps: scores.iter().map(|s| s.maps).sum(),
+        pre,
+        after,
+        scores: y,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// The proposal of the kick is an importance sampler of the nominal law above the level:
+    /// `E_q[w 1{k in B}] = Q(lo_B) - Q(hi_B)` for any interval `B`, inside the cells, outside
+    /// them and across their edges, by Monte Carlo against the closed form.
+    #[test]
+    fn kick_proposal_weights_recover_nominal_masses() {
+        let level = 4.0;
+        let cells = FallCells::new(vec![(5.0, 5.05), (5.6, 5.7), (6.3, f64::INFINITY)]);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let n = 400_000;
+        let boxes = [
+            (5.0, 5.05),
+            (5.02, 5.65),
+            (4.0, 5.0),
+            (6.0, 6.6),
+            (6.3, 40.0),
+        ];
+        let mut acc = [0.0f64; 5];
+        let mut acc2 = [0.0f64; 5];
+        for _ in 0..n {
+            let k = cells.draw(&mut rng, 0.2, level);
+            assert!(k > level);
+            let w = cells.ln_ratio(k, 0.2, level).exp();
+            for (b, (lo, hi)) in boxes.iter().enumerate() {
+                if k >= *lo && k < *hi {
+                    acc[b] += w;
+                    acc2[b] += w * w;
+                }
+            }
+        }
+        for (b, (lo, hi)) in boxes.iter().enumerate() {
+            let exact = normal_sf(*lo) - normal_sf(*hi);
+            let mean = acc[b] / n as f64;
+            let se = ((acc2[b] / n as f64 - mean * mean) / n as f64).sqrt();
+            assert!(
+                (mean - exact).abs() < 4.0 * se + 1e-3 * exact,
+                "box {b}: {mean:e} +- {se:e} against {exact:e}"
+            );
+        }
+    }
+
+    /// A slope proposal's log ratio is the log of `phi / q` with `q` its mixture density,
+    /// evaluated by hand at a few points.
+    #[test]
+    fn slope_proposal_ratio_by_hand() {
+        let p = SlopeProposal {
+            mean: 2.0,
+            scale: 0.5,
+        };
+        let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+        for u in [-1.0, 0.0, 1.7, 2.0, 3.5] {
+            let q = 0.9 * phi((u - 2.0) / 0.5) / 0.5 + 0.1 * phi(u);
+            assert!((p.ln_ratio(u) - (phi(u) / q).ln()).abs() < 1e-12);
+        }
+    }
+}
