@@ -6,7 +6,8 @@
 //!     [cells (0.1,0.05,0.025,0.0125)] [level (0.033 rad / sigma)]
 //! ```
 //! Each row is one run of `excursions` final excursions after two cross-entropy pilot rounds of
-//! 400 (the same streams in every row: only the scan's cell width differs). The proposals start
+//! 400, on the same streams in every row: the scan's cell width differs, and with it what the
+//! pilot rounds refit. The proposals start
 //! from the fall path of docs/MODEL.md section 9 (precursors of -0.35, -1.55 and -1.58 std
 //! before the kick, -1.2 and +2.2 std after it at sigma 0.0075), scaled to the texture as
 //! `0.0075 / sigma`. The level defaults to 0.033 rad, half the flat-ground fall threshold at the
