@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! cargo run --release --example kick_cmc -- [sigma (0.0075)] [excursions (800)] [seed (1)]
-//!     [cells (0.1,0.05,0.025,0.0125)] [level (0.033 rad / sigma)]
+//!     [cells (0.1,0.05,0.025,0.0125)] [level (0.033 rad / sigma)] [theta_c (0.1 rad)]
 //! ```
 //! Each row is one run of `excursions` final excursions after two cross-entropy pilot rounds of
 //! 400, on the same streams in every row: the scan's cell width differs, and with it what the
@@ -11,12 +11,14 @@
 //! from the fall path of docs/MODEL.md section 9 (precursors of -0.35, -1.55 and -1.58 std
 //! before the kick, -1.2 and +2.2 std after it at sigma 0.0075), scaled to the texture as
 //! `0.0075 / sigma`. The level defaults to 0.033 rad, half the flat-ground fall threshold at the
-//! limit cycle ([`headstab::mfpt::threshold`]).
+//! limit cycle ([`headstab::mfpt::threshold`]). `theta_c` is the walker's clearance threshold
+//! (MODEL.md section 5; the contract's 0.1 rad by default): raising it to 0.2 rad leaves the
+//! limit cycle as it is and removes the fall slivers of the scuff rule (docs/MODEL.md section 9).
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
 use headstab::mfpt::kick_cmc::{kick_cmc, KickCmcOptions, SlopeProposal};
 use headstab::mfpt::{walker_kernel, EntranceOptions, EntrancePool, WalkerProcess};
-use headstab::{Model, Walker};
+use headstab::{Model, NeckDrive, Walker, WalkerParams};
 use std::time::Instant;
 
 fn main() {
@@ -31,8 +33,13 @@ fn main() {
         .collect();
     let level: f64 = a
         .get(4)
+        .filter(|s| s.as_str() != "-")
         .map_or(0.033 / sigma, |s| s.parse().expect("level"));
-    let w = Walker::paper(Model::B);
+    let mut params = WalkerParams::default();
+    if let Some(t) = a.get(5) {
+        params.theta_c = t.parse().expect("theta_c");
+    }
+    let w = Walker::new(Model::B, params, NeckDrive::PaperPd).expect("walker");
     let c = paper_limit_cycle(&w).expect("limit cycle");
     let kernel = walker_kernel(&w, &c, sigma, DEFAULT_Q, DEFAULT_RANK_TOL).expect("kernel");
     let proc_ = WalkerProcess::new(&w, sigma).expect("process");
@@ -51,7 +58,10 @@ fn main() {
         mean: m * s,
         scale: sc,
     };
-    println!("B sigma {sigma}, {excursions} excursions, seed {seed}, level {level:.2} std");
+    println!(
+        "B sigma {sigma}, theta_c {}, {excursions} excursions, seed {seed}, level {level:.2} std",
+        w.params().theta_c
+    );
     println!("cell (std) | p_f | rel. half-width | MFPT | ESS | pareto_k | step maps | wall (s)");
     for cell in cells {
         let o = KickCmcOptions {
