@@ -13,7 +13,8 @@
 //! `0.0075 / sigma`. The level defaults to 0.033 rad, half the flat-ground fall threshold at the
 //! limit cycle ([`headstab::mfpt::threshold`]). `theta_c` is the walker's clearance threshold
 //! (MODEL.md section 5; the contract's 0.1 rad by default): raising it to 0.2 rad leaves the
-//! limit cycle as it is and removes the fall slivers of the scuff rule (docs/MODEL.md section 9).
+//! limit cycle as it is, and the estimate then no longer depends on the cell width (docs/MODEL.md
+//! section 9).
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
 use headstab::mfpt::kick_cmc::{kick_cmc, KickCmcOptions, SlopeProposal};

@@ -44,8 +44,7 @@
 //! (a step of 0.16 s instead of 0.43 s), after which the walker topples.
 //! Kicks a hundredth of a std either side give the ordinary step and walk on. The slivers
 //! persist under RK4 at 0.1 ms, so they are the contract's, not the integrator's; with
-//! `theta_c` = 0.2 rad (the same limit cycle) they go, and the estimate no longer depends on the
-//! cell width.
+//! `theta_c` = 0.2 rad (the same limit cycle) the estimate no longer depends on the cell width.
 //! Being low in the tail they carry most of `p_f`: a sliver 0.01 std wide at 5.6 std holds
 //! `phi(5.6) 0.01`, 170 times the `Q(6.75)` of the main region behind it. A scan finds the
 //! slivers wider than its cells; the rest are reached only through the defensive share, so a
