@@ -1,7 +1,8 @@
 """Plot the kick conditional Monte Carlo's measurements (``docs/figures/kick_cmc_b.csv``,
 written from the runs of ``cargo run --release --example kick_cmc``; docs/MODEL.md section 9):
 the per-excursion fall probability against the scan's cell width, one panel per texture, one
-line per clearance threshold ``theta_c`` (colour) and seed (marker), with 95 % error bars.
+line per clearance threshold ``theta_c`` (colour), seed (marker) and blind-tail share (dashed),
+with 95 % error bars.
 
 ``python benchmarks/plot_kick_cmc.py [--csv docs/figures/kick_cmc_b.csv] [--out
 docs/figures/kick_cmc_b.png]``
@@ -34,11 +35,11 @@ def plot(rows: list[dict[str, float]], out: Path) -> None:
     sigmas = sorted({r["sigma"] for r in rows})
     fig, axes = plt.subplots(1, len(sigmas), figsize=(4.2 * len(sigmas), 3.6), squeeze=False)
     for ax, sigma in zip(axes[0], sigmas, strict=True):
-        lines: dict[tuple[float, float], list[dict[str, float]]] = defaultdict(list)
+        lines: dict[tuple[float, float, float], list[dict[str, float]]] = defaultdict(list)
         for r in rows:
             if r["sigma"] == sigma:
-                lines[(r["theta_c"], r["seed"])].append(r)
-        for (theta_c, seed), pts in sorted(lines.items()):
+                lines[(r["theta_c"], r["seed"], r.get("tail_share", 0.0))].append(r)
+        for (theta_c, seed, tail), pts in sorted(lines.items()):
             pts.sort(key=lambda r: r["cell_std"])
             x = [r["cell_std"] for r in pts]
             y = [r["p_f"] for r in pts]
@@ -49,8 +50,9 @@ def plot(rows: list[dict[str, float]], out: Path) -> None:
                 yerr=err,
                 marker="o" if seed == 1 else "s",
                 color="C0" if theta_c < 0.15 else "C1",
+                linestyle="--" if tail > 0 else "-",
                 capsize=3,
-                label=f"theta_c {theta_c:g}, seed {seed:g}",
+                label=f"theta_c {theta_c:g}, seed {seed:g}" + (f", tail {tail:g}" if tail else ""),
             )
         ax.set_xscale("log")
         ax.set_xticks([0.0125, 0.025, 0.05, 0.1], ["0.0125", "0.025", "0.05", "0.1"])

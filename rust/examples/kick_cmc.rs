@@ -4,6 +4,7 @@
 //! ```text
 //! cargo run --release --example kick_cmc -- [sigma (0.0075)] [excursions (800)] [seed (1)]
 //!     [cells (0.1,0.05,0.025,0.0125)] [level (0.033 rad / sigma)] [theta_c (0.1 rad)]
+//!     [tail share (0: none)] [tail depth (1.5 std)]
 //! ```
 //! Each row is one run of `excursions` final excursions after two cross-entropy pilot rounds of
 //! 400, on the same streams in every row: the scan's cell width differs, and with it what the
@@ -14,7 +15,8 @@
 //! limit cycle ([`headstab::mfpt::threshold`]). `theta_c` is the walker's clearance threshold
 //! (MODEL.md section 5; the contract's 0.1 rad by default): raising it to 0.2 rad leaves the
 //! limit cycle as it is, and the estimate then no longer depends on the cell width (docs/MODEL.md
-//! section 9).
+//! section 9). A blind tail ([`headstab::mfpt::kick_cmc::FallCells::tail`]) of the given share
+//! starts `tail depth` std below the lowest fall cell.
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
 use headstab::mfpt::kick_cmc::{kick_cmc, KickCmcOptions, SlopeProposal};
@@ -41,6 +43,8 @@ fn main() {
         params.theta_c = t.parse().expect("theta_c");
     }
     let w = Walker::new(Model::B, params, NeckDrive::PaperPd).expect("walker");
+    let tail_share: f64 = a.get(6).map_or(0.0, |s| s.parse().expect("tail share"));
+    let tail_depth: f64 = a.get(7).map_or(1.5, |s| s.parse().expect("tail depth"));
     let c = paper_limit_cycle(&w).expect("limit cycle");
     let kernel = walker_kernel(&w, &c, sigma, DEFAULT_Q, DEFAULT_RANK_TOL).expect("kernel");
     let proc_ = WalkerProcess::new(&w, sigma).expect("process");
@@ -75,6 +79,8 @@ fn main() {
             cell,
             span: 1.2,
             defensive: 0.1,
+            tail_share,
+            tail_depth,
             pre: vec![prop(-0.35, 1.0), prop(-1.55, 1.0), prop(-1.58, 1.1)],
             after: vec![prop(-1.2, 0.8), prop(2.2, 0.8)],
             pilot_rounds: 2,

@@ -21,6 +21,8 @@ fn options(sigma: f64, excursions: u64, seed: u64) -> KickCmcOptions {
         cell: 0.1,
         span: 1.0,
         defensive: 0.1,
+        tail_share: 0.1,
+        tail_depth: 1.0,
         // deliberately not the fall path: the estimate must not depend on the proposals
         pre: vec![p(-0.3, 1.0), p(-0.6, 0.9)],
         after: vec![p(-0.5, 0.8), p(0.8, 0.8)],
@@ -34,7 +36,8 @@ fn options(sigma: f64, excursions: u64, seed: u64) -> KickCmcOptions {
 /// Model B at sigma 0.03, where about one excursion in six falls: the fall probability of the
 /// kick decomposition (truncated base paths, precursors, scanned kicks, importance-sampled
 /// slopes after them) agrees with the plain fraction of falling renewal excursions from the
-/// same entrance distribution, within four combined standard errors.
+/// same entrance distribution, within four combined standard errors (with a blind tail beside
+/// the cells).
 #[test]
 fn kick_cmc_agrees_with_plain_excursions() {
     let sigma = 0.03;

@@ -25,9 +25,10 @@
 //! 3. with those slopes fixed, the kick's **fall cells** ([`FallCells`]): a coarse scan of the
 //!    kick from `a` up to its first fall within `horizon` steps, then a fine scan of width
 //!    `cell` from one coarse step below it to `span` above it, the tail beyond one cell;
-//! 4. the kick drawn from `(1 - defensive)` the nominal law restricted to the cells and
-//!    `defensive` the nominal law above `a`; the excursion run honestly from there to its end.
-//!    It scores the likelihood ratios of its draws if it fell.
+//! 4. the kick drawn from the nominal law restricted to the cells, or (share `defensive`) the
+//!    nominal law above `a`, or (share `tail_share`, optional) the nominal law above
+//!    `tail_depth` std below the lowest cell (the blind tail); the excursion run honestly from
+//!    there to its end. It scores the likelihood ratios of its draws if it fell.
 //!
 //! At the base path's first state the evaluations with 0, 1, ... `pre.len()` precursors cover
 //! `tau = 1 ... pre.len() + 1`; from the state after `t >= 1` base draws, the one with every
@@ -134,6 +135,12 @@ pub struct KickCmcOptions {
     pub span: f64,
     /// Share of the kick proposal on the nominal law above `level`, in (0, 1).
     pub defensive: f64,
+    /// Share of the kick proposal on the blind tail ([`FallCells::tail`]; 0: none), in [0, 1 -
+    /// defensive).
+    pub tail_share: f64,
+    /// How far below the lowest fall cell the blind tail starts (std, >= 0; not below the
+    /// level).
+    pub tail_depth: f64,
     /// Proposals of the precursor slopes, oldest first.
     pub pre: Vec<SlopeProposal>,
     /// Proposals of the slopes right after the kick.
@@ -171,6 +178,16 @@ impl KickCmcOptions {
         if !(self.defensive > 0.0 && self.defensive < 1.0) {
             return bad("defensive", "must be in (0, 1)");
         }
+        if !(self.tail_share >= 0.0
+            && self.tail_share < 1.0 - self.defensive
+            && self.tail_depth.is_finite()
+            && self.tail_depth >= 0.0)
+        {
+            return bad(
+                "tail_share",
+                "tail_share must be in [0, 1 - defensive), tail_depth finite and >= 0",
+            );
+        }
         let ok = |p: &SlopeProposal| p.mean.is_finite() && p.scale.is_finite() && p.scale > 0.0;
         if !self.pre.iter().chain(&self.after).all(ok) {
             return bad("pre", "slope proposals need finite means and scales > 0");
@@ -183,17 +200,21 @@ impl KickCmcOptions {
 }
 
 /// The kick's fall cells from one scan: disjoint intervals `[lo, hi)` of the kick (std, `hi`
-/// infinite for the tail), in order, with their nominal masses `Q(lo) - Q(hi)`.
+/// infinite for the tail), in order, with their nominal masses `Q(lo) - Q(hi)`; optionally a
+/// **blind tail** `k > tail_lo` beside them, which reaches slivers narrower than the cells
+/// (module docs) at a weight bounded by `Q(tail_lo) / tail_share`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FallCells {
     /// The intervals.
     pub cells: Vec<(f64, f64)>,
     ln_mass: Vec<f64>,
     ln_total: f64,
+    /// The blind tail: its lower end (std) and its share of the proposal.
+    pub tail: Option<(f64, f64)>,
 }
 
 impl FallCells {
-    /// Cells from their intervals (disjoint, in order).
+    /// Cells from their intervals (disjoint, in order), without a blind tail.
     pub fn new(cells: Vec<(f64, f64)>) -> Self {
         let ln_mass: Vec<f64> = cells
             .iter()
@@ -213,7 +234,16 @@ impl FallCells {
             cells,
             ln_mass,
             ln_total,
+            tail: None,
         }
+    }
+
+    /// These cells with a blind tail `k > lo` of share `share` (ignored without cells).
+    pub fn with_tail(mut self, lo: f64, share: f64) -> Self {
+        if !self.cells.is_empty() && share > 0.0 {
+            self.tail = Some((lo, share));
+        }
+        self
     }
 
     /// `ln` of the nominal mass of all cells.
@@ -221,12 +251,18 @@ impl FallCells {
         self.ln_total
     }
 
-    /// A kick from `(1 - defensive) phi | cells + defensive phi | k > level` (only the latter
-    /// without cells).
+    /// A kick from `defensive phi | k > level + tail_share phi | k > tail_lo + (the rest) phi |
+    /// cells` (only the first without cells).
     pub fn draw(&self, rng: &mut ChaCha8Rng, defensive: f64, level: f64) -> f64 {
         let mut u01 = || rng.random::<f64>().max(f64::MIN_POSITIVE);
-        if self.cells.is_empty() || u01() < defensive {
+        let u = u01();
+        if self.cells.is_empty() || u < defensive {
             return upper_tail_draw(level, u01());
+        }
+        if let Some((lo, share)) = self.tail {
+            if u < defensive + share {
+                return upper_tail_draw(lo, u01());
+            }
         }
         let mut v = u01();
         let mut pick = self.cells.len() - 1;
@@ -253,13 +289,18 @@ impl FallCells {
         if self.cells.is_empty() {
             return ln_q_level;
         }
+        let tail_share = self.tail.map_or(0.0, |t| t.1);
         let inside = self.cells.iter().any(|&(lo, hi)| k >= lo && k < hi);
-        let a1 = if inside {
-            (1.0 - defensive).ln() - self.ln_total
-        } else {
-            f64::NEG_INFINITY
-        };
-        -log_add(a1, defensive.ln() - ln_q_level)
+        let mut ln_q = defensive.ln() - ln_q_level;
+        if inside {
+            ln_q = log_add(ln_q, (1.0 - defensive - tail_share).ln() - self.ln_total);
+        }
+        if let Some((lo, share)) = self.tail {
+            if k > lo {
+                ln_q = log_add(ln_q, share.ln() - ln_normal_sf(lo));
+            }
+        }
+        -ln_q
     }
 }
 
@@ -429,7 +470,8 @@ impl Ctx<'_> {
                 _ => cells.push((g, f64::INFINITY)),
             }
         }
-        Ok(FallCells::new(cells))
+        let lowest = cells.first().map_or(o.level, |c| c.0);
+        Ok(FallCells::new(cells).with_tail((lowest - o.tail_depth).max(o.level), o.tail_share))
     }
 
     /// A kick evaluation from the base path's state `x` (`t` draws made, log weight `ln_w`)
@@ -665,11 +707,18 @@ mod tests {
 
     /// The proposal of the kick is an importance sampler of the nominal law above the level:
     /// `E_q[w 1{k in B}] = Q(lo_B) - Q(hi_B)` for any interval `B`, inside the cells, outside
-    /// them and across their edges, by Monte Carlo against the closed form.
+    /// them and across their edges, with and without a blind tail, by Monte Carlo against the
+    /// closed form.
     #[test]
     fn kick_proposal_weights_recover_nominal_masses() {
         let level = 4.0;
-        let cells = FallCells::new(vec![(5.0, 5.05), (5.6, 5.7), (6.3, f64::INFINITY)]);
+        let plain = FallCells::new(vec![(5.0, 5.05), (5.6, 5.7), (6.3, f64::INFINITY)]);
+        for cells in [plain.clone(), plain.with_tail(4.6, 0.15)] {
+            masses_recovered(&cells, level);
+        }
+    }
+
+    fn masses_recovered(cells: &FallCells, level: f64) {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let n = 400_000;
         let boxes = [
