@@ -3,7 +3,7 @@
 
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
-use headstab::mfpt::kick_cmc::{kick_cmc, KickCmcOptions, SlopeProposal};
+use headstab::mfpt::kick_cmc::{kick_cmc, kick_steps, KickCmcOptions, SlopeProposal};
 use headstab::mfpt::{
     renewal, walker_kernel, EntranceOptions, EntrancePool, RenewalOptions, WalkerProcess,
 };
@@ -170,5 +170,26 @@ fn kick_cmc_rejects_bad_options() {
     ] {
         let msg = bad.check().unwrap_err().to_string();
         assert!(msg.contains(name), "{msg}");
+    }
+}
+
+/// On flat ground from the limit cycle's pre-impact state, `kick_steps` walks the cycle: every
+/// heel strike at the fixed point's `theta`, every step as long as the first, no fall.
+#[test]
+fn kick_steps_walk_the_limit_cycle_on_flat_ground() {
+    let w = Walker::paper(Model::B);
+    let c = paper_limit_cycle(&w).unwrap();
+    let steps = kick_steps(&w, 0.01, &c.xi, 0.0, &[0.0, 0.0, 0.0]).unwrap();
+    assert_eq!(steps.len(), 4);
+    for st in &steps {
+        assert!(!st.fell);
+        assert!(
+            (st.theta - c.xi[0]).abs() < 1e-6,
+            "{} vs {}",
+            st.theta,
+            c.xi[0]
+        );
+        assert!((st.period - steps[0].period).abs() < 1e-6);
+        assert!(st.period > 0.2 && st.period < 1.0);
     }
 }

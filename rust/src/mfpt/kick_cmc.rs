@@ -615,6 +615,47 @@ impl Ctx<'_> {
     }
 }
 
+/// One step of [`kick_steps`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KickStep {
+    /// Duration of the single support (s).
+    pub period: f64,
+    /// Inter-leg angle `theta` (rad) at the heel strike that ends it (at the fall for a fall).
+    pub theta: f64,
+    /// Whether the walker fell during it.
+    pub fell: bool,
+}
+
+/// The steps from the pre-impact state `x` onto a kick of `kick` std and then the slopes
+/// `after` (std) at texture `sigma` (rad), until a fall or the slopes run out: how the walker
+/// meets a fall sliver (module docs; `cargo run --release --example kick_cmc -- profile`). A
+/// sliver shows as a step far shorter than its neighbours' ending at `theta` just above
+/// `theta_c`.
+pub fn kick_steps(
+    walker: &Walker,
+    sigma: f64,
+    x: &[f64; NXI],
+    kick: f64,
+    after: &[f64],
+) -> Result<Vec<KickStep>> {
+    let mut out = Vec::with_capacity(after.len() + 1);
+    let mut x = *x;
+    for e in std::iter::once(&kick).chain(after) {
+        let (res, next) = walker.step_map(&x, sigma * e)?;
+        let fell = res.fall.is_some();
+        out.push(KickStep {
+            period: res.period,
+            theta: next[0],
+            fell,
+        });
+        if fell {
+            break;
+        }
+        x = next;
+    }
+    Ok(out)
+}
+
 /// The score-weighted means and stds of the precursor and after-kick draws of the falling
 /// evaluations (the cross-entropy projection), scales clamped to [`FIT_SCALE`]; `None` with
 /// fewer than [`MIN_FIT`] of them.
