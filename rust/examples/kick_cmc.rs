@@ -29,7 +29,7 @@
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
 use headstab::mfpt::kick_cmc::{kick_cmc, kick_steps, KickCmcOptions, SlopeProposal};
-use headstab::mfpt::{walker_kernel, EntranceOptions, EntrancePool, WalkerProcess};
+use headstab::mfpt::{walker_kernel, EntranceOptions, EntrancePool, Kernel, WalkerProcess};
 use headstab::{Model, NeckDrive, Walker, WalkerParams};
 use std::time::Instant;
 
@@ -58,19 +58,7 @@ fn main() {
     let w = Walker::new(Model::B, params, NeckDrive::PaperPd).expect("walker");
     let tail_share: f64 = a.get(6).map_or(0.0, |s| s.parse().expect("tail share"));
     let tail_depth: f64 = a.get(7).map_or(1.5, |s| s.parse().expect("tail depth"));
-    let c = paper_limit_cycle(&w).expect("limit cycle");
-    let kernel = walker_kernel(&w, &c, sigma, DEFAULT_Q, DEFAULT_RANK_TOL).expect("kernel");
-    let proc_ = WalkerProcess::new(&w, sigma).expect("process");
-    let pool = EntrancePool::build(
-        &proc_,
-        &c.xi,
-        &kernel,
-        &EntranceOptions::default(),
-        seed,
-        true,
-        100_000,
-    )
-    .expect("entrance pool");
+    let (kernel, pool) = kernel_and_pool(&w, sigma, seed);
     let s = 0.0075 / sigma;
     let prop = |m: f64, sc: f64| SlopeProposal {
         mean: m * s,
@@ -123,19 +111,7 @@ fn profile(a: &[String]) {
     let seed: u64 = a.get(1).map_or(1, |s| s.parse().expect("seed"));
     let wanted: usize = a.get(2).map_or(3, |s| s.parse().expect("slivers"));
     let w = Walker::paper(Model::B);
-    let c = paper_limit_cycle(&w).expect("limit cycle");
-    let kernel = walker_kernel(&w, &c, sigma, DEFAULT_Q, DEFAULT_RANK_TOL).expect("kernel");
-    let proc_ = WalkerProcess::new(&w, sigma).expect("process");
-    let pool = EntrancePool::build(
-        &proc_,
-        &c.xi,
-        &kernel,
-        &EntranceOptions::default(),
-        seed,
-        true,
-        100_000,
-    )
-    .expect("entrance pool");
+    let (_, pool) = kernel_and_pool(&w, sigma, seed);
     let (level, s) = (0.033 / sigma, 0.0075 / sigma);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut z = || -> f64 { StandardNormal.sample(&mut rng) };
@@ -192,4 +168,23 @@ fn profile(a: &[String]) {
         }
     }
     println!("\n{found} slivers in {scanned} scans");
+}
+
+/// The default kernel at `sigma` and its entrance pool (seed `seed`), as the estimators build
+/// them.
+fn kernel_and_pool(w: &Walker, sigma: f64, seed: u64) -> (Kernel, EntrancePool) {
+    let c = paper_limit_cycle(w).expect("limit cycle");
+    let kernel = walker_kernel(w, &c, sigma, DEFAULT_Q, DEFAULT_RANK_TOL).expect("kernel");
+    let proc_ = WalkerProcess::new(w, sigma).expect("process");
+    let pool = EntrancePool::build(
+        &proc_,
+        &c.xi,
+        &kernel,
+        &EntranceOptions::default(),
+        seed,
+        true,
+        100_000,
+    )
+    .expect("entrance pool");
+    (kernel, pool)
 }
