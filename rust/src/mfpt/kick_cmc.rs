@@ -64,7 +64,7 @@ use rayon::prelude::*;
 use super::entrance::EntrancePool;
 use super::kernel::Kernel;
 use super::stats::{clustered_se, ln_normal_sf, normal_sf, pareto_k};
-use super::tilt::{log_add, upper_tail_draw};
+use super::tilt::{log_add, upper_tail_draw, Kick, Tilt};
 use super::Stream;
 use crate::error::{HeadstabError, Result};
 use crate::section::NXI;
@@ -92,25 +92,36 @@ pub struct SlopeProposal {
 }
 
 impl SlopeProposal {
+    /// The same law as a [`Tilt`] (its nominal share [`SLOPE_DEFENSIVE`]).
+    pub fn tilt(&self) -> Tilt {
+        Tilt {
+            base: SLOPE_DEFENSIVE,
+            kicks: [
+                Kick {
+                    weight: 1.0 - SLOPE_DEFENSIVE,
+                    mean: self.mean,
+                    scale: self.scale,
+                },
+                Kick {
+                    weight: 0.0,
+                    mean: 0.0,
+                    scale: 1.0,
+                },
+            ],
+        }
+    }
+
     /// A draw and its log likelihood ratio `ln phi(u) - ln q(u)`.
     fn draw(&self, rng: &mut ChaCha8Rng) -> (f64, f64) {
+        let t = self.tilt();
         let z = std_normal(rng);
-        let u = if rng.random::<f64>() < SLOPE_DEFENSIVE {
-            z
-        } else {
-            self.mean + self.scale * z
-        };
-        (u, self.ln_ratio(u))
+        let u = t.draw_from(z, rng.random::<f64>());
+        (u, t.log_ratio(u))
     }
 
     /// `ln phi(u) - ln q(u)`.
     pub fn ln_ratio(&self, u: f64) -> f64 {
-        let zt = (u - self.mean) / self.scale;
-        let ln_q = log_add(
-            (1.0 - SLOPE_DEFENSIVE).ln() - 0.5 * zt * zt - self.scale.ln(),
-            SLOPE_DEFENSIVE.ln() - 0.5 * u * u,
-        );
-        -0.5 * u * u - ln_q
+        self.tilt().log_ratio(u)
     }
 }
 

@@ -82,6 +82,19 @@ impl Tilt {
         Ok(())
     }
 
+    /// A draw of the mixture from a standard normal `z` and a uniform `u` in [0, 1) that picks
+    /// the component (`u < base`: the nominal one).
+    #[inline]
+    pub fn draw_from(&self, z: f64, u: f64) -> f64 {
+        if u < self.base {
+            z
+        } else if u < self.base + self.kicks[0].weight {
+            self.kicks[0].mean + self.kicks[0].scale * z
+        } else {
+            self.kicks[1].mean + self.kicks[1].scale * z
+        }
+    }
+
     /// `log N(e; 0, 1) - log q(e)` (the log likelihood ratio of one draw).
     pub fn log_ratio(&self, e: f64) -> f64 {
         let l0 = -0.5 * e * e;
@@ -292,13 +305,7 @@ impl TiltedNormal {
             (z, 0.0)
         } else {
             let u: f64 = self.rng.random();
-            let e = if u < t.base {
-                z
-            } else if u < t.base + t.kicks[0].weight {
-                t.kicks[0].mean + t.kicks[0].scale * z
-            } else {
-                t.kicks[1].mean + t.kicks[1].scale * z
-            };
+            let e = t.draw_from(z, u);
             (e, t.log_ratio(e))
         };
         // the template's predictive mixture: `lr` so far is the base measure's
