@@ -1,14 +1,16 @@
 """Plot the kick conditional Monte Carlo's measurements (``docs/figures/kick_cmc_b.csv``,
 written from the runs of ``cargo run --release --example kick_cmc``; docs/MODEL.md section 9):
 the per-excursion fall probability against the scan's cell width, one panel per texture, one
-line per clearance threshold ``theta_c`` (colour), seed (marker) and blind-tail share (dashed),
-with 95 % error bars.
+line per clearance threshold ``theta_c`` (colour; green: ``theta_c`` 0.1 with the edge search,
+red: with its Lipschitz rule too),
+seed (marker) and blind-tail share (dashed), with 95 % error bars.
 
 ``python benchmarks/plot_kick_cmc.py [--csv docs/figures/kick_cmc_b.csv] [--out
 docs/figures/kick_cmc_b.png]``
 
 Under the contract's ``theta_c`` = 0.1 rad the estimate rises as the cell narrows (the fall
-slivers of the scuff rule enter the scan); under 0.2 rad it does not move.
+slivers of the scuff rule enter the scan); with the edge search (``edge_tol`` > 0), which
+follows the slivers however narrow, it does not move, and neither does it under 0.2 rad.
 """
 
 from __future__ import annotations
@@ -35,11 +37,19 @@ def plot(rows: list[dict[str, float]], out: Path) -> None:
     sigmas = sorted({r["sigma"] for r in rows})
     fig, axes = plt.subplots(1, len(sigmas), figsize=(4.2 * len(sigmas), 3.6), squeeze=False)
     for ax, sigma in zip(axes[0], sigmas, strict=True):
-        lines: dict[tuple[float, float, float], list[dict[str, float]]] = defaultdict(list)
+        Key = tuple[float, float, float, float, float]
+        lines: dict[Key, list[dict[str, float]]] = defaultdict(list)
         for r in rows:
             if r["sigma"] == sigma:
-                lines[(r["theta_c"], r["seed"], r.get("tail_share", 0.0))].append(r)
-        for (theta_c, seed, tail), pts in sorted(lines.items()):
+                key = (
+                    r["theta_c"],
+                    r["seed"],
+                    r.get("tail_share", 0.0),
+                    r.get("edge_tol", 0.0),
+                    r.get("lipschitz", 0.0),
+                )
+                lines[key].append(r)
+        for (theta_c, seed, tail, edge, lip), pts in sorted(lines.items()):
             pts.sort(key=lambda r: r["cell_std"])
             x = [r["cell_std"] for r in pts]
             y = [r["p_f"] for r in pts]
@@ -49,10 +59,13 @@ def plot(rows: list[dict[str, float]], out: Path) -> None:
                 y,
                 yerr=err,
                 marker="o" if seed == 1 else "s",
-                color="C0" if theta_c < 0.15 else "C1",
+                color="C3" if lip > 0 else "C2" if edge > 0 else "C0" if theta_c < 0.15 else "C1",
                 linestyle="--" if tail > 0 else "-",
                 capsize=3,
-                label=f"theta_c {theta_c:g}, seed {seed:g}" + (f", tail {tail:g}" if tail else ""),
+                label=f"theta_c {theta_c:g}, seed {seed:g}"
+                + (f", tail {tail:g}" if tail else "")
+                + (f", edge search {edge:g}" if edge else "")
+                + (f", Lipschitz {lip:g}" if lip else ""),
             )
         ax.set_xscale("log")
         ax.set_xticks([0.0125, 0.025, 0.05, 0.1], ["0.0125", "0.025", "0.05", "0.1"])

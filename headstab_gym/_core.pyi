@@ -14,6 +14,7 @@ FALL_REASONS: list[str]
 SWEEP_GAINS: list[str]
 SWEEP_V_REF_SPLIT: float
 IS_DEFAULT_EXCURSIONS: int
+KICK_DEFAULT_EXCURSIONS: int
 IS_DEFAULT_PILOT: int
 IS_MIN_ESS: float
 IS_MAX_PARETO_K: float
@@ -547,14 +548,15 @@ def summarize_direct(
 def mfpt_kernel_method(
     target: _MfptTarget,
     sigma: float,
-    which: Literal["renewal", "ams", "subset", "is"],
+    which: Literal["renewal", "ams", "subset", "is", "kick"],
     seed: int = 0,
     options: dict[str, float | bool | str] | None = None,
     params: _ParamsArg = None,
     progress: Callable[[int], object] | None = None,
 ) -> MfptResult:
-    """Renewal (``"renewal"``), AMS (``"ams"``), subset-simulation (``"subset"``) or
-    importance-sampling (``"is"``) MFPT."""
+    """Renewal (``"renewal"``), AMS (``"ams"``), subset-simulation (``"subset"``),
+    importance-sampling (``"is"``) or kick conditional Monte Carlo (``"kick"``, Model B with the
+    paper PD only) MFPT."""
 
 def mfpt_mesh(
     target: str,

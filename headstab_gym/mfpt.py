@@ -11,7 +11,8 @@ The estimators run in Rust, in parallel, deterministic by seed whatever the thre
 - ``"rare"``: renewal with the per-excursion fall probability estimated by a rare-event method
   whose cost does not grow with the MFPT (importance sampling of the slopes; adaptive
   multilevel splitting with ``rare_method="ams"``; subset simulation in the space of the
-  slope draws with ``rare_method="subset"``);
+  slope draws with ``rare_method="subset"``; conditional Monte Carlo over the kick, Model B
+  only, with ``rare_method="kick"``);
 - ``"mesh"``: Byl and Tedrake's mesh method for the built-in walkers ``"A"`` and ``"B"``: the
   step-to-step chain discretised on a grid of the last few slopes (the state they lead to from
   the limit cycle), solved for its quasi-stationary leak; deterministic, no sampling, its
@@ -137,8 +138,9 @@ def unreliable_because(diagnostics: dict[str, float]) -> list[str]:
 
 
 #: The rare-event methods (``rare_method``): importance sampling, splitting of the walker's
-#: state, subset simulation of the slope draws.
-RARE_METHODS: tuple[str, ...] = ("is", "ams", "subset")
+#: state, subset simulation of the slope draws, conditional Monte Carlo over the kick (Model B
+#: with the paper PD only).
+RARE_METHODS: tuple[str, ...] = ("is", "ams", "subset", "kick")
 
 
 @dataclass(frozen=True)
@@ -460,8 +462,15 @@ def mfpt(
     :param max_steps: cap per direct episode; capped episodes are censored, never dropped.
     :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
     :param rare_method: ``"is"`` (importance sampling), ``"ams"`` (multilevel splitting of the
-        walker's state) or ``"subset"`` (subset simulation of the slope draws; options
-        ``samples``, ``runs``, ``level_p``, ``rho``, ``max_levels``).
+        walker's state), ``"subset"`` (subset simulation of the slope draws; options
+        ``samples``, ``runs``, ``level_p``, ``rho``, ``max_levels``) or ``"kick"`` (conditional
+        Monte Carlo over the first large slope of each excursion, with the scan's edge search
+        for the fall slivers of the scuff rule; Model B with the paper PD only; options
+        ``excursions`` (default ``_core.KICK_DEFAULT_EXCURSIONS``), ``pilot``, ``pilot_rounds``,
+        ``level``, ``k_max``, ``horizon``, ``cell``, ``span``, ``defensive``, ``tail_share``,
+        ``tail_depth``, ``edge_tol``, ``early_window``, ``n_l_excursions``,
+        ``clearance_lipschitz``:
+        ``rust/src/mfpt/kick_cmc.rs``).
     :param max_wall_s: the rare-event sample doubles (``"rare"`` without an ``excursions``
         option, and ``"auto"`` from it; splitting under ``"auto"``: at most three times) until
         the interval is reliable and within ``rel_ci``, or this budget (s) is spent;
@@ -533,7 +542,7 @@ def mfpt(
             "renewal and rare-event estimators)"
         )
     if rare_method not in RARE_METHODS:
-        raise ValueError(f"rare_method must be 'is', 'ams' or 'subset', got {rare_method!r}")
+        raise ValueError(f"rare_method must be one of {RARE_METHODS}, got {rare_method!r}")
     core_target, name = _resolve(target)
     no_ladder = "ladder_top" in options and options["ladder_top"] is None
     if no_ladder:
@@ -711,10 +720,11 @@ def _rare_grown(
     opts = dict(options)
     # what a rerun doubles: subset simulation's independent runs, the others' excursions
     size_key = "runs" if rare_method == "subset" else "excursions"
-    opts.setdefault(
-        size_key,
-        _core.SUBSET_DEFAULT_RUNS if rare_method == "subset" else _core.IS_DEFAULT_EXCURSIONS,
-    )
+    default_size = {
+        "subset": _core.SUBSET_DEFAULT_RUNS,
+        "kick": _core.KICK_DEFAULT_EXCURSIONS,
+    }.get(rare_method, _core.IS_DEFAULT_EXCURSIONS)
+    opts.setdefault(size_key, default_size)
     if rare_method == "is":
         opts["grow_rel_ci"] = rel_ci
         opts["grow_max_wall_s"] = max_wall_s
@@ -778,9 +788,10 @@ def _rare_or_renewal(
     if sigma <= 0:
         raise ValueError("renewal and rare-event estimators need sigma > 0")
     if method != "renewal" and rare_method not in RARE_METHODS:
-        raise ValueError(f"rare_method must be 'is', 'ams' or 'subset', got {rare_method!r}")
+        raise ValueError(f"rare_method must be one of {RARE_METHODS}, got {rare_method!r}")
     which = cast(
-        Literal["renewal", "is", "ams", "subset"], "renewal" if method == "renewal" else rare_method
+        Literal["renewal", "is", "ams", "subset", "kick"],
+        "renewal" if method == "renewal" else rare_method,
     )
     n = options.get("excursions", 2000)  # the core's default for renewal
     total = int(n) if which == "renewal" and isinstance(n, int) else None

@@ -155,6 +155,29 @@ def test_subset_simulation_agrees_with_direct_and_names_bad_options() -> None:
         cli_main(["mfpt", "--model", "B", "--rare-method", "subset", "--proposal", "mixture"])
 
 
+def test_kick_method_runs_from_python_and_refuses_what_it_cannot_evaluate() -> None:
+    """``rare_method="kick"`` (conditional Monte Carlo over the kick, rust/src/mfpt/kick_cmc.rs)
+    through the user's call: a result whose interval surrounds its estimate, whose fall count
+    matches its reasons, the same numbers again from the same seed; a walker other than B with
+    the paper PD, and a bad option, refused by name. Its unbiasedness is tested against plain
+    excursions in rust/tests/kick_cmc.rs, its agreement with direct Monte Carlo at sigma 0.02 in
+    tests/test_validation.py."""
+    small = dict(excursions=40, pilot=20, pilot_rounds=1, n_l_excursions=200, edge_tol=0.05)
+    r = mfpt("B", 0.03, "rare", rare_method="kick", seed=2, **small)
+    assert r.method == "rare_kick" and r.ci95[0] < r.estimate < r.ci95[1]
+    assert r.falls == sum(r.fall_reasons.values()) > 0
+    d = r.diagnostics
+    assert 0 < d["p_f"] < 1 and d["n_l"] > 0 and d["returns"] > 0 and "ess_falls" in d
+    again = mfpt("B", 0.03, "rare", rare_method="kick", seed=2, **small)
+    assert again.estimate == r.estimate and again.ci95 == r.ci95
+    for target in ("A", "zero"):
+        with pytest.raises(ValueError, match="target"):
+            mfpt(target, 0.03, "rare", rare_method="kick", **small)
+    for bad, name in (({"edge_tol": -1.0}, "edge_tol"), ({"cells": 0.1}, "cells")):
+        with pytest.raises(ValueError, match=name):
+            mfpt("B", 0.03, "rare", rare_method="kick", **{**small, **bad})
+
+
 def test_every_argument_is_checked_before_any_work() -> None:
     """Real number types are accepted (numpy scalars); absurd textures, estimators that need rough
     terrain on flat ground, unknown options, bools and floats as counts are refused, each naming

@@ -29,7 +29,7 @@ def _overlap(a, b) -> bool:
     return a.ci95[0] <= b.ci95[1] and b.ci95[0] <= a.ci95[1]
 
 
-@pytest.mark.parametrize("rare_method", ["is", "ams"])
+@pytest.mark.parametrize("rare_method", ["is", "ams", "kick"])
 def test_rare_event_mfpt_of_model_b_agrees_with_direct_at_sigma_002(direct_b_002, rare_method):
     r = mfpt("B", 0.02, "rare", rare_method=rare_method, seed=5, max_wall_s=240.0)
     assert math.isfinite(r.estimate) and r.estimate > 0
@@ -40,7 +40,8 @@ def test_rare_event_mfpt_of_model_b_agrees_with_direct_at_sigma_002(direct_b_002
     # sampling read 6.4 % high over 20 seeds; from the pool, 2.3 % (within 1.4 combined s.e.),
     # its intervals covering a 6000-episode direct value in 19 of 20 runs (`-m calibration`).
     # (splitting: 15 %; its p_f is the mean of 8 right-skewed runs, see rust/tests/mfpt_coverage.rs)
-    tol = 0.12 if rare_method == "is" else 0.15
+    # (the kick's conditional Monte Carlo: its relative half-width here is near 10 %)
+    tol = 0.15 if rare_method == "ams" else 0.12
     assert abs(math.log(r.estimate / direct_b_002.estimate)) < tol
 
 

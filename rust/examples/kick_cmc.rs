@@ -4,7 +4,8 @@
 //! ```text
 //! cargo run --release --example kick_cmc -- [sigma (0.0075)] [excursions (800)] [seed (1)]
 //!     [cells (0.1,0.05,0.025,0.0125)] [level (0.033 rad / sigma)] [theta_c (0.1 rad)]
-//!     [tail share (0: none)] [tail depth (1.5 std)]
+//!     [tail share (0: none)] [tail depth (1.5 std)] [edge tol (0: no edge search)]
+//!     [clearance Lipschitz bound (m/rad; 0: none)]
 //! cargo run --release --example kick_cmc -- profile [sigma (0.0075)] [seed (1)] [slivers (3)]
 //! ```
 //! Each row is one run of `excursions` final excursions after two cross-entropy pilot rounds of
@@ -24,11 +25,12 @@
 //! the level to 8 std in steps of 0.01 std (`#` falls within those four slopes, `.` does not;
 //! returns to the kernel are not checked) and, for the first `slivers` scans whose first fall
 //! island is at most 0.05 std wide with more falls above it, prints each step's duration and
-//! heel-strike `theta` ([`headstab::mfpt::kick_cmc::kick_steps`]) for kicks just below, inside
-//! and just above that island.
+//! heel-strike `theta`, with the swing toe's height (mm) when `theta` passed `theta_c`
+//! ([`headstab::mfpt::kick_cmc::kick_steps`]), for kicks just below, inside and just above that
+//! island.
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
-use headstab::mfpt::kick_cmc::{kick_cmc, kick_steps, KickCmcOptions, SlopeProposal};
+use headstab::mfpt::kick_cmc::{kick_cmc, kick_steps, KickCmcOptions, DEFAULT_LEVEL_RAD};
 use headstab::mfpt::{walker_kernel, EntranceOptions, EntrancePool, Kernel, WalkerProcess};
 use headstab::{Model, NeckDrive, Walker, WalkerParams};
 use std::time::Instant;
@@ -50,7 +52,7 @@ fn main() {
     let level: f64 = a
         .get(4)
         .filter(|s| s.as_str() != "-")
-        .map_or(0.033 / sigma, |s| s.parse().expect("level"));
+        .map_or(DEFAULT_LEVEL_RAD / sigma, |s| s.parse().expect("level"));
     let mut params = WalkerParams::default();
     if let Some(t) = a.get(5) {
         params.theta_c = t.parse().expect("theta_c");
@@ -58,46 +60,38 @@ fn main() {
     let w = Walker::new(Model::B, params, NeckDrive::PaperPd).expect("walker");
     let tail_share: f64 = a.get(6).map_or(0.0, |s| s.parse().expect("tail share"));
     let tail_depth: f64 = a.get(7).map_or(1.5, |s| s.parse().expect("tail depth"));
+    let edge_tol: f64 = a.get(8).map_or(0.0, |s| s.parse().expect("edge tol"));
+    let lipschitz: f64 = a.get(9).map_or(0.0, |s| s.parse().expect("lipschitz"));
     let (kernel, pool) = kernel_and_pool(&w, sigma, seed);
-    let s = 0.0075 / sigma;
-    let prop = |m: f64, sc: f64| SlopeProposal {
-        mean: m * s,
-        scale: sc,
-    };
     println!(
-        "B sigma {sigma}, theta_c {}, {excursions} excursions, seed {seed}, level {level:.2} std",
+        "B sigma {sigma}, theta_c {}, {excursions} excursions, seed {seed}, level {level:.2} std, \
+         tail {tail_share}/{tail_depth}, edge tol {edge_tol}, lipschitz {lipschitz}",
         w.params().theta_c
     );
-    println!("cell (std) | p_f | rel. half-width | MFPT | ESS | pareto_k | step maps | wall (s)");
+    println!(
+        "cell (std) | p_f | rel. half-width | MFPT | ESS | pareto_k | outside share | step maps \
+         | wall (s)"
+    );
     for cell in cells {
         let o = KickCmcOptions {
-            sigma,
-            excursions,
-            seed,
             level,
-            k_max: 14.0,
-            horizon: 4,
             cell,
-            span: 1.2,
-            defensive: 0.1,
             tail_share,
             tail_depth,
-            pre: vec![prop(-0.35, 1.0), prop(-1.55, 1.0), prop(-1.58, 1.1)],
-            after: vec![prop(-1.2, 0.8), prop(2.2, 0.8)],
-            pilot_rounds: 2,
-            pilot: 400,
-            max_excursion_steps: 100_000,
-            require_exit: true,
+            edge_tol,
+            clearance_lipschitz: lipschitz,
+            ..KickCmcOptions::model_b(sigma, seed)
         };
         let t0 = Instant::now();
         let r = kick_cmc(&w, &kernel, &pool, &o).expect("kick_cmc");
         println!(
-            "{cell} | {:.3e} | {:.3} | {:.3e} | {:.1} | {:.2} | {} | {:.1}",
+            "{cell} | {:.3e} | {:.3} | {:.3e} | {:.1} | {:.2} | {:.3} | {} | {:.1}",
             r.p_f,
             1.96 * r.se / r.p_f,
             r.mfpt,
             r.ess,
             r.pareto_k,
+            r.outside_share,
             r.step_maps,
             t0.elapsed().as_secs_f64()
         );
@@ -157,10 +151,13 @@ fn profile(a: &[String]) {
             let row: Vec<String> = steps
                 .iter()
                 .map(|st| {
+                    let toe = st
+                        .clearance_height
+                        .map_or("-".to_string(), |h| format!("{:+.2}", 1e3 * h));
                     if st.fell {
-                        format!("{:.3} s FALL", st.period)
+                        format!("{:.3} s FALL (toe {toe} mm)", st.period)
                     } else {
-                        format!("{:.3} s (theta {:.3})", st.period, st.theta)
+                        format!("{:.3} s (theta {:.3}, toe {toe} mm)", st.period, st.theta)
                     }
                 })
                 .collect();

@@ -63,6 +63,7 @@ impl Walker {
             max_extension: 0.0,
             h_adaptive: p.dt,
             err_prev: 1.0,
+            clearance_height: None,
         })
     }
 
@@ -103,6 +104,7 @@ impl Walker {
                         period: st.step_time,
                         toe_displacement: self.toe_displacement(&st),
                         fall: None,
+                        clearance_height: st.clearance_height,
                     },
                     out,
                 ))
@@ -112,6 +114,7 @@ impl Walker {
                     period: st.step_time,
                     toe_displacement: [0.0, 0.0],
                     fall: Some(f),
+                    clearance_height: st.clearance_height,
                 },
                 self.section(&st),
             )),
@@ -133,4 +136,7 @@ pub struct StepMapResult {
     pub toe_displacement: V2,
     /// Set when the walker fell instead of reaching the section.
     pub fall: Option<Fall>,
+    /// The swing toe's height (m) when `theta` passed `theta_c`
+    /// ([`WalkerState::clearance_height`]).
+    pub clearance_height: Option<f64>,
 }

@@ -15,7 +15,7 @@ use crate::events::{
 use crate::integrate::{locate_crossing, State, NX};
 use crate::model::{
     gravitational_energy, height_above_ground, kinetic_energy, skeleton, swing_toe_height, Model,
-    LP, NQ, PHI, V2,
+    LP, NQ, PHI, THETA, V2,
 };
 use crate::params::{Integrator, WalkerParams};
 use crate::scheme::{neck_is_linear_law, DpScheme, Rk4Scheme, RoswScheme, Scheme};
@@ -52,6 +52,13 @@ pub struct WalkerState {
     /// 1 at the start of each stance).
     #[serde(default = "one")]
     pub err_prev: f64,
+    /// Height (m) of the swing toe above the ground line when `theta` passed the clearance
+    /// threshold `theta_c` upwards in the current step (linear in `theta` between the two
+    /// integration samples around it); `None` before that. A diagnostic of the scuff rule (MODEL.md
+    /// section 5): a toe above the ground there and still descending strikes early. Recorded by
+    /// pinned single support only (not by the flight phase).
+    #[serde(default)]
+    pub clearance_height: Option<f64>,
 }
 
 fn one() -> f64 {
@@ -210,6 +217,7 @@ impl Walker {
         st.liftoff = false;
         st.max_extension = st.q[LP] - p.l_p0;
         st.err_prev = 1.0;
+        st.clearance_height = None;
     }
 
     /// Start of single support on the limit cycle: the pre-impact state `xi` mapped through the
@@ -339,6 +347,7 @@ impl Walker {
                 let strike_first = st.toe_above && hs <= 0.0 && past_clearance(&qs, p);
                 let pulls = -p.k_toe_p * (qs[LP] - p.l_p0) - p.k_toe_d * qds[LP] < 0.0;
                 if !strike_first && qds[LP] > 0.0 && pulls && within_envelope(&xs) {
+                    self.note_clearance(st, &qs, hs);
                     st.q = qs;
                     st.qd = qds;
                     st.time += tau;
@@ -370,6 +379,7 @@ impl Walker {
                 );
                 let (qs, qds) = unpack(&xs);
                 if past_clearance(&qs, p) && xs.iter().all(|v| v.is_finite()) {
+                    self.note_clearance(st, &qs, 0.0);
                     st.q = qs;
                     st.qd = qds;
                     st.time += tau;
@@ -384,6 +394,7 @@ impl Walker {
                     return Ok(Some(Advance::PreImpact));
                 }
             }
+            self.note_clearance(st, &q1, h1);
             st.q = q1;
             st.qd = qd1;
             st.time += h;
@@ -397,6 +408,17 @@ impl Walker {
             if let Some(fall) = check_fall_on(&sk1, &st.q, st.slope, st.step_time, p) {
                 return Ok(Some(Advance::Fall(fall)));
             }
+        }
+    }
+
+    /// Record [`WalkerState::clearance_height`] when the move from `st.q` to `q1` passes
+    /// `theta_c` upwards; `h1` is the swing toe's height at `q1` (m).
+    fn note_clearance(&self, st: &mut WalkerState, q1: &[f64; NQ], h1: f64) {
+        let p = self.params();
+        if st.clearance_height.is_none() && st.q[THETA] <= p.theta_c && q1[THETA] > p.theta_c {
+            let h0 = swing_toe_height(&st.q, st.slope, p);
+            let f = (p.theta_c - st.q[THETA]) / (q1[THETA] - st.q[THETA]);
+            st.clearance_height = Some(h0 + f * (h1 - h0));
         }
     }
 

@@ -302,3 +302,44 @@ fn no_heel_strike_before_theta_c_and_re_arming_after_a_scuff() {
         }
     }
 }
+
+/// `clearance_height`, the swing toe's height when `theta` passes `theta_c`: for Model A and B,
+/// on flat and sloped ground and for three thresholds, the value recorded matches the
+/// hand-computed toe height at `theta_c` from a 16x finer RK4 trajectory (interpolated between
+/// its two samples around `theta_c`): to 10 um under RK4 at 1 ms (measured: 4e-7 m for A, 4e-6
+/// m for B, whose stiff neck mode RK4 resolves less well), to 0.1 mm under the default schemes'
+/// longer steps (measured: up to 4e-5 m, linear interpolation over a step of several ms).
+#[test]
+fn clearance_height_is_the_toe_height_at_theta_c() {
+    for model in [Model::A, Model::B] {
+        let c = cycle(&Walker::paper(model));
+        for slope in [0.0, 0.02, -0.02] {
+            for theta_c in [0.05, 0.1, 0.15] {
+                let with = |p: WalkerParams| {
+                    Walker::new(model, WalkerParams { theta_c, ..p }, NeckDrive::PaperPd).unwrap()
+                };
+                let fine = with(walker_dt(model, 1e-3 / 16.0).params().clone());
+                let (_, _, rec) = one_step(&fine, &c.xi, slope);
+                let p = fine.params();
+                let i = (0..rec.len() - 1)
+                    .find(|&i| rec.q[i][THETA] <= theta_c && rec.q[i + 1][THETA] > theta_c)
+                    .expect("theta passes theta_c");
+                let (q0, q1) = (&rec.q[i], &rec.q[i + 1]);
+                let f = (theta_c - q0[THETA]) / (q1[THETA] - q0[THETA]);
+                let (h0, h1) = (toe_height(q0, slope, p), toe_height(q1, slope, p));
+                let reference = h0 + f * (h1 - h0);
+                for (w, tol) in [
+                    (with(WalkerParams::default()), 1e-4),
+                    (with(walker_dt(model, 1e-3).params().clone()), 1e-5),
+                ] {
+                    let (_, st, _) = one_step(&w, &c.xi, slope);
+                    let h = st.clearance_height.expect("recorded");
+                    assert!(
+                        (h - reference).abs() < tol,
+                        "{model:?} slope {slope} theta_c {theta_c}: {h:e} against {reference:e}"
+                    );
+                }
+            }
+        }
+    }
+}

@@ -23,6 +23,9 @@ fn options(sigma: f64, excursions: u64, seed: u64) -> KickCmcOptions {
         defensive: 0.1,
         tail_share: 0.1,
         tail_depth: 1.0,
+        edge_tol: 0.05,
+        early_window: 0.1,
+        clearance_lipschitz: 0.0,
         // deliberately not the fall path: the estimate must not depend on the proposals
         pre: vec![p(-0.3, 1.0), p(-0.6, 0.9)],
         after: vec![p(-0.5, 0.8), p(0.8, 0.8)],
@@ -30,6 +33,8 @@ fn options(sigma: f64, excursions: u64, seed: u64) -> KickCmcOptions {
         pilot: 100,
         max_excursion_steps: 100_000,
         require_exit: true,
+        entrance: EntranceOptions::default(),
+        n_l_excursions: 100,
     }
 }
 
@@ -149,6 +154,27 @@ fn kick_cmc_rejects_bad_options() {
                 ..o.clone()
             },
             "cell",
+        ),
+        (
+            KickCmcOptions {
+                edge_tol: -0.1,
+                ..o.clone()
+            },
+            "edge_tol",
+        ),
+        (
+            KickCmcOptions {
+                early_window: 0.0,
+                ..o.clone()
+            },
+            "early_window",
+        ),
+        (
+            KickCmcOptions {
+                clearance_lipschitz: f64::NAN,
+                ..o.clone()
+            },
+            "clearance_lipschitz",
         ),
         (
             KickCmcOptions {

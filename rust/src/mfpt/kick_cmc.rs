@@ -24,7 +24,10 @@
 //!    precursors and these are importance sampled, each from `(1 - d) N(m, s^2) + d N(0, 1)`;
 //! 3. with those slopes fixed, the kick's **fall cells** ([`FallCells`]): a coarse scan of the
 //!    kick from `a` up to its first fall within `horizon` steps, then a fine scan of width
-//!    `cell` from one coarse step below it to `span` above it, the tail beyond one cell;
+//!    `cell` from one coarse step below it to `span` above it, the tail beyond one cell; with
+//!    the **edge search** ([`KickCmcOptions::edge_tol`] > 0), every pair of neighbouring scanned
+//!    kicks whose walks differ (one fell, or a step met the scuff rule differently: a
+//!    [`ScuffMark`]) bisected down to `edge_tol`, its falling pieces added to the cells;
 //! 4. the kick drawn from the nominal law restricted to the cells, or (share `defensive`) the
 //!    nominal law above `a`, or (share `tail_share`, optional) the nominal law above
 //!    `tail_depth` std below the lowest cell (the blind tail); the excursion run honestly from
@@ -49,8 +52,19 @@
 //! Being low in the tail they carry most of `p_f`: a sliver 0.01 std wide at 5.6 std holds
 //! `phi(5.6) 0.01`, 170 times the `Q(6.75)` of the main region behind it. A scan finds the
 //! slivers wider than its cells; the rest are reached only through the defensive share, so a
-//! coarse scan reads low while its weights look light. docs/MODEL.md section 9 has the
-//! measurements.
+//! coarse scan reads low while its weights look light.
+//!
+//! **The edge search finds them by what the walk does, not by grid resolution.** A sliver is
+//! the set of kicks whose toe is above the ground when `theta` passes `theta_c`
+//! ([`crate::walker::WalkerState::clearance_height`] > 0) and then comes down before the toe
+//! clears: one of its edges is where the toe's height at `theta_c` changes sign, the other
+//! where the early strike stops. Either shows as a change of a step's [`ScuffMark`] between
+//! neighbouring scanned kicks, however narrow the sliver, and the bisection follows it to
+//! `edge_tol`. What it cannot see is a sliver whose two ends carry the same marks (a dip that
+//! comes and goes within one cell); the blind tail is there for those, and shows them as heavy
+//! weights. Measured at sigma 0.0075: cells of 0.1 and 0.05 std then read the same `p_f`
+//! (8.17e-13 and 8.28e-13, half-widths 7 %), where without the search each halving of the cell
+//! added about 1e-13. docs/MODEL.md section 9 has the measurements.
 //!
 //! Excursion `i` of the final sample starts at pool entry `i mod states` on stream `(seed,
 //! TAG_KICK, i)`; pilot round `r` (cross-entropy refits of `pre` and `after`) on `(seed,
@@ -61,17 +75,23 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
-use super::entrance::EntrancePool;
+use std::collections::BTreeMap;
+
+use super::entrance::{EntranceOptions, EntrancePool};
 use super::kernel::Kernel;
+use super::process::WalkerProcess;
 use super::stats::{clustered_se, ln_normal_sf, normal_sf, pareto_k};
 use super::tilt::{log_add, upper_tail_draw, Kick, Tilt};
 use super::Stream;
+use super::{empty_reasons, renewal_mfpt, EstimatorRun, MfptResult, Tally};
 use crate::error::{HeadstabError, Result};
-use crate::section::NXI;
+use crate::events::FallReason;
+use crate::section::{StepMapResult, NXI};
 use crate::walker::Walker;
 
 const TAG_KICK: u64 = 0x6b69_636b;
 const TAG_KICK_PILOT: u64 = 0x6b70_696c;
+const TAG_KICK_PLAIN: u64 = 0x6b70_6c6e;
 /// Nominal share of the proposal of each precursor and after-kick slope.
 pub const SLOPE_DEFENSIVE: f64 = 0.1;
 /// Fine cells per step of the coarse scan.
@@ -152,6 +172,19 @@ pub struct KickCmcOptions {
     /// How far below the lowest fall cell the blind tail starts (std, >= 0; not below the
     /// level).
     pub tail_depth: f64,
+    /// Resolution (std) of the **edge search** (0: none): adjacent scanned kicks whose steps met
+    /// the scuff rule differently ([`ScuffMark`]) or of which one fell are bisected down to this
+    /// width, and the falling pieces join the cells. It finds slivers narrower than the cells
+    /// whose ends differ in a mark (module docs).
+    pub edge_tol: f64,
+    /// A heel strike at `theta < theta_c + early_window` (rad, > 0) counts as early in a
+    /// [`ScuffMark`].
+    pub early_window: f64,
+    /// Lipschitz bound (m of the swing toe's height at `theta_c` per rad of kick, >= 0; 0:
+    /// none) under which the edge search also bisects neighbouring kicks whose marks agree but
+    /// whose toe heights at `theta_c`, `h_a` and `h_b` at some step, satisfy `|h_a| + |h_b| <
+    /// L sigma dk`: a sliver inside (the height crossing zero and back) is possible only then.
+    pub clearance_lipschitz: f64,
     /// Proposals of the precursor slopes, oldest first.
     pub pre: Vec<SlopeProposal>,
     /// Proposals of the slopes right after the kick.
@@ -164,9 +197,65 @@ pub struct KickCmcOptions {
     pub max_excursion_steps: u64,
     /// A return needs a previous exit from the kernel.
     pub require_exit: bool,
+    /// Start states of the excursions ([`mfpt_kick`] builds the pool with them).
+    pub entrance: EntranceOptions,
+    /// Plain excursions (every slope nominal) for `n_l` (>= 2).
+    pub n_l_excursions: u64,
 }
 
+/// Plain excursions for `n_l` of [`KickCmcOptions::model_b`].
+pub const DEFAULT_N_L_EXCURSIONS: u64 = 4000;
+/// Final excursions of [`KickCmcOptions::model_b`].
+pub const DEFAULT_EXCURSIONS: u64 = 800;
+/// Level (rad) of [`KickCmcOptions::model_b`]: half Model B's flat-ground fall threshold at the
+/// limit cycle ([`super::threshold`]).
+pub const DEFAULT_LEVEL_RAD: f64 = 0.033;
+/// Fine-cell width (std) of [`KickCmcOptions::model_b`].
+pub const DEFAULT_CELL: f64 = 0.1;
+/// Edge-search resolution (std) of [`KickCmcOptions::model_b`].
+pub const DEFAULT_EDGE_TOL: f64 = 0.002;
+/// Blind-tail share and depth (std) of [`KickCmcOptions::model_b`].
+pub const DEFAULT_TAIL: (f64, f64) = (0.2, 1.5);
+/// Early-strike window (rad) of [`KickCmcOptions::model_b`]: with the contract's `theta_c` of
+/// 0.1 rad, a strike below 0.2 rad (the limit cycle's is at 0.507).
+pub const DEFAULT_EARLY_WINDOW: f64 = 0.1;
+
 impl KickCmcOptions {
+    /// The options measured on Model B (docs/MODEL.md section 9) at texture `sigma` (rad): level
+    /// [`DEFAULT_LEVEL_RAD`], cells of [`DEFAULT_CELL`] with the edge search at
+    /// [`DEFAULT_EDGE_TOL`] and the blind tail [`DEFAULT_TAIL`], falls counted within 4 steps of
+    /// the kick, the precursor and after-kick proposals started on the fall path of section 9
+    /// (-0.35, -1.55, -1.58 std before the kick, -1.2 and +2.2 after it at sigma 0.0075, in
+    /// radians as `0.0075 / sigma` std) and refitted in two pilot rounds of 400 excursions.
+    pub fn model_b(sigma: f64, seed: u64) -> Self {
+        let s = 0.0075 / sigma;
+        let prop = |m: f64, scale: f64| SlopeProposal { mean: m * s, scale };
+        KickCmcOptions {
+            sigma,
+            excursions: DEFAULT_EXCURSIONS,
+            seed,
+            level: DEFAULT_LEVEL_RAD / sigma,
+            k_max: 14.0,
+            horizon: 4,
+            cell: DEFAULT_CELL,
+            span: 1.2,
+            defensive: 0.1,
+            tail_share: DEFAULT_TAIL.0,
+            tail_depth: DEFAULT_TAIL.1,
+            edge_tol: DEFAULT_EDGE_TOL,
+            early_window: DEFAULT_EARLY_WINDOW,
+            clearance_lipschitz: 0.0,
+            pre: vec![prop(-0.35, 1.0), prop(-1.55, 1.0), prop(-1.58, 1.1)],
+            after: vec![prop(-1.2, 0.8), prop(2.2, 0.8)],
+            pilot_rounds: 2,
+            pilot: 400,
+            max_excursion_steps: 100_000,
+            require_exit: true,
+            entrance: EntranceOptions::default(),
+            n_l_excursions: DEFAULT_N_L_EXCURSIONS,
+        }
+    }
+
     /// Whether the options are usable.
     pub fn check(&self) -> Result<()> {
         let bad = |name: &str, what: &str| Err(HeadstabError::arg(name, what.to_string()));
@@ -175,6 +264,9 @@ impl KickCmcOptions {
         }
         if self.excursions < 2 {
             return bad("excursions", "must be >= 2");
+        }
+        if self.n_l_excursions < 2 {
+            return bad("n_l_excursions", "must be >= 2");
         }
         if !(self.level.is_finite() && self.k_max.is_finite() && self.k_max > self.level) {
             return bad("k_max", "must be finite and above level");
@@ -198,6 +290,15 @@ impl KickCmcOptions {
                 "tail_share",
                 "tail_share must be in [0, 1 - defensive), tail_depth finite and >= 0",
             );
+        }
+        if !(self.edge_tol.is_finite() && self.edge_tol >= 0.0) {
+            return bad("edge_tol", "must be finite and >= 0");
+        }
+        if !(self.early_window.is_finite() && self.early_window > 0.0) {
+            return bad("early_window", "must be finite and > 0");
+        }
+        if !(self.clearance_lipschitz.is_finite() && self.clearance_lipschitz >= 0.0) {
+            return bad("clearance_lipschitz", "must be finite and >= 0");
         }
         let ok = |p: &SlopeProposal| p.mean.is_finite() && p.scale.is_finite() && p.scale > 0.0;
         if !self.pre.iter().chain(&self.after).all(ok) {
@@ -258,6 +359,11 @@ impl FallCells {
     }
 
     /// `ln` of the nominal mass of all cells.
+    /// Whether the kick `k` (std) lies in a cell.
+    pub fn contains(&self, k: f64) -> bool {
+        self.cells.iter().any(|&(lo, hi)| k >= lo && k < hi)
+    }
+
     pub fn ln_total(&self) -> f64 {
         self.ln_total
     }
@@ -301,7 +407,7 @@ impl FallCells {
             return ln_q_level;
         }
         let tail_share = self.tail.map_or(0.0, |t| t.1);
-        let inside = self.cells.iter().any(|&(lo, hi)| k >= lo && k < hi);
+        let inside = self.contains(k);
         let mut ln_q = defensive.ln() - ln_q_level;
         if inside {
             ln_q = log_add(ln_q, (1.0 - defensive - tail_share).ln() - self.ln_total);
@@ -322,9 +428,12 @@ pub struct KickCmcRun {
     pub p_f: f64,
     /// Its standard error (clustered on start states).
     pub se: f64,
-    /// Mean steps of the base paths that returned (`n_l`; their draws are truncated at the
-    /// level, which shortens them by a relative `O(n_l Q(a))`).
+    /// Mean steps of the plain excursions that returned (`n_l`: every slope nominal,
+    /// [`KickCmcOptions::n_l_excursions`] of them from the same pool).
     pub n_l: f64,
+    /// Mean steps of the base paths that returned (their draws truncated at the level, which
+    /// shortens them: a check on `n_l`, not used).
+    pub n_l_truncated: f64,
     /// Score-weighted mean steps of the falls (`n_f`).
     pub n_f: f64,
     /// `MFPT = r n_l + n_f`, `r = (1 - p_f) / p_f`.
@@ -345,6 +454,138 @@ pub struct KickCmcRun {
     pub after: Vec<SlopeProposal>,
     /// The per-excursion scores.
     pub scores: Vec<f64>,
+    /// The per-excursion score-weighted fall lengths (their sum over the scores' is `n_f`).
+    pub fall_lengths: Vec<f64>,
+    /// Standard error of `n_l`.
+    pub se_n_l: f64,
+    /// Plain excursions that returned (of [`KickCmcOptions::n_l_excursions`]).
+    pub returns: u64,
+    /// Excursions stopped by the step cap.
+    pub censored: u64,
+    /// Falls of the final sample's honest runs and base paths, by reason
+    /// ([`FallReason::ALL`] order; counts, not weights).
+    pub fall_reasons: [u64; 4],
+    /// Step-map calls of the pilot rounds.
+    pub pilot_step_maps: u64,
+    /// The share of `p_f` carried by kicks outside the scans' cells (falls the scans did not
+    /// find, reached by the defensive share or the blind tail).
+    pub outside_share: f64,
+}
+
+/// How one step met the scuff rule (MODEL.md section 5), the signature the edge search compares
+/// between kicks: a fall sliver begins where one of these changes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ScuffMark {
+    /// The swing toe was above the ground when `theta` passed `theta_c` (`None`: it never did).
+    pub toe_above_at_clearance: Option<bool>,
+    /// The step ended in a heel strike at `theta` below the early window's end.
+    pub early_strike: bool,
+}
+
+impl ScuffMark {
+    /// The mark of a step that ended with `res` at the section state `next`, a heel strike at
+    /// `theta < early_theta` (rad) counting as early.
+    pub fn of(res: &StepMapResult, next: &[f64; NXI], early_theta: f64) -> Self {
+        ScuffMark {
+            toe_above_at_clearance: res.clearance_height.map(|h| h > 0.0),
+            early_strike: res.fall.is_none() && next[0] < early_theta,
+        }
+    }
+}
+
+/// A scanned kick: whether its walk fell and the marks of its steps.
+#[derive(Debug, Clone, PartialEq)]
+struct Probe {
+    fell: bool,
+    marks: Vec<ScuffMark>,
+    /// Each step's swing-toe height at `theta_c` (m).
+    heights: Vec<Option<f64>>,
+}
+
+impl Probe {
+    /// Whether two walks differ in their fall or in a mark before their first difference.
+    fn differs(&self, other: &Probe) -> bool {
+        self.fell != other.fell || self.marks.iter().zip(&other.marks).any(|(a, b)| a != b)
+    }
+
+    /// Whether, at a step both walks reach with equal marks, the toe's heights at `theta_c`
+    /// are so close to the ground that a height changing by at most `bound` (m) between the two
+    /// kicks could have crossed it and come back: `|h_a| + |h_b| < bound`.
+    fn may_hide(&self, other: &Probe, bound: f64) -> bool {
+        let steps = self.marks.iter().zip(&other.marks);
+        let heights = self.heights.iter().zip(&other.heights);
+        for ((ma, mb), (ha, hb)) in steps.zip(heights) {
+            if ma != mb {
+                return false;
+            }
+            if let (Some(ha), Some(hb)) = (ha, hb) {
+                if ha.abs() + hb.abs() < bound {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+}
+
+/// Bisect `[a, b]` (scanned kicks whose walks differ) down to pieces no wider than `tol`,
+/// recursing into every half whose ends differ, or `may_hide` a sliver by the Lipschitz bound
+/// `lipschitz` (m of toe height per std of kick; 0: not used); the pieces with a falling end,
+/// and halves whose ends fell alike, go to `out`.
+fn bisect_edges(
+    a: &(f64, Probe),
+    b: &(f64, Probe),
+    tol: f64,
+    lipschitz: f64,
+    probe: &mut impl FnMut(f64) -> Result<Probe>,
+    out: &mut Vec<(f64, f64)>,
+) -> Result<()> {
+    let mut stack = vec![(a.clone(), b.clone())];
+    while let Some((l, r)) = stack.pop() {
+        if r.0 - l.0 <= tol {
+            if l.1.fell || r.1.fell {
+                out.push((l.0, r.0));
+            }
+            continue;
+        }
+        let m = 0.5 * (l.0 + r.0);
+        let mid = (m, probe(m)?);
+        for (u, v) in [(l, mid.clone()), (mid, r)] {
+            if needs_search(&u, &v, lipschitz) {
+                stack.push((u, v));
+            } else if u.1.fell && v.1.fell {
+                out.push((u.0, v.0));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether the edge search must look between two scanned kicks: their walks differ, or (with a
+/// Lipschitz bound `lipschitz` > 0, m per std) a sliver may hide between them.
+fn needs_search(a: &(f64, Probe), b: &(f64, Probe), lipschitz: f64) -> bool {
+    a.1.differs(&b.1) || (lipschitz > 0.0 && a.1.may_hide(&b.1, lipschitz * (b.0 - a.0)))
+}
+
+/// The union of two sets of intervals as disjoint intervals in order.
+fn merge_cells(a: Vec<(f64, f64)>, b: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    let mut all: Vec<(f64, f64)> = a.into_iter().chain(b).collect();
+    all.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut out: Vec<(f64, f64)> = Vec::with_capacity(all.len());
+    for c in all {
+        match out.last_mut() {
+            Some(last) if c.0 <= last.1 => last.1 = last.1.max(c.1),
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
+fn reason_index(why: FallReason) -> usize {
+    FallReason::ALL
+        .iter()
+        .position(|r| *r == why)
+        .expect("every reason is listed")
 }
 
 fn std_normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -352,8 +593,10 @@ fn std_normal(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 enum End {
-    Fall(u64),
-    Return,
+    /// The walker fell at this many draws, for this reason.
+    Fall(u64, FallReason),
+    /// Back in the kernel after this many draws.
+    Return(u64),
     Censored,
 }
 
@@ -361,7 +604,14 @@ enum End {
 struct ExScore {
     y: f64,
     y_len: f64,
+    /// The part of `y` from kicks outside the scan's cells (drawn by the defensive share or the
+    /// blind tail: falls the scan did not find).
+    y_outside: f64,
     returned: Option<u64>,
+    /// The base path reached the step cap.
+    capped: bool,
+    /// The evaluations' and base path's falls by reason ([`FallReason::ALL`] order).
+    reasons: [u64; 4],
     evaluations: u64,
     maps: u64,
     fit_w: f64,
@@ -380,7 +630,7 @@ struct Ctx<'a> {
 
 /// One step of an excursion.
 enum Step {
-    Fell,
+    Fell(FallReason),
     Returned,
     /// The next pre-impact state and whether the excursion has left the kernel.
     Moved([f64; NXI], bool),
@@ -389,16 +639,72 @@ enum Step {
 impl Ctx<'_> {
     /// One step from `x` onto a slope of `e` std (`left`: the excursion has left the kernel).
     fn advance(&self, x: &[f64; NXI], left: bool, e: f64, maps: &mut u64) -> Result<Step> {
+        Ok(self.advance_marked(x, left, e, maps)?.0)
+    }
+
+    /// [`Ctx::advance`] with the step's [`ScuffMark`] and the toe's height at `theta_c` (m).
+    fn advance_marked(
+        &self,
+        x: &[f64; NXI],
+        left: bool,
+        e: f64,
+        maps: &mut u64,
+    ) -> Result<(Step, ScuffMark, Option<f64>)> {
         let (res, next) = self.walker.step_map(x, self.o.sigma * e)?;
         *maps += 1;
-        if res.fall.is_some() {
-            return Ok(Step::Fell);
+        let theta_c = self.walker.params().theta_c;
+        let mark = ScuffMark::of(&res, &next, theta_c + self.o.early_window);
+        let h = res.clearance_height;
+        if let Some(f) = res.fall {
+            return Ok((Step::Fell(f.reason), mark, h));
         }
         let d = self.kernel.distance(&next);
         if d < self.kernel.d0 && (left || !self.o.require_exit) {
-            return Ok(Step::Returned);
+            return Ok((Step::Returned, mark, h));
         }
-        Ok(Step::Moved(next, left || d >= self.kernel.d0))
+        Ok((Step::Moved(next, left || d >= self.kernel.d0), mark, h))
+    }
+
+    /// The deterministic walk of a scan from `x` on the slopes `draws` (then flat ground) to the
+    /// end of the excursion or `limit` draws: whether it fell and its steps' marks.
+    #[allow(clippy::too_many_arguments)]
+    fn probe(
+        &self,
+        x: &[f64; NXI],
+        mut left: bool,
+        mut t: u64,
+        draws: &[f64],
+        limit: u64,
+        maps: &mut u64,
+    ) -> Result<Probe> {
+        let mut x = *x;
+        let mut marks = Vec::with_capacity(draws.len());
+        let mut heights = Vec::with_capacity(draws.len());
+        for &e in draws.iter().chain(std::iter::repeat(&0.0)) {
+            if t >= limit {
+                break;
+            }
+            t += 1;
+            let (step, mark, height) = self.advance_marked(&x, left, e, maps)?;
+            marks.push(mark);
+            heights.push(height);
+            match step {
+                Step::Fell(_) => {
+                    return Ok(Probe {
+                        fell: true,
+                        marks,
+                        heights,
+                    })
+                }
+                Step::Returned => break,
+                Step::Moved(next, l) => (x, left) = (next, l),
+            }
+        }
+        Ok(Probe {
+            fell: false,
+            marks,
+            heights,
+        })
     }
 
     /// Walk from `x` (pre-impact; `left`: the excursion has left the kernel; `t` draws made)
@@ -424,8 +730,8 @@ impl Ctx<'_> {
             j += 1;
             t += 1;
             match self.advance(&x, left, e, maps)? {
-                Step::Fell => return Ok(End::Fall(t - 1)),
-                Step::Returned => return Ok(End::Return),
+                Step::Fell(why) => return Ok(End::Fall(t - 1, why)),
+                Step::Returned => return Ok(End::Return(t)),
                 Step::Moved(next, l) => (x, left) = (next, l),
             }
         }
@@ -442,18 +748,21 @@ impl Ctx<'_> {
     ) -> Result<FallCells> {
         let o = self.o;
         let limit = (t + draws.len() as u64).min(o.max_excursion_steps);
-        let mut falls_at = |k: f64, maps: &mut u64| -> Result<bool> {
+        let mut seen: Vec<(f64, Probe)> = Vec::new();
+        let mut probe_at = |k: f64, maps: &mut u64, seen: &mut Vec<(f64, Probe)>| -> Result<bool> {
             draws[0] = k;
-            Ok(matches!(
-                self.run(x, left, t, draws, || 0.0, limit, maps)?,
-                End::Fall(_)
-            ))
+            let pr = self.probe(x, left, t, draws, limit, maps)?;
+            let fell = pr.fell;
+            if o.edge_tol > 0.0 {
+                seen.push((k, pr));
+            }
+            Ok(fell)
         };
         let hc = o.cell * COARSE as f64;
         let mut first = None;
         let mut g = o.level;
         while g <= o.k_max {
-            if falls_at(g, maps)? {
+            if probe_at(g, maps, &mut seen)? {
                 first = Some(g);
                 break;
             }
@@ -462,11 +771,11 @@ impl Ctx<'_> {
         let mut cells: Vec<(f64, f64)> = Vec::new();
         if let Some(fc) = first {
             let mut g = (fc - hc).max(o.level);
-            let mut prev = g == fc || falls_at(g, maps)?;
+            let mut prev = g == fc || probe_at(g, maps, &mut seen)?;
             let stop = (fc + o.span).min(o.k_max);
             while g < stop {
                 let g2 = g + o.cell;
-                let f2 = falls_at(g2, maps)?;
+                let f2 = probe_at(g2, maps, &mut seen)?;
                 if prev || f2 {
                     match cells.last_mut() {
                         Some(c) if c.1 == g => c.1 = g2,
@@ -480,6 +789,24 @@ impl Ctx<'_> {
                 Some(c) if c.1 == g => c.1 = f64::INFINITY,
                 _ => cells.push((g, f64::INFINITY)),
             }
+        }
+        if o.edge_tol > 0.0 {
+            seen.sort_by(|a, b| a.0.total_cmp(&b.0));
+            seen.dedup_by(|a, b| a.0 == b.0);
+            let mut probe = |k: f64, maps: &mut u64| -> Result<Probe> {
+                draws[0] = k;
+                self.probe(x, left, t, draws, limit, maps)
+            };
+            let lipschitz = o.clearance_lipschitz * o.sigma;
+            let mut found = Vec::new();
+            for pair in seen.windows(2) {
+                let (a, b) = (&pair[0], &pair[1]);
+                if needs_search(a, b, lipschitz) {
+                    let mut pr = |k| probe(k, maps);
+                    bisect_edges(a, b, o.edge_tol, lipschitz, &mut pr, &mut found)?;
+                }
+            }
+            cells = merge_cells(cells, found);
         }
         let lowest = cells.first().map_or(o.level, |c| c.0);
         Ok(FallCells::new(cells).with_tail((lowest - o.tail_depth).max(o.level), o.tail_share))
@@ -545,10 +872,14 @@ impl Ctx<'_> {
             o.max_excursion_steps,
             &mut out.maps,
         )?;
-        if let End::Fall(len) = end {
+        if let End::Fall(len, why) = end {
+            out.reasons[reason_index(why)] += 1;
             let s = (ln_w + ln_p + ln_k + ln_u).exp();
             out.y += s;
             out.y_len += s * len as f64;
+            if !cells.contains(k) {
+                out.y_outside += s;
+            }
             if n_pre == np {
                 out.fit_w += s;
                 out.fit_n += 1;
@@ -572,7 +903,10 @@ impl Ctx<'_> {
         let mut out = ExScore {
             y: 0.0,
             y_len: 0.0,
+            y_outside: 0.0,
             returned: None,
+            capped: true,
+            reasons: [0; 4],
             evaluations: 0,
             maps: 0,
             fit_w: 0.0,
@@ -596,12 +930,15 @@ impl Ctx<'_> {
             ln_w += ln_keep;
             t += 1;
             match self.advance(&x, left, e, &mut out.maps)? {
-                Step::Fell => {
+                Step::Fell(why) => {
+                    out.capped = false;
+                    out.reasons[reason_index(why)] += 1;
                     out.y += ln_w.exp();
                     out.y_len += ln_w.exp() * (t - 1) as f64;
                     break;
                 }
                 Step::Returned => {
+                    out.capped = false;
                     out.returned = Some(t);
                     break;
                 }
@@ -610,6 +947,37 @@ impl Ctx<'_> {
         }
         crate::cancel::tick();
         Ok(out)
+    }
+
+    /// The lengths of the returning ones among [`KickCmcOptions::n_l_excursions`] plain
+    /// excursions (every slope nominal) from the pool, excursion `i` from entry `i mod states`
+    /// on stream `(seed, TAG_KICK_PLAIN, i)`.
+    fn plain_returns(&self, pool: &EntrancePool) -> Result<Vec<u64>> {
+        let o = self.o;
+        crate::cancel::check()?;
+        let ends: Vec<Option<u64>> = (0..o.n_l_excursions)
+            .into_par_iter()
+            .map(|i| -> Result<Option<u64>> {
+                let start = pool.start(i);
+                let mut rng = Stream::derive(o.seed, &[TAG_KICK_PLAIN, i]).rng();
+                let left = self.kernel.distance(start) >= self.kernel.d0;
+                let mut maps = 0;
+                let end = self.run(
+                    start,
+                    left,
+                    0,
+                    &[],
+                    || std_normal(&mut rng),
+                    o.max_excursion_steps,
+                    &mut maps,
+                )?;
+                Ok(match end {
+                    End::Return(len) => Some(len),
+                    _ => None,
+                })
+            })
+            .collect::<Result<_>>()?;
+        Ok(ends.into_iter().flatten().collect())
     }
 
     fn sample(
@@ -635,6 +1003,9 @@ pub struct KickStep {
     pub theta: f64,
     /// Whether the walker fell during it.
     pub fell: bool,
+    /// The swing toe's height (m) when `theta` passed `theta_c`
+    /// ([`crate::walker::WalkerState::clearance_height`]).
+    pub clearance_height: Option<f64>,
 }
 
 /// The steps from the pre-impact state `x` onto a kick of `kick` std and then the slopes
@@ -658,6 +1029,7 @@ pub fn kick_steps(
             period: res.period,
             theta: next[0],
             fell,
+            clearance_height: res.clearance_height,
         });
         if fell {
             break;
@@ -700,6 +1072,7 @@ pub fn kick_cmc(
 ) -> Result<KickCmcRun> {
     o.check()?;
     let (mut pre, mut after) = (o.pre.clone(), o.after.clone());
+    let mut pilot_maps = 0u64;
     for r in 0..o.pilot_rounds {
         let cx = Ctx {
             walker,
@@ -711,6 +1084,7 @@ pub fn kick_cmc(
         let s = cx.sample(pool, o.pilot, |i| {
             Stream::derive(o.seed, &[TAG_KICK_PILOT, r, i])
         })?;
+        pilot_maps += s.iter().map(|x| x.maps).sum::<u64>();
         if let Some(fit) = refit(&s, pre.len() + after.len()) {
             let (p, a) = fit.split_at(pre.len());
             (pre, after) = (p.to_vec(), a.to_vec());
@@ -733,7 +1107,17 @@ pub fn kick_cmc(
     let p_f = s1 / n;
     let positive: Vec<f64> = y.iter().copied().filter(|v| *v > 0.0).collect();
     let rets: Vec<u64> = scores.iter().filter_map(|s| s.returned).collect();
-    let n_l = rets.iter().sum::<u64>() as f64 / rets.len().max(1) as f64;
+    let n_l_truncated = rets.iter().sum::<u64>() as f64 / rets.len().max(1) as f64;
+    let plain = cx.plain_returns(pool)?;
+    let nr = plain.len().max(1) as f64;
+    let n_l = plain.iter().sum::<u64>() as f64 / nr;
+    let var_l = plain.iter().map(|&l| (l as f64 - n_l).powi(2)).sum::<f64>() / (nr - 1.0).max(1.0);
+    let mut fall_reasons = [0u64; 4];
+    for sc in &scores {
+        for (a, b) in fall_reasons.iter_mut().zip(sc.reasons) {
+            *a += b;
+        }
+    }
     let n_f = scores.iter().map(|s| s.y_len).sum::<f64>() / s1;
     Ok(KickCmcRun {
         p_f,
@@ -749,7 +1133,111 @@ pub fn kick_cmc(
         pre,
         after,
         scores: y,
+        fall_lengths: scores.iter().map(|s| s.y_len).collect(),
+        n_l_truncated,
+        se_n_l: (var_l / nr).sqrt(),
+        returns: plain.len() as u64,
+        censored: scores.iter().filter(|s| s.capped).count() as u64,
+        fall_reasons,
+        pilot_step_maps: pilot_maps,
+        outside_share: scores.iter().map(|s| s.y_outside).sum::<f64>() / s1,
     })
+}
+
+/// The MFPT of the walker `walker` (Model B with the paper PD: the proposals of
+/// [`KickCmcOptions::model_b`] follow its fall path) from its limit cycle `xi_l` by renewal
+/// over the kernel `kernel`, the per-excursion fall probability by [`kick_cmc`] on an entrance
+/// pool built with `o.entrance`: `MFPT = r n_l + n_f` with the delta-method log-normal interval
+/// of importance sampling. Diagnostics: those of [`super::importance`] where they mean the same
+/// (`p_f`, `p_f_se`, `n_l`, `n_f`, `ess_falls`, `pareto_k`), and the scan's counters. Its
+/// `ess_falls` and `pareto_k` are the weight diagnostics the blind tail makes informative: a
+/// fall sliver the scans miss enters the sample as a heavy weight (docs/MODEL.md section 9).
+/// `n_l` is that of [`KickCmcOptions::n_l_excursions`] plain excursions from the same pool.
+pub fn mfpt_kick(
+    walker: &Walker,
+    xi_l: &[f64; NXI],
+    kernel: &Kernel,
+    o: &KickCmcOptions,
+) -> Result<MfptResult> {
+    o.check()?;
+    let proc_ = WalkerProcess::new(walker, o.sigma)?;
+    let run = EstimatorRun::start(
+        &proc_,
+        xi_l,
+        o.seed,
+        &[
+            ("excursions", o.excursions, 2),
+            ("max_excursion_steps", o.max_excursion_steps, 1),
+        ],
+    )?;
+    let pool = EntrancePool::build(
+        &proc_,
+        xi_l,
+        kernel,
+        &o.entrance,
+        o.seed,
+        o.require_exit,
+        o.max_excursion_steps,
+    )?;
+    let r = kick_cmc(walker, kernel, &pool, o)?;
+    let s1: f64 = r.scores.iter().sum();
+    let se_f = if s1 > 0.0 {
+        let ss: f64 = r
+            .scores
+            .iter()
+            .zip(&r.fall_lengths)
+            .map(|(y, l)| (l - r.n_f * y).powi(2))
+            .sum();
+        ss.sqrt() / s1
+    } else {
+        0.0
+    };
+    let (estimate, ci95, ratio) =
+        renewal_mfpt((r.p_f, r.se, 1.0), (r.n_l, r.se_n_l), (r.n_f, se_f));
+    let diagnostics = BTreeMap::from([
+        ("p_f".to_string(), r.p_f),
+        ("p_f_se".into(), r.se),
+        ("p_f_rel_se".into(), r.se / r.p_f),
+        ("r".into(), ratio),
+        ("n_l".into(), r.n_l),
+        ("n_f".into(), r.n_f),
+        ("n_l_se".into(), r.se_n_l),
+        ("n_l_truncated".into(), r.n_l_truncated),
+        ("returns".into(), r.returns as f64),
+        ("ess_falls".into(), r.ess),
+        ("outside_share".into(), r.outside_share),
+        ("pareto_k".into(), r.pareto_k),
+        ("positive_scores".into(), r.positive as f64),
+        ("kick_evaluations".into(), r.evaluations as f64),
+        ("step_maps".into(), (r.step_maps + r.pilot_step_maps) as f64),
+        ("level_std".into(), o.level),
+        ("cell".into(), o.cell),
+        ("edge_tol".into(), o.edge_tol),
+        ("tail_share".into(), o.tail_share),
+        ("d0".into(), kernel.d0),
+        ("entrance_states".into(), pool.len() as f64),
+        ("entrance_generations".into(), pool.generations as f64),
+    ]);
+    let mut fall_reasons = empty_reasons();
+    for (why, n) in FallReason::ALL.iter().zip(r.fall_reasons) {
+        fall_reasons.insert(why.name().to_string(), n);
+    }
+    let tally = Tally {
+        episodes: o.pilot_rounds * o.pilot + o.excursions + o.n_l_excursions,
+        falls: r.fall_reasons.iter().sum(),
+        censored: r.censored,
+        total_steps: pool.steps + r.step_maps + r.pilot_step_maps,
+        fall_reasons,
+    };
+    let notes = vec![
+        format!(
+            "kick: conditional Monte Carlo over the first slope above {:.2} std, {} pilot \
+             rounds of {}, cells {} std, edge search {} std, blind tail {}/{} std",
+            o.level, o.pilot_rounds, o.pilot, o.cell, o.edge_tol, o.tail_share, o.tail_depth
+        ),
+        "MFPT = r n_l + n_f; 95% CI log-normal, delta method".into(),
+    ];
+    Ok(run.finish("rare_kick", (estimate, ci95), tally, diagnostics, notes))
 }
 
 #[cfg(test)]
@@ -802,6 +1290,92 @@ mod tests {
                 "box {b}: {mean:e} +- {se:e} against {exact:e}"
             );
         }
+    }
+
+    /// The edge search finds a fall sliver far narrower than the scan's spacing when a mark
+    /// changes at one of its edges, to within the tolerance, and nothing where the ends agree:
+    /// a synthetic walk whose toe is above the ground at `theta_c` for kicks above 5.303 std,
+    /// strikes early on `[5.303, 5.317)` and falls there and above 6.
+    #[test]
+    fn edge_search_brackets_a_narrow_sliver() {
+        let probe = |k: f64| -> Result<Probe> {
+            let early = (5.303..5.317).contains(&k);
+            let mark = ScuffMark {
+                toe_above_at_clearance: Some(k > 5.303),
+                early_strike: early,
+            };
+            Ok(Probe {
+                fell: early || k >= 6.0,
+                marks: vec![ScuffMark::default(), mark],
+                heights: vec![None, Some(k - 5.303)],
+            })
+        };
+        let tol = 1e-3;
+        let (a, b) = ((5.2, probe(5.2).unwrap()), (5.6, probe(5.6).unwrap()));
+        assert!(a.1.differs(&b.1));
+        let mut found = Vec::new();
+        let mut calls = 0;
+        let mut counted = |k: f64| {
+            calls += 1;
+            probe(k)
+        };
+        bisect_edges(&a, &b, tol, 0.0, &mut counted, &mut found).unwrap();
+        let cells = merge_cells(vec![(6.0, f64::INFINITY)], found);
+        assert_eq!(cells.len(), 2, "{cells:?}");
+        let (lo, hi) = cells[0];
+        assert!(lo <= 5.303 && lo > 5.303 - tol, "{cells:?}");
+        assert!(hi >= 5.317 && hi < 5.317 + tol, "{cells:?}");
+        assert_eq!(cells[1], (6.0, f64::INFINITY));
+        // two edges, each found in about log2(0.4 / tol) halvings
+        assert!(calls <= 24, "{calls} probes");
+        // ends that agree are not searched
+        let (c, d) = ((5.4, probe(5.4).unwrap()), (5.6, probe(5.6).unwrap()));
+        assert!(!c.1.differs(&d.1));
+        assert!(!needs_search(&c, &d, 0.0));
+    }
+
+    /// The Lipschitz rule: a sliver whose two ends carry the same marks (the toe's height at
+    /// `theta_c` rising through zero and falling back inside one interval, `h(k) = 0.004 -
+    /// |k - 5.3|` m, above the ground on `(5.296, 5.304)`, striking early on `[5.296, 5.300)`)
+    /// is invisible to the marks and found under a bound `L` of 1 m per std (the true slope),
+    /// whose rule `|h_a| + |h_b| < L dk` holds between 5.2 and 5.6; a bound too small to allow a
+    /// return to the ground (1e-3) does not search.
+    #[test]
+    fn lipschitz_rule_finds_a_sliver_the_marks_miss() {
+        let probe = |k: f64| -> Result<Probe> {
+            let h = 0.004 - (k - 5.3).abs();
+            let early = (5.296..5.300).contains(&k);
+            let mark = ScuffMark {
+                toe_above_at_clearance: Some(h > 0.0),
+                early_strike: early,
+            };
+            Ok(Probe {
+                fell: early,
+                marks: vec![mark],
+                heights: vec![Some(h)],
+            })
+        };
+        let (a, b) = ((5.2, probe(5.2).unwrap()), (5.6, probe(5.6).unwrap()));
+        assert!(!a.1.differs(&b.1));
+        assert!(!needs_search(&a, &b, 1e-3));
+        assert!(needs_search(&a, &b, 1.0));
+        let mut found = Vec::new();
+        bisect_edges(&a, &b, 5e-4, 1.0, &mut |k| probe(k), &mut found).unwrap();
+        let cells = merge_cells(Vec::new(), found);
+        assert_eq!(cells.len(), 1, "{cells:?}");
+        let (lo, hi) = cells[0];
+        assert!((5.296 - 5e-4..=5.296).contains(&lo), "{cells:?}");
+        assert!((5.300..5.300 + 5e-4).contains(&hi), "{cells:?}");
+    }
+
+    /// Merged cells: overlapping and touching intervals joined, the rest kept, in order.
+    #[test]
+    fn cells_merge_by_hand() {
+        let m = merge_cells(
+            vec![(1.0, 2.0), (5.0, f64::INFINITY)],
+            vec![(1.5, 2.5), (2.5, 3.0), (0.2, 0.3), (6.0, 7.0)],
+        );
+        assert_eq!(m, vec![(0.2, 0.3), (1.0, 3.0), (5.0, f64::INFINITY)]);
     }
 
     /// A slope proposal's log ratio is the log of `phi / q` with `q` its mixture density,

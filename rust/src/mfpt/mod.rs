@@ -44,6 +44,13 @@
 //!   exact MFPT of a rare AR(1) chain and direct Monte Carlo on Model B at sigma 0.02 and
 //!   0.0175; below sigma 0.015 its runs' estimates spread widely and it is flagged
 //!   (docs/MODEL.md section 9).
+//! - [`kick_cmc`] ([`mfpt_kick()`], `rare_method = "kick"` in Python; `method = "rare_kick"`):
+//!   renewal + conditional Monte Carlo over the first large slope of an excursion (the kick),
+//!   drawn from the nominal law restricted to the kicks that fell the walker, found by a scan
+//!   whose edge search follows the fall slivers of the scuff rule (MODEL.md section 5) however
+//!   narrow; the slopes around it importance sampled. Model B with the paper PD only (its
+//!   proposals start on that walker's fall path). Where importance sampling's weights turn
+//!   heavy-tailed (sigma <= 0.01), its weights stay light (docs/MODEL.md section 9).
 //!
 //! - [`mesh`] ([`mfpt_mesh()`], `method = "mesh"`): Byl and Tedrake's mesh method, no sampling:
 //!   the step-to-step chain discretised on a grid of the leading principal directions of the
@@ -100,6 +107,7 @@ pub use entrance::{EntranceOptions, EntrancePool};
 pub use fall_paths::FallPath;
 pub use importance::{rare_is, rare_is_threshold, IsGrowth, IsOptions, IsProposal};
 pub use kernel::{walker_kernel, Kernel};
+pub use kick_cmc::{mfpt_kick, KickCmcOptions};
 pub use mesh::{mfpt_mesh, MeshOptions};
 pub use path_template::PathTemplate;
 pub use process::{StepOutcome, StepProcess, Stream, WalkerProcess};

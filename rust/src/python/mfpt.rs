@@ -21,9 +21,9 @@ use crate::mfpt::direct::{run_one, summarize, Episode};
 use crate::mfpt::importance::{SigmaLadder, DEFAULT_LADDER_RATIO, DEFAULT_REPLICATES};
 use crate::mfpt::kernel::{linearized_covariance, DEFAULT_Q, DEFAULT_RANK_TOL};
 use crate::mfpt::{
-    mfpt_ams, mfpt_subset, rare_is, rare_is_threshold, renewal, threshold, walker_kernel,
-    AmsOptions, IsGrowth, IsOptions, IsProposal, MfptResult, RenewalOptions, Stream, SubsetOptions,
-    ThresholdProposal, WalkerProcess,
+    mfpt_ams, mfpt_kick, mfpt_subset, rare_is, rare_is_threshold, renewal, threshold,
+    walker_kernel, AmsOptions, IsGrowth, IsOptions, IsProposal, KickCmcOptions, MfptResult,
+    RenewalOptions, Stream, SubsetOptions, ThresholdProposal, WalkerProcess,
 };
 use crate::model::Model;
 use crate::params::WalkerParams;
@@ -436,11 +436,13 @@ struct KernelOptions {
     ams: AmsOptions,
     subset: SubsetOptions,
     is: IsOptions,
+    kick: KickCmcOptions,
 }
 
 fn kernel_options(
     py: Python<'_>,
     seed: u64,
+    sigma: f64,
     opts: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<KernelOptions> {
     let mut k = KernelOptions {
@@ -466,6 +468,7 @@ fn kernel_options(
             seed,
             ..IsOptions::default()
         },
+        kick: KickCmcOptions::model_b(sigma, seed),
     };
     let Some(opts) = opts else { return Ok(k) };
     for (key, value) in opts.iter() {
@@ -485,6 +488,7 @@ fn kernel_options(
                 let n = int(&value)?;
                 k.renewal.excursions = n;
                 k.is.excursions = n;
+                k.kick.excursions = n;
             }
             "max_excursion_steps" => {
                 let n = int(&value)?;
@@ -492,6 +496,7 @@ fn kernel_options(
                 k.ams.max_excursion_steps = n;
                 k.subset.max_excursion_steps = n;
                 k.is.max_excursion_steps = n;
+                k.kick.max_excursion_steps = n;
             }
             "require_exit" => {
                 let b: bool = value
@@ -501,6 +506,7 @@ fn kernel_options(
                 k.ams.require_exit = b;
                 k.subset.require_exit = b;
                 k.is.require_exit = b;
+                k.kick.require_exit = b;
             }
             "entrance_states" => {
                 let n = int(&value)?;
@@ -508,6 +514,7 @@ fn kernel_options(
                 k.ams.entrance.states = n;
                 k.subset.entrance.states = n;
                 k.is.entrance.states = n;
+                k.kick.entrance.states = n;
             }
             "entrance_generations" => {
                 let n = int(&value)?;
@@ -515,6 +522,7 @@ fn kernel_options(
                 k.ams.entrance.generations = n;
                 k.subset.entrance.generations = n;
                 k.is.entrance.generations = n;
+                k.kick.entrance.generations = n;
             }
             "proposal" => {
                 let v: String = value.extract().map_err(|_| {
@@ -549,7 +557,24 @@ fn kernel_options(
             "rho" => k.subset.rho = float(&value)?,
             "max_levels" => k.subset.max_levels = int(&value)?,
             "max_iter" => k.ams.max_iter = int(&value)?,
-            "pilot" => k.is.pilot = int(&value)?,
+            "pilot" => {
+                let n = int(&value)?;
+                k.is.pilot = n;
+                k.kick.pilot = n;
+            }
+            "pilot_rounds" => k.kick.pilot_rounds = int(&value)?,
+            "level" => k.kick.level = float(&value)?,
+            "k_max" => k.kick.k_max = float(&value)?,
+            "horizon" => k.kick.horizon = int(&value)?,
+            "cell" => k.kick.cell = float(&value)?,
+            "span" => k.kick.span = float(&value)?,
+            "defensive" => k.kick.defensive = float(&value)?,
+            "tail_share" => k.kick.tail_share = float(&value)?,
+            "tail_depth" => k.kick.tail_depth = float(&value)?,
+            "edge_tol" => k.kick.edge_tol = float(&value)?,
+            "early_window" => k.kick.early_window = float(&value)?,
+            "n_l_excursions" => k.kick.n_l_excursions = int(&value)?,
+            "clearance_lipschitz" => k.kick.clearance_lipschitz = float(&value)?,
             "ce_iters" => k.is.ce_iters = int(&value)?,
             "ce_updates" => k.is.ce_updates = int(&value)?,
             "elite" => k.is.elite = float(&value)?,
@@ -593,7 +618,10 @@ fn kernel_options(
                      level_p, rho, max_levels, pilot, \
                      ce_iters, ce_updates, elite, proposal, kick_weight, kick_margin, \
                      kick_horizon, grow_rel_ci, grow_max_wall_s, grow_max_doublings, \
-                     grow_replicates, ladder_top, ladder_ratio, record_falls, path_template)",
+                     grow_replicates, ladder_top, ladder_ratio, record_falls, path_template; \
+                     kick: pilot_rounds, level, k_max, horizon, cell, span, defensive, \
+                     tail_share, tail_depth, edge_tol, early_window, n_l_excursions, \
+                     clearance_lipschitz)",
                 ))
             }
         }
@@ -621,14 +649,14 @@ fn mfpt_kernel_method(
     progress: Option<Py<PyAny>>,
 ) -> PyResult<PyMfptResult> {
     check_rough_sigma(sigma, "a rare-event estimator").map_err(|e| to_py(py, e))?;
-    if !matches!(which, "renewal" | "ams" | "subset" | "is") {
+    if !matches!(which, "renewal" | "ams" | "subset" | "is" | "kick") {
         return Err(arg_err(
             py,
             "which",
-            format!("expected 'renewal', 'ams', 'subset' or 'is', got {which:?}"),
+            format!("expected 'renewal', 'ams', 'subset', 'is' or 'kick', got {which:?}"),
         ));
     }
-    let opts = kernel_options(py, seed, options)?;
+    let opts = kernel_options(py, seed, sigma, options)?;
     let (target, xi, _) = target_arg(py, target, params, sigma)?;
     let which = which.to_string();
     if let Some(cb) = &progress {
@@ -676,6 +704,22 @@ fn mfpt_kernel_method(
         } else {
             None
         };
+        if which == "kick" {
+            let Target::Walker(w) = &target else {
+                return Err(HeadstabError::arg(
+                    "target",
+                    "the kick method evaluates the built-in walker 'B' (paper PD), not a policy",
+                ));
+            };
+            if w.model() != Model::B || !matches!(w.dynamics.neck, NeckDrive::PaperPd) {
+                return Err(HeadstabError::arg(
+                    "target",
+                    "the kick method evaluates the built-in walker 'B' (paper PD) only: its \
+                     proposals follow that walker's fall path",
+                ));
+            }
+            return Ok(PyMfptResult::from(mfpt_kick(w, &xi, &kernel, &opts.kick)?));
+        }
         let r = with_process!(&target, sigma, |p| match (which.as_str(), &proposal) {
             ("renewal", _) => renewal(&p, &xi, &kernel, &opts.renewal)?,
             ("ams", _) => mfpt_ams(&p, &xi, &kernel, &opts.ams)?,
@@ -798,6 +842,10 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // importance sampling's defaults, for the Python layer that grows its sample from them
     let is = IsOptions::default();
     m.add("IS_DEFAULT_EXCURSIONS", is.excursions)?;
+    m.add(
+        "KICK_DEFAULT_EXCURSIONS",
+        crate::mfpt::kick_cmc::DEFAULT_EXCURSIONS,
+    )?;
     m.add("IS_DEFAULT_PILOT", is.pilot)?;
     m.add("IS_MIN_ESS", crate::mfpt::importance::MIN_ESS)?;
     m.add("IS_MAX_PARETO_K", crate::mfpt::importance::MAX_PARETO_K)?;
