@@ -62,9 +62,12 @@
 //! neighbouring scanned kicks, however narrow the sliver, and the bisection follows it to
 //! `edge_tol`. What it cannot see is a sliver whose two ends carry the same marks (a dip that
 //! comes and goes within one cell); the blind tail is there for those, and shows them as heavy
-//! weights. Measured at sigma 0.0075: cells of 0.1 and 0.05 std then read the same `p_f`
-//! (8.17e-13 and 8.28e-13, half-widths 7 %), where without the search each halving of the cell
-//! added about 1e-13. docs/MODEL.md section 9 has the measurements.
+//! weights, and [`KickCmcOptions::clearance_lipschitz`] bisects the pairs where one could hide.
+//! Measured at sigma 0.0075: cells of 0.1 and 0.05 std then read the same `p_f` (8.17e-13 and
+//! 8.28e-13, half-widths 7 %), where without the search each halving of the cell added about
+//! 1e-13; at sigma 0.005 the default search misses slivers with equal marks at their ends
+//! (flagged runs), and the Lipschitz rule finds them. docs/MODEL.md section 9 has the
+//! measurements.
 //!
 //! Excursion `i` of the final sample starts at pool entry `i mod states` on stream `(seed,
 //! TAG_KICK, i)`; pilot round `r` (cross-entropy refits of `pre` and `after`) on `(seed,
