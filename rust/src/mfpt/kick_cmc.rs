@@ -83,7 +83,7 @@ use std::collections::BTreeMap;
 use super::entrance::{EntranceOptions, EntrancePool};
 use super::kernel::Kernel;
 use super::process::WalkerProcess;
-use super::stats::{clustered_se, ln_normal_sf, normal_sf, pareto_k};
+use super::stats::{clustered_se, ln_normal_sf, mean_var, normal_sf, pareto_k};
 use super::tilt::{log_add, upper_tail_draw, Kick, Tilt};
 use super::Stream;
 use super::{empty_reasons, renewal_mfpt, EstimatorRun, MfptResult, Tally};
@@ -1112,9 +1112,8 @@ pub fn kick_cmc(
     let rets: Vec<u64> = scores.iter().filter_map(|s| s.returned).collect();
     let n_l_truncated = rets.iter().sum::<u64>() as f64 / rets.len().max(1) as f64;
     let plain = cx.plain_returns(pool)?;
-    let nr = plain.len().max(1) as f64;
-    let n_l = plain.iter().sum::<u64>() as f64 / nr;
-    let var_l = plain.iter().map(|&l| (l as f64 - n_l).powi(2)).sum::<f64>() / (nr - 1.0).max(1.0);
+    let lengths: Vec<f64> = plain.iter().map(|&l| l as f64).collect();
+    let (n_l, var_l) = mean_var(&lengths);
     let mut fall_reasons = [0u64; 4];
     for sc in &scores {
         for (a, b) in fall_reasons.iter_mut().zip(sc.reasons) {
@@ -1138,7 +1137,7 @@ pub fn kick_cmc(
         scores: y,
         fall_lengths: scores.iter().map(|s| s.y_len).collect(),
         n_l_truncated,
-        se_n_l: (var_l / nr).sqrt(),
+        se_n_l: (var_l / lengths.len() as f64).sqrt(),
         returns: plain.len() as u64,
         censored: scores.iter().filter(|s| s.capped).count() as u64,
         fall_reasons,
