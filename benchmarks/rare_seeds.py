@@ -76,7 +76,7 @@ def summary(rows: list[dict[str, Any]]) -> str:
             lo_r = max(r["ci95"][0] for r in rel)
             hi_r = min(r["ci95"][1] for r in rel)
             out.append(
-                f"; the {len(rel)} flagged reliable "
+                f"; the {len(rel)} reliable ones "
                 + ("overlap pairwise" if lo_r <= hi_r else "do NOT overlap pairwise")
             )
     return "\n".join(out)

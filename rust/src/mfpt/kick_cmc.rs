@@ -65,9 +65,10 @@
 //! weights, and [`KickCmcOptions::clearance_lipschitz`] bisects the pairs where one could hide.
 //! Measured at sigma 0.0075: cells of 0.1 and 0.05 std then read the same `p_f` (8.17e-13 and
 //! 8.28e-13, half-widths 7 %), where without the search each halving of the cell added about
-//! 1e-13; at sigma 0.005 the default search misses slivers with equal marks at their ends
-//! (flagged runs), and the Lipschitz rule finds them. docs/MODEL.md section 9 has the
-//! measurements.
+//! 1e-13; at sigma 0.005 the marks miss slivers with equal marks at their ends (flagged runs),
+//! and the Lipschitz rule (on by default, [`DEFAULT_CLEARANCE_LIPSCHITZ`]) finds them: five
+//! seeds through the user's call at each of 0.01, 0.0075 and 0.005 then give 14 reliable runs of
+//! 15, within 6 % of each other per texture. docs/MODEL.md section 9 has the measurements.
 //!
 //! Excursion `i` of the final sample starts at pool entry `i mod states` on stream `(seed,
 //! TAG_KICK, i)`; pilot round `r` (cross-entropy refits of `pre` and `after`) on `(seed,
@@ -222,6 +223,11 @@ pub const DEFAULT_TAIL: (f64, f64) = (0.2, 1.5);
 /// Early-strike window (rad) of [`KickCmcOptions::model_b`]: with the contract's `theta_c` of
 /// 0.1 rad, a strike below 0.2 rad (the limit cycle's is at 0.507).
 pub const DEFAULT_EARLY_WINDOW: f64 = 0.1;
+/// Lipschitz bound (m of toe height at `theta_c` per rad of kick) of
+/// [`KickCmcOptions::model_b`]: about three times the 0.63 m/rad measured across the sliver of
+/// docs/MODEL.md section 9 (an assumption, not a proven bound; `outside_share` reports what it
+/// misses).
+pub const DEFAULT_CLEARANCE_LIPSCHITZ: f64 = 2.0;
 
 impl KickCmcOptions {
     /// The options measured on Model B (docs/MODEL.md section 9) at texture `sigma` (rad): level
@@ -247,7 +253,7 @@ impl KickCmcOptions {
             tail_depth: DEFAULT_TAIL.1,
             edge_tol: DEFAULT_EDGE_TOL,
             early_window: DEFAULT_EARLY_WINDOW,
-            clearance_lipschitz: 0.0,
+            clearance_lipschitz: DEFAULT_CLEARANCE_LIPSCHITZ,
             pre: vec![prop(-0.35, 1.0), prop(-1.55, 1.0), prop(-1.58, 1.1)],
             after: vec![prop(-1.2, 0.8), prop(2.2, 0.8)],
             pilot_rounds: 2,

@@ -50,9 +50,9 @@
 //!   whose edge search follows the fall slivers of the scuff rule (MODEL.md section 5) however
 //!   narrow; the slopes around it importance sampled. Model B with the paper PD only (its
 //!   proposals start on that walker's fall path). Where importance sampling's weights turn
-//!   heavy-tailed (sigma 0.01 and 0.0075; 0.005 with its `clearance_lipschitz` rule), most of
-//!   its runs stay light-tailed; at 0.0125 importance sampling is the better method
-//!   (docs/MODEL.md section 9).
+//!   heavy-tailed (sigma 0.01, 0.0075 and 0.005, the last thanks to its `clearance_lipschitz`
+//!   rule), most of its runs stay light-tailed; at 0.0125 importance sampling is the better
+//!   method (docs/MODEL.md section 9).
 //!
 //! - [`mesh`] ([`mfpt_mesh()`], `method = "mesh"`): Byl and Tedrake's mesh method, no sampling:
 //!   the step-to-step chain discretised on a grid of the leading principal directions of the
