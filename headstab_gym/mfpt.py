@@ -469,7 +469,8 @@ def mfpt(
         ``excursions`` (default ``_core.KICK_DEFAULT_EXCURSIONS``), ``pilot``, ``pilot_rounds``,
         ``level``, ``k_max``, ``horizon``, ``cell``, ``span``, ``defensive``, ``tail_share``,
         ``tail_depth``, ``edge_tol``, ``early_window``, ``n_l_excursions``,
-        ``clearance_lipschitz`` (m/rad, default 2; 0 turns the Lipschitz rule off):
+        ``clearance_lipschitz`` (m of the swing toe's height at ``theta_c``, or of its first
+        trough after it, per rad of kick; default 2; 0 turns the Lipschitz rule off):
         ``rust/src/mfpt/kick_cmc.rs``).
     :param max_wall_s: the rare-event sample doubles (``"rare"`` without an ``excursions``
         option, and ``"auto"`` from it; splitting under ``"auto"``: at most three times) until

@@ -25,9 +25,9 @@
 //! the level to 8 std in steps of 0.01 std (`#` falls within those four slopes, `.` does not;
 //! returns to the kernel are not checked) and, for the first `slivers` scans whose first fall
 //! island is at most 0.05 std wide with more falls above it, prints each step's duration and
-//! heel-strike `theta`, with the swing toe's height (mm) when `theta` passed `theta_c`
-//! ([`headstab::mfpt::kick_cmc::kick_steps`]), for kicks just below, inside and just above that
-//! island.
+//! heel-strike `theta`, with the swing toe's height (mm) when `theta` passed `theta_c` and its
+//! first trough after it (`-`: none; [`headstab::mfpt::kick_cmc::kick_steps`]), for kicks just
+//! below, inside and just above that island.
 use headstab::limit_cycle::paper_limit_cycle;
 use headstab::mfpt::kernel::{DEFAULT_Q, DEFAULT_RANK_TOL};
 use headstab::mfpt::kick_cmc::{kick_cmc, kick_steps, KickCmcOptions, DEFAULT_LEVEL_RAD};
@@ -151,9 +151,13 @@ fn profile(a: &[String]) {
             let row: Vec<String> = steps
                 .iter()
                 .map(|st| {
-                    let toe = st
-                        .clearance_height
-                        .map_or("-".to_string(), |h| format!("{:+.2}", 1e3 * h));
+                    let mm =
+                        |h: Option<f64>| h.map_or("-".to_string(), |h| format!("{:+.2}", 1e3 * h));
+                    let toe = format!(
+                        "{}, trough {}",
+                        mm(st.clearance_height),
+                        mm(st.clearance_trough)
+                    );
                     if st.fell {
                         format!("{:.3} s FALL (toe {toe} mm)", st.period)
                     } else {

@@ -5,7 +5,7 @@
 use crate::error::{HeadstabError, Result};
 use crate::events::Fall;
 use crate::model::{phi_at_heel_strike, Model, ALPHA, BETA, GAMMA, LP, PHI, THETA, V2};
-use crate::walker::{Advance, Walker, WalkerState};
+use crate::walker::{Advance, ToeTrough, Walker, WalkerState};
 
 /// Number of entries of the paper's pre-impact state.
 pub const NXI: usize = 12;
@@ -64,6 +64,7 @@ impl Walker {
             h_adaptive: p.dt,
             err_prev: 1.0,
             clearance_height: None,
+            toe_trough: ToeTrough::Waiting,
         })
     }
 
@@ -105,6 +106,7 @@ impl Walker {
                         toe_displacement: self.toe_displacement(&st),
                         fall: None,
                         clearance_height: st.clearance_height,
+                        clearance_trough: st.clearance_trough(),
                     },
                     out,
                 ))
@@ -115,6 +117,7 @@ impl Walker {
                     toe_displacement: [0.0, 0.0],
                     fall: Some(f),
                     clearance_height: st.clearance_height,
+                    clearance_trough: st.clearance_trough(),
                 },
                 self.section(&st),
             )),
@@ -139,4 +142,6 @@ pub struct StepMapResult {
     /// The swing toe's height (m) when `theta` passed `theta_c`
     /// ([`WalkerState::clearance_height`]).
     pub clearance_height: Option<f64>,
+    /// The swing toe's first trough past `theta_c` (m; [`WalkerState::clearance_trough`]).
+    pub clearance_trough: Option<f64>,
 }

@@ -59,6 +59,108 @@ pub struct WalkerState {
     /// pinned single support only (not by the flight phase).
     #[serde(default)]
     pub clearance_height: Option<f64>,
+    /// The watch on the swing toe's first trough past `theta_c` in the current step
+    /// ([`WalkerState::clearance_trough`]).
+    #[serde(default)]
+    pub toe_trough: ToeTrough,
+}
+
+impl WalkerState {
+    /// The swing toe's first trough past the clearance threshold in the current step: the lowest
+    /// height (m) above the ground line of the toe, above the ground since `theta` passed
+    /// `theta_c` (or since it came up after it), before its height first rises again. Located by
+    /// the parabola through the three integration samples around the lowest one. `None` while
+    /// the height has not risen again, or when it never does before the step ends (a toe that
+    /// keeps coming down to its heel strike has no trough).
+    ///
+    /// The scuff rule's second margin (MODEL.md section 5): a trough that reaches the ground is
+    /// a heel strike there, early in the swing. [`WalkerState::clearance_height`] says whether
+    /// the toe is above the ground at `theta_c`; this says by how much a toe above it then
+    /// misses the ground on its way down. Recorded by pinned single support only.
+    pub fn clearance_trough(&self) -> Option<f64> {
+        match self.toe_trough {
+            ToeTrough::Found(h) => Some(h),
+            _ => None,
+        }
+    }
+}
+
+/// The watch on the swing toe's first trough past `theta_c` ([`WalkerState::clearance_trough`]),
+/// advanced at every integration sample of single support. Samples are `(t, h)`: time since the
+/// heel strike (s) and the toe's height (m).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub enum ToeTrough {
+    /// The toe has not yet been above the ground with `theta > theta_c`.
+    #[default]
+    Waiting,
+    /// Following the toe above the ground.
+    Following {
+        /// The sample before `last`.
+        prev: (f64, f64),
+        /// The last sample.
+        last: (f64, f64),
+        /// Some sample was lower than the one before it.
+        descending: bool,
+    },
+    /// The height rose again after coming down: the lowest height reached (m).
+    Found(f64),
+}
+
+impl ToeTrough {
+    /// The watch started at the sample pair `(s0, s1)` whose move passes `theta_c` with the
+    /// toe above the ground there, or at the first sample `s1` past `theta_c` with the toe above
+    /// it (`s0 = s1`).
+    fn start(s0: (f64, f64), s1: (f64, f64)) -> Self {
+        ToeTrough::Following {
+            prev: s0,
+            last: s1,
+            descending: s1.1 < s0.1,
+        }
+    }
+
+    /// The watch after the sample `s`.
+    fn after_sample(self, s: (f64, f64)) -> Self {
+        match self {
+            ToeTrough::Following {
+                prev,
+                last,
+                descending,
+            } => {
+                if s.1 > last.1 && descending {
+                    ToeTrough::Found(parabola_low(prev, last, s))
+                } else if s.1 == last.1 {
+                    ToeTrough::Following {
+                        prev,
+                        last,
+                        descending,
+                    }
+                } else {
+                    ToeTrough::Following {
+                        prev: last,
+                        last: s,
+                        descending: descending || s.1 < last.1,
+                    }
+                }
+            }
+            other => other,
+        }
+    }
+}
+
+/// The lowest value of the parabola through three samples `(t, h)` whose middle one is the
+/// lowest; the middle value where they are collinear or not in time order.
+fn parabola_low(a: (f64, f64), b: (f64, f64), c: (f64, f64)) -> f64 {
+    let (d1, d2) = (b.0 - a.0, c.0 - b.0);
+    if d1 <= 0.0 || d2 <= 0.0 {
+        return b.1;
+    }
+    let curv = ((c.1 - b.1) / d2 - (b.1 - a.1) / d1) / (d1 + d2);
+    if !(curv > 0.0 && curv.is_finite()) {
+        return b.1;
+    }
+    // slope at b of p(t) = b.h + s (t - b.t) + curv (t - b.t)^2
+    let s = (b.1 - a.1) / d1 + curv * d1;
+    b.1 - s * s / (4.0 * curv)
 }
 
 fn one() -> f64 {
@@ -218,6 +320,7 @@ impl Walker {
         st.max_extension = st.q[LP] - p.l_p0;
         st.err_prev = 1.0;
         st.clearance_height = None;
+        st.toe_trough = ToeTrough::Waiting;
     }
 
     /// Start of single support on the limit cycle: the pre-impact state `xi` mapped through the
@@ -347,7 +450,7 @@ impl Walker {
                 let strike_first = st.toe_above && hs <= 0.0 && past_clearance(&qs, p);
                 let pulls = -p.k_toe_p * (qs[LP] - p.l_p0) - p.k_toe_d * qds[LP] < 0.0;
                 if !strike_first && qds[LP] > 0.0 && pulls && within_envelope(&xs) {
-                    self.note_clearance(st, &qs, hs);
+                    self.note_clearance(st, &qs, hs, st.step_time + tau);
                     st.q = qs;
                     st.qd = qds;
                     st.time += tau;
@@ -379,7 +482,7 @@ impl Walker {
                 );
                 let (qs, qds) = unpack(&xs);
                 if past_clearance(&qs, p) && xs.iter().all(|v| v.is_finite()) {
-                    self.note_clearance(st, &qs, 0.0);
+                    self.note_clearance(st, &qs, 0.0, st.step_time + tau);
                     st.q = qs;
                     st.qd = qds;
                     st.time += tau;
@@ -394,7 +497,7 @@ impl Walker {
                     return Ok(Some(Advance::PreImpact));
                 }
             }
-            self.note_clearance(st, &q1, h1);
+            self.note_clearance(st, &q1, h1, st.step_time + h);
             st.q = q1;
             st.qd = qd1;
             st.time += h;
@@ -412,13 +515,32 @@ impl Walker {
     }
 
     /// Record [`WalkerState::clearance_height`] when the move from `st.q` to `q1` passes
-    /// `theta_c` upwards; `h1` is the swing toe's height at `q1` (m).
-    fn note_clearance(&self, st: &mut WalkerState, q1: &[f64; NQ], h1: f64) {
+    /// `theta_c` upwards, and advance the watch on [`WalkerState::clearance_trough`]; `h1` is the
+    /// swing toe's height at `q1` (m).
+    /// `t1` is the sample's time since the heel strike (s).
+    fn note_clearance(&self, st: &mut WalkerState, q1: &[f64; NQ], h1: f64, t1: f64) {
         let p = self.params();
+        let s1 = (t1, h1);
         if st.clearance_height.is_none() && st.q[THETA] <= p.theta_c && q1[THETA] > p.theta_c {
             let h0 = swing_toe_height(&st.q, st.slope, p);
             let f = (p.theta_c - st.q[THETA]) / (q1[THETA] - st.q[THETA]);
-            st.clearance_height = Some(h0 + f * (h1 - h0));
+            let hc = h0 + f * (h1 - h0);
+            st.clearance_height = Some(hc);
+            if hc > 0.0 && h1 > 0.0 {
+                st.toe_trough = ToeTrough::start((st.step_time, h0), s1);
+            }
+        } else {
+            st.toe_trough = match st.toe_trough {
+                ToeTrough::Waiting
+                    if st.clearance_height.is_some() && q1[THETA] > p.theta_c && h1 > 0.0 =>
+                {
+                    ToeTrough::start(s1, s1)
+                }
+                // under the ground: a heel strike (this is its last sample), or, with `theta`
+                // back at or below `theta_c`, a toe that must come up again
+                ToeTrough::Following { .. } if h1 <= 0.0 => ToeTrough::Waiting,
+                watch => watch.after_sample(s1),
+            };
         }
     }
 
@@ -508,5 +630,73 @@ impl Walker {
             }
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The parabola through three samples of `h(t) = 0.002 + 3 (t - 0.151)^2` (uneven spacing,
+    /// the lowest in the middle) has its lowest value 0.002 at 0.151, by hand.
+    #[test]
+    fn parabola_low_of_a_quadratic_by_hand() {
+        let h = |t: f64| 0.002 + 3.0 * (t - 0.151f64).powi(2);
+        let low = parabola_low((0.14, h(0.14)), (0.148, h(0.148)), (0.155, h(0.155)));
+        assert!((low - 0.002).abs() < 1e-15, "{low:e}");
+        // collinear samples: the middle one
+        assert_eq!(parabola_low((0.0, 2.0), (1.0, 1.0), (2.0, 0.0)), 1.0);
+    }
+
+    /// The watch by hand: a toe coming down through `theta_c` and up again has a trough; one
+    /// that keeps coming down has none; one that comes up after `theta_c` (it was below the
+    /// ground there) has none until it has come down and risen again.
+    #[test]
+    fn toe_trough_watch_by_hand() {
+        let run = |w: ToeTrough, hs: &[(f64, f64)]| hs.iter().fold(w, |w, &s| w.after_sample(s));
+        let h = |t: f64| (t, 1.0 + (t - 2.0).powi(2));
+        let down = ToeTrough::start(h(-1.0), h(0.0));
+        assert!(matches!(
+            down,
+            ToeTrough::Following {
+                descending: true,
+                ..
+            }
+        ));
+        // the parabola through the last three samples is h itself: its low is 1 at t = 2
+        match run(down, &[h(1.0), h(2.5), h(3.0)]) {
+            ToeTrough::Found(low) => assert!((low - 1.0).abs() < 1e-12, "{low}"),
+            w => panic!("{w:?}"),
+        }
+        let falling = run(
+            down,
+            &[(1.0, 0.5), (2.0, 0.4), (3.0, 0.3), (4.0, 0.3), (5.0, 0.1)],
+        );
+        assert!(matches!(falling, ToeTrough::Following { .. }));
+        let rising = ToeTrough::start((0.0, 0.1), (0.0, 0.1));
+        let up = [(1.0, 0.2), (2.0, 0.3)];
+        assert!(matches!(
+            run(rising, &up),
+            ToeTrough::Following {
+                descending: false,
+                ..
+            }
+        ));
+        // then down and up: the parabola through (3, 0.25), (4, 0.2), (5, 0.22) has curvature
+        // 0.035 and slope -0.015 at 4, so its low is 0.2 - 0.015^2 / 0.14
+        let dip = [up[0], up[1], (3.0, 0.25), (4.0, 0.2), (5.0, 0.22)];
+        match run(rising, &dip) {
+            ToeTrough::Found(low) => {
+                assert!(
+                    (low - (0.2 - 0.015f64.powi(2) / 0.14)).abs() < 1e-12,
+                    "{low}"
+                )
+            }
+            w => panic!("{w:?}"),
+        }
+        assert_eq!(
+            run(ToeTrough::Found(0.2), &[(1.0, 0.1), (2.0, 0.3)]),
+            ToeTrough::Found(0.2)
+        );
     }
 }

@@ -343,3 +343,73 @@ fn clearance_height_is_the_toe_height_at_theta_c() {
         }
     }
 }
+
+/// A pre-impact state of Model B on a fall path at sigma 0.0075 (entrance state 3 of the kernel
+/// pool of seed 1, two steps after a kick of 6.6 std; `cargo run --release --example kick_cmc --
+/// profile 0.0075 1`): the next step, on an uphill slope of about 0.0128 rad, brings the swing
+/// toe down to within a millimetre of the ground just after `theta_c` and up again.
+const SKIMMING: [f64; 12] = [
+    0.28469001147369044,
+    -1.9293208068445873,
+    0.9072387904707765,
+    -0.020304696906473286,
+    0.00012753706600158933,
+    -0.18993500823262735,
+    -0.017587572960703318,
+    -0.0893481862270202,
+    -0.0030725649676539095,
+    -0.015446151917203482,
+    -0.01492151101517214,
+    -0.00566743809455334,
+];
+
+/// `clearance_trough`, the swing toe's first trough past `theta_c`: on a step that skims the
+/// ground after `theta_c` ([`SKIMMING`], four slopes), the value recorded matches the lowest
+/// toe height, computed by hand, of a RK4 trajectory at 1/16 ms between `theta_c` and its first
+/// rise: to 10 um under the default scheme's steps of several ms (measured: 2.2e-6 m, where the
+/// linear interpolation of `clearance_height` is 3.3e-5 m off), and it is below the height at
+/// `theta_c`. (RK4 at 1 ms is not compared: on this path its integration error moves the
+/// trough by 0.21 mm.) On the limit cycle's steps, whose toe comes down to the heel strike
+/// without rising again, there is none.
+#[test]
+fn clearance_trough_is_the_lowest_toe_height_after_theta_c() {
+    let model = Model::B;
+    let fine = walker_dt(model, 1e-3 / 16.0);
+    let p = fine.params();
+    for slope in [0.0120, 0.0124, 0.0128, 0.0132] {
+        let (_, st, rec) = one_step(&fine, &SKIMMING, slope);
+        let h: Vec<f64> = rec.q.iter().map(|q| toe_height(q, slope, p)).collect();
+        let i = (0..rec.len() - 1)
+            .find(|&i| rec.q[i][THETA] <= p.theta_c && rec.q[i + 1][THETA] > p.theta_c)
+            .expect("theta passes theta_c");
+        assert!(h[i + 1] > 0.0, "slope {slope}: the toe is above the ground");
+        let j = (i + 1..h.len() - 1)
+            .find(|&j| h[j + 1] > h[j])
+            .expect("the toe rises again");
+        assert!(h[i + 1..=j].iter().all(|&x| x > 0.0));
+        let reference = h[j];
+        assert!(
+            reference > 0.0 && reference < 2e-3,
+            "slope {slope}: {reference:e}"
+        );
+        assert!((st.clearance_trough().expect("recorded") - reference).abs() < 1e-8);
+        let (adv, st, _) = one_step(&Walker::paper(model), &SKIMMING, slope);
+        assert_eq!(adv, Advance::PreImpact, "slope {slope}");
+        let got = st.clearance_trough().expect("recorded");
+        let hc = st.clearance_height.expect("recorded");
+        assert!(
+            (got - reference).abs() < 1e-5,
+            "slope {slope}: {got:e} against {reference:e}"
+        );
+        assert!(got < hc, "slope {slope}: trough {got:e}, at theta_c {hc:e}");
+    }
+    for model in [Model::A, Model::B] {
+        let w = Walker::paper(model);
+        let c = cycle(&w);
+        for slope in [0.0, 0.02, -0.02] {
+            let (r, _) = w.step_map(&c.xi, slope).unwrap();
+            assert!(r.fall.is_none());
+            assert_eq!(r.clearance_trough, None, "{model:?} slope {slope}");
+        }
+    }
+}

@@ -62,7 +62,11 @@
 //! neighbouring scanned kicks, however narrow the sliver, and the bisection follows it to
 //! `edge_tol`. What it cannot see is a sliver whose two ends carry the same marks (a dip that
 //! comes and goes within one cell); the blind tail is there for those, and shows them as heavy
-//! weights, and [`KickCmcOptions::clearance_lipschitz`] bisects the pairs where one could hide.
+//! weights, and [`KickCmcOptions::clearance_lipschitz`] bisects the pairs where one could hide:
+//! where, at some step, the toe's height at `theta_c` or its first trough past `theta_c`
+//! ([`crate::walker::WalkerState::clearance_trough`], the margin by which a toe above the
+//! ground there misses it on the way down) is close enough to zero at both ends to cross it
+//! in between.
 //! Measured at sigma 0.0075: cells of 0.1 and 0.05 std then read the same `p_f` (8.17e-13 and
 //! 8.28e-13, half-widths 7 %), where without the search each halving of the cell added about
 //! 1e-13; at sigma 0.005 the marks miss slivers with equal marks at their ends (flagged runs),
@@ -184,10 +188,12 @@ pub struct KickCmcOptions {
     /// A heel strike at `theta < theta_c + early_window` (rad, > 0) counts as early in a
     /// [`ScuffMark`].
     pub early_window: f64,
-    /// Lipschitz bound (m of the swing toe's height at `theta_c` per rad of kick, >= 0; 0:
-    /// none) under which the edge search also bisects neighbouring kicks whose marks agree but
-    /// whose toe heights at `theta_c`, `h_a` and `h_b` at some step, satisfy `|h_a| + |h_b| <
-    /// L sigma dk`: a sliver inside (the height crossing zero and back) is possible only then.
+    /// Lipschitz bound (m of a scuff margin per rad of kick, >= 0; 0: none) under which the
+    /// edge search also bisects neighbouring kicks whose marks agree but one of whose margins
+    /// at some step (the swing toe's height at `theta_c`, or its first trough past `theta_c`:
+    /// [`crate::walker::WalkerState::clearance_trough`]), `m_a` and `m_b`, satisfy `|m_a| +
+    /// |m_b| < L sigma dk`: a sliver inside (the margin crossing zero and back) is possible
+    /// only then.
     pub clearance_lipschitz: f64,
     /// Proposals of the precursor slopes, oldest first.
     pub pre: Vec<SlopeProposal>,
@@ -223,10 +229,10 @@ pub const DEFAULT_TAIL: (f64, f64) = (0.2, 1.5);
 /// Early-strike window (rad) of [`KickCmcOptions::model_b`]: with the contract's `theta_c` of
 /// 0.1 rad, a strike below 0.2 rad (the limit cycle's is at 0.507).
 pub const DEFAULT_EARLY_WINDOW: f64 = 0.1;
-/// Lipschitz bound (m of toe height at `theta_c` per rad of kick) of
-/// [`KickCmcOptions::model_b`]: about three times the 0.63 m/rad measured across the sliver of
-/// docs/MODEL.md section 9 (an assumption, not a proven bound; `outside_share` reports what it
-/// misses).
+/// Lipschitz bound (m of a scuff margin per rad of kick) of [`KickCmcOptions::model_b`]: about
+/// three times the 0.63 m/rad measured for the toe's height at `theta_c` across the sliver of
+/// docs/MODEL.md section 9, six times the 0.34 m/rad of its trough above the sliver (an
+/// assumption, not a proven bound; `outside_share` reports what it misses).
 pub const DEFAULT_CLEARANCE_LIPSCHITZ: f64 = 2.0;
 
 impl KickCmcOptions {
@@ -507,8 +513,28 @@ impl ScuffMark {
 struct Probe {
     fell: bool,
     marks: Vec<ScuffMark>,
-    /// Each step's swing-toe height at `theta_c` (m).
-    heights: Vec<Option<f64>>,
+    /// Each step's margins (m) of the scuff rule: the swing toe's height at `theta_c`, and its
+    /// first trough past it ([`Margins`]).
+    margins: Vec<Margins>,
+}
+
+/// A step's two margins (m) of the scuff rule: the swing toe's height when `theta` passes
+/// `theta_c` ([`crate::walker::WalkerState::clearance_height`]; crossing zero changes whether
+/// the toe is above the ground there), and its first trough past `theta_c`
+/// ([`crate::walker::WalkerState::clearance_trough`]; reaching zero is a heel strike there).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Margins {
+    at_clearance: Option<f64>,
+    trough: Option<f64>,
+}
+
+impl Margins {
+    fn of(res: &StepMapResult) -> Self {
+        Margins {
+            at_clearance: res.clearance_height,
+            trough: res.clearance_trough,
+        }
+    }
 }
 
 impl Probe {
@@ -517,20 +543,23 @@ impl Probe {
         self.fell != other.fell || self.marks.iter().zip(&other.marks).any(|(a, b)| a != b)
     }
 
-    /// Whether, at a step both walks reach with equal marks, the toe's heights at `theta_c`
-    /// are so close to the ground that a height changing by at most `bound` (m) between the two
-    /// kicks could have crossed it and come back: `|h_a| + |h_b| < bound`.
+    /// Whether, at a step both walks reach with equal marks, one of its margins ([`Margins`]:
+    /// the toe's height at `theta_c`, or its first trough past it) is so close to the ground at
+    /// both kicks that a margin changing by at most `bound` (m) between them could have crossed
+    /// zero and come back: `|m_a| + |m_b| < bound`.
     fn may_hide(&self, other: &Probe, bound: f64) -> bool {
+        let close = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) => a.abs() + b.abs() < bound,
+            _ => false,
+        };
         let steps = self.marks.iter().zip(&other.marks);
-        let heights = self.heights.iter().zip(&other.heights);
-        for ((ma, mb), (ha, hb)) in steps.zip(heights) {
+        let margins = self.margins.iter().zip(&other.margins);
+        for ((ma, mb), (ha, hb)) in steps.zip(margins) {
             if ma != mb {
                 return false;
             }
-            if let (Some(ha), Some(hb)) = (ha, hb) {
-                if ha.abs() + hb.abs() < bound {
-                    return true;
-                }
+            if close(ha.at_clearance, hb.at_clearance) || close(ha.trough, hb.trough) {
+                return true;
             }
         }
         false
@@ -651,19 +680,19 @@ impl Ctx<'_> {
         Ok(self.advance_marked(x, left, e, maps)?.0)
     }
 
-    /// [`Ctx::advance`] with the step's [`ScuffMark`] and the toe's height at `theta_c` (m).
+    /// [`Ctx::advance`] with the step's [`ScuffMark`] and [`Margins`].
     fn advance_marked(
         &self,
         x: &[f64; NXI],
         left: bool,
         e: f64,
         maps: &mut u64,
-    ) -> Result<(Step, ScuffMark, Option<f64>)> {
+    ) -> Result<(Step, ScuffMark, Margins)> {
         let (res, next) = self.walker.step_map(x, self.o.sigma * e)?;
         *maps += 1;
         let theta_c = self.walker.params().theta_c;
         let mark = ScuffMark::of(&res, &next, theta_c + self.o.early_window);
-        let h = res.clearance_height;
+        let h = Margins::of(&res);
         if let Some(f) = res.fall {
             return Ok((Step::Fell(f.reason), mark, h));
         }
@@ -688,21 +717,21 @@ impl Ctx<'_> {
     ) -> Result<Probe> {
         let mut x = *x;
         let mut marks = Vec::with_capacity(draws.len());
-        let mut heights = Vec::with_capacity(draws.len());
+        let mut margins = Vec::with_capacity(draws.len());
         for &e in draws.iter().chain(std::iter::repeat(&0.0)) {
             if t >= limit {
                 break;
             }
             t += 1;
-            let (step, mark, height) = self.advance_marked(&x, left, e, maps)?;
+            let (step, mark, margin) = self.advance_marked(&x, left, e, maps)?;
             marks.push(mark);
-            heights.push(height);
+            margins.push(margin);
             match step {
                 Step::Fell(_) => {
                     return Ok(Probe {
                         fell: true,
                         marks,
-                        heights,
+                        margins,
                     })
                 }
                 Step::Returned => break,
@@ -712,7 +741,7 @@ impl Ctx<'_> {
         Ok(Probe {
             fell: false,
             marks,
-            heights,
+            margins,
         })
     }
 
@@ -1015,6 +1044,9 @@ pub struct KickStep {
     /// The swing toe's height (m) when `theta` passed `theta_c`
     /// ([`crate::walker::WalkerState::clearance_height`]).
     pub clearance_height: Option<f64>,
+    /// The swing toe's first trough past `theta_c` (m;
+    /// [`crate::walker::WalkerState::clearance_trough`]).
+    pub clearance_trough: Option<f64>,
 }
 
 /// The steps from the pre-impact state `x` onto a kick of `kick` std and then the slopes
@@ -1039,6 +1071,7 @@ pub fn kick_steps(
             theta: next[0],
             fell,
             clearance_height: res.clearance_height,
+            clearance_trough: res.clearance_trough,
         });
         if fell {
             break;
@@ -1315,7 +1348,13 @@ mod tests {
             Ok(Probe {
                 fell: early || k >= 6.0,
                 marks: vec![ScuffMark::default(), mark],
-                heights: vec![None, Some(k - 5.303)],
+                margins: vec![
+                    Margins::default(),
+                    Margins {
+                        at_clearance: Some(k - 5.303),
+                        trough: None,
+                    },
+                ],
             })
         };
         let tol = 1e-3;
@@ -1360,7 +1399,10 @@ mod tests {
             Ok(Probe {
                 fell: early,
                 marks: vec![mark],
-                heights: vec![Some(h)],
+                margins: vec![Margins {
+                    at_clearance: Some(h),
+                    trough: None,
+                }],
             })
         };
         let (a, b) = ((5.2, probe(5.2).unwrap()), (5.6, probe(5.6).unwrap()));
@@ -1374,6 +1416,50 @@ mod tests {
         let (lo, hi) = cells[0];
         assert!((5.296 - 5e-4..=5.296).contains(&lo), "{cells:?}");
         assert!((5.300..5.300 + 5e-4).contains(&hi), "{cells:?}");
+    }
+
+    /// The Lipschitz rule on the trough: the toe well above the ground at `theta_c` (1 m at
+    /// every kick, a margin the rule cannot use), its first trough past `theta_c` at `|k - 5.3|
+    /// - 0.002` m reaching the ground on `(5.298, 5.302)`, where it strikes early and falls. The
+    /// marks agree at 5.2 and 5.6; the troughs there (0.098 and 0.298 m) let a margin of slope 1
+    /// m per std come back within 0.4 std, so the rule searches and brackets the sliver, which a
+    /// rule on the height at `theta_c` alone would not.
+    #[test]
+    fn lipschitz_rule_on_the_trough_finds_an_early_strike() {
+        let probe = |k: f64| -> Result<Probe> {
+            let trough = (k - 5.3).abs() - 0.002;
+            let early = trough <= 0.0;
+            Ok(Probe {
+                fell: early,
+                marks: vec![ScuffMark {
+                    toe_above_at_clearance: Some(true),
+                    early_strike: early,
+                }],
+                margins: vec![Margins {
+                    at_clearance: Some(1.0),
+                    trough: (!early).then_some(trough),
+                }],
+            })
+        };
+        let (a, b) = ((5.2, probe(5.2).unwrap()), (5.6, probe(5.6).unwrap()));
+        assert!(!a.1.differs(&b.1));
+        assert!(needs_search(&a, &b, 1.0));
+        let blind = |p: Probe| Probe {
+            margins: vec![Margins {
+                trough: None,
+                ..p.margins[0]
+            }],
+            ..p
+        };
+        let (a0, b0) = ((a.0, blind(a.1.clone())), (b.0, blind(b.1.clone())));
+        assert!(!needs_search(&a0, &b0, 1.0));
+        let mut found = Vec::new();
+        bisect_edges(&a, &b, 5e-4, 1.0, &mut |k| probe(k), &mut found).unwrap();
+        let cells = merge_cells(Vec::new(), found);
+        assert_eq!(cells.len(), 1, "{cells:?}");
+        let (lo, hi) = cells[0];
+        assert!((5.298 - 5e-4..=5.298).contains(&lo), "{cells:?}");
+        assert!((5.302..5.302 + 5e-4).contains(&hi), "{cells:?}");
     }
 
     /// Merged cells: overlapping and touching intervals joined, the rest kept, in order.
