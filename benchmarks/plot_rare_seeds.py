@@ -6,8 +6,8 @@ each texture's median and wall times in the labels. With ``--baseline``, a secon
 median, so that the shift between the two shows.
 
 ``python benchmarks/plot_rare_seeds.py [--jsonl docs/figures/kick_seeds_b.jsonl] [--out
-docs/figures/kick_seeds_b.png] [--baseline docs/figures/kick_seeds_b_no_lipschitz.jsonl]
-[--labels "Lipschitz rule 2 m/rad,without it"]``
+docs/figures/kick_seeds_b.png] [--baseline docs/figures/kick_seeds_b_height_margin.jsonl]
+[--labels "trough and height margins,height margin only"]``
 """
 
 from __future__ import annotations

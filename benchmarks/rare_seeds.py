@@ -4,8 +4,8 @@ weight diagnostics (effective falls, Pareto tail index, largest weight's share) 
 then whether the intervals overlap pairwise and whether ``reliable`` flagged the runs that
 disagree with the others.
 
-``python benchmarks/rare_seeds.py --model B --sigmas 0.0125,0.01 [--seeds 5] [--rel-ci 0.3]
-[--max-wall-s 600] [--out rare_seeds.jsonl]``
+``python benchmarks/rare_seeds.py --model B --sigmas 0.0125,0.01 [--seeds 5 | --seed-list 0,4]
+[--rel-ci 0.3] [--max-wall-s 600] [--out rare_seeds.jsonl]``
 
 Resumable: every finished run is one line of ``--out`` (JSON), and a rerun skips the
 (model, sigma, seed, rel_ci, max_wall_s, options) it already holds. ``--summary`` prints the table
@@ -86,7 +86,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", default="B")
     ap.add_argument("--sigmas", default="0.0125,0.01")
-    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=5, help="seeds 0 .. SEEDS-1")
+    ap.add_argument("--seed-list", default=None, help="comma-separated seeds (instead of --seeds)")
     ap.add_argument("--rel-ci", type=float, default=0.3)
     ap.add_argument("--max-wall-s", type=float, default=600.0)
     ap.add_argument("--options", default="{}", help="JSON of further mfpt() options")
@@ -98,8 +99,9 @@ def main() -> None:
     if not a.summary:
         done = {_key(r) for r in rows}
         options = json.loads(a.options)
+        seeds = [int(s) for s in a.seed_list.split(",")] if a.seed_list else list(range(a.seeds))
         for sigma in (float(s) for s in a.sigmas.split(",")):
-            for seed in range(a.seeds):
+            for seed in seeds:
                 row: dict[str, Any] = {
                     "model": a.model,
                     "sigma": sigma,

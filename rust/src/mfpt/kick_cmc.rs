@@ -70,9 +70,10 @@
 //! Measured at sigma 0.0075: cells of 0.1 and 0.05 std then read the same `p_f` (8.17e-13 and
 //! 8.28e-13, half-widths 7 %), where without the search each halving of the cell added about
 //! 1e-13; at sigma 0.005 the marks miss slivers with equal marks at their ends (flagged runs),
-//! and the Lipschitz rule (on by default, [`DEFAULT_CLEARANCE_LIPSCHITZ`]) finds them: five
-//! seeds through the user's call at each of 0.01, 0.0075 and 0.005 then give 14 reliable runs of
-//! 15, within 6 % of each other per texture. docs/MODEL.md section 9 has the measurements.
+//! and the Lipschitz rule (on by default, [`DEFAULT_CLEARANCE_LIPSCHITZ`]) finds them: with
+//! both margins, five seeds through the user's call at each of 0.01, 0.0075 and 0.005 give 14
+//! reliable runs of 15, within 6 % of each other per texture (the flagged one, at 0.0075, meets
+//! a sliver the search did not resolve). docs/MODEL.md section 9 has the measurements.
 //!
 //! Excursion `i` of the final sample starts at pool entry `i mod states` on stream `(seed,
 //! TAG_KICK, i)`; pilot round `r` (cross-entropy refits of `pre` and `after`) on `(seed,
