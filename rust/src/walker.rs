@@ -128,12 +128,6 @@ impl ToeTrough {
             } => {
                 if s.1 > last.1 && descending {
                     ToeTrough::Found(parabola_low(prev, last, s))
-                } else if s.1 == last.1 {
-                    ToeTrough::Following {
-                        prev,
-                        last,
-                        descending,
-                    }
                 } else {
                     ToeTrough::Following {
                         prev: last,

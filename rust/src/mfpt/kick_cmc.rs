@@ -1410,13 +1410,7 @@ mod tests {
         assert!(!a.1.differs(&b.1));
         assert!(!needs_search(&a, &b, 1e-3));
         assert!(needs_search(&a, &b, 1.0));
-        let mut found = Vec::new();
-        bisect_edges(&a, &b, 5e-4, 1.0, &mut |k| probe(k), &mut found).unwrap();
-        let cells = merge_cells(Vec::new(), found);
-        assert_eq!(cells.len(), 1, "{cells:?}");
-        let (lo, hi) = cells[0];
-        assert!((5.296 - 5e-4..=5.296).contains(&lo), "{cells:?}");
-        assert!((5.300..5.300 + 5e-4).contains(&hi), "{cells:?}");
+        assert_one_sliver(&a, &b, 1.0, probe, (5.296, 5.300));
     }
 
     /// The Lipschitz rule on the trough: the toe well above the ground at `theta_c` (1 m at
@@ -1454,13 +1448,26 @@ mod tests {
         };
         let (a0, b0) = ((a.0, blind(a.1.clone())), (b.0, blind(b.1.clone())));
         assert!(!needs_search(&a0, &b0, 1.0));
+        assert_one_sliver(&a, &b, 1.0, probe, (5.298, 5.302));
+    }
+
+    /// The edge search from `a` to `b` under the Lipschitz bound `lipschitz` (m per std), to a
+    /// tolerance of 5e-4 std, finds exactly one fall cell, bracketing `sliver` to the tolerance.
+    fn assert_one_sliver(
+        a: &(f64, Probe),
+        b: &(f64, Probe),
+        lipschitz: f64,
+        mut probe: impl FnMut(f64) -> Result<Probe>,
+        sliver: (f64, f64),
+    ) {
+        let tol = 5e-4;
         let mut found = Vec::new();
-        bisect_edges(&a, &b, 5e-4, 1.0, &mut |k| probe(k), &mut found).unwrap();
+        bisect_edges(a, b, tol, lipschitz, &mut probe, &mut found).unwrap();
         let cells = merge_cells(Vec::new(), found);
         assert_eq!(cells.len(), 1, "{cells:?}");
         let (lo, hi) = cells[0];
-        assert!((5.298 - 5e-4..=5.298).contains(&lo), "{cells:?}");
-        assert!((5.302..5.302 + 5e-4).contains(&hi), "{cells:?}");
+        assert!((sliver.0 - tol..=sliver.0).contains(&lo), "{cells:?}");
+        assert!((sliver.1..sliver.1 + tol).contains(&hi), "{cells:?}");
     }
 
     /// Merged cells: overlapping and touching intervals joined, the rest kept, in order.
