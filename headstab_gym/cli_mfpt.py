@@ -33,12 +33,14 @@ import numpy as np
 from headstab_gym import _core
 from headstab_gym import cli_types as ct
 from headstab_gym.mfpt import (
+    KICK_DEFAULT_MAX_SIGMA,
     METHODS,
     PROPOSALS,
     RARE_METHODS,
     WALKER_LADDER_TOP,
     WALKER_PROPOSAL,
     MfptResult,
+    default_rare_method,
     mfpt,
     walker_ladder_top,
 )
@@ -111,7 +113,7 @@ def is_options(args: argparse.Namespace) -> dict[str, Any]:
     methods draw no importance samples, so they get none."""
     if _samples_no_proposal(args):
         return {}
-    if getattr(args, "rare_method", "is") != "is":
+    if getattr(args, "rare_method", None) not in (None, "is"):
         if (
             args.proposal is not None
             or args.no_ladder
@@ -209,7 +211,7 @@ def _curve_target(text: str) -> dict[str, Any]:
 def curve_key(t: dict[str, Any], sigma: float, args: argparse.Namespace) -> dict[str, Any]:
     """Every setting that changes a point of the curve; a finished point is reused only when
     its key equals this one."""
-    return {
+    base = {
         "target": t["target"],
         "sha256": t["sha256"],
         "sigma": round(float(sigma), 12),
@@ -219,6 +221,15 @@ def curve_key(t: dict[str, Any], sigma: float, args: argparse.Namespace) -> dict
         "episodes": args.episodes,
         "max_steps": args.max_steps,
         "max_wall_s": float(args.max_wall_s),
+    }
+    if args.method in ("rare", "auto") and (
+        default_rare_method(t["target"], sigma, is_options(args)) == "kick"
+    ):
+        # the kick's conditional Monte Carlo (named only where it is the method, so that the
+        # importance-sampling points keep their keys); it fits no proposal
+        return {**base, "rare_method": "kick"}
+    return {
+        **base,
         # the proposal in effect (the default named, so that a change of default recomputes)
         **(
             {}
@@ -439,9 +450,11 @@ def add_parsers(sub: Any) -> None:
     m.add_argument(
         "--rare-method",
         choices=RARE_METHODS,
-        default="is",
-        help="rare-event method of --method rare/auto: importance sampling, splitting of the "
-        "walker's state (ams) or subset simulation of the slope draws (subset)",
+        default=None,
+        help="rare-event method of --method rare/auto: importance sampling (is), splitting of "
+        "the walker's state (ams), subset simulation of the slope draws (subset) or conditional "
+        "Monte Carlo over the kick (kick; Model B with the paper PD only); default: kick for B "
+        f"at sigma <= {KICK_DEFAULT_MAX_SIGMA:g}, is otherwise",
     )
     m.add_argument("--json", type=ct.out_file, default=None, help="write the result here")
     m.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -128,7 +128,17 @@ def score(
                 )
             else:
                 caps[c.key] = None
-                r = mfpt(c.target, sigma, "rare", rel_ci=rel_ci, seed=seed, progress=progress)
+                # one estimator for every controller at a texture: importance sampling (the
+                # kick, mfpt's default for Model B at small sigma, evaluates Model B only)
+                r = mfpt(
+                    c.target,
+                    sigma,
+                    "rare",
+                    rel_ci=rel_ci,
+                    seed=seed,
+                    progress=progress,
+                    rare_method="is",
+                )
             results[c.key] = r
             row = {
                 "controller": c.key,

@@ -142,6 +142,47 @@ def unreliable_because(diagnostics: dict[str, float]) -> list[str]:
 #: with the paper PD only).
 RARE_METHODS: tuple[str, ...] = ("is", "ams", "subset", "kick")
 
+#: Model B's rare-event default at and below this texture (rad): the kick's conditional Monte
+#: Carlo (``"kick"``), above it importance sampling. Measured (docs/MODEL.md section 9): five
+#: seeds each of ``mfpt("B", s, "rare", rare_method=m)`` at 0.01, 0.0075 and 0.005 read
+#: reliable and pairwise overlapping under the kick in 5-10 min, while importance sampling is
+#: flagged (heavy-tailed weights) at 0.0075 and 0.005 and reads 1.2e8-1.4e8 flagged at 0.01; at
+#: 0.0125 importance sampling is reliable within 5 min and the kick takes about 6.
+KICK_DEFAULT_MAX_SIGMA = 0.01
+
+#: Options only importance sampling takes: given any, the default rare-event method stays
+#: ``"is"`` (:func:`default_rare_method`).
+IS_ONLY_OPTIONS = frozenset(
+    {
+        "proposal",
+        "kick_weight",
+        "kick_margin",
+        "kick_horizon",
+        "ce_iters",
+        "ce_updates",
+        "elite",
+        "record_falls",
+        "path_template",
+        "ladder_top",
+        "ladder_ratio",
+        "grow_rel_ci",
+        "grow_max_wall_s",
+        "grow_max_doublings",
+        "grow_replicates",
+    }
+)
+
+
+def default_rare_method(target: Any, sigma: float, options: Any = ()) -> str:
+    """The rare-event method ``mfpt`` uses when ``rare_method`` is not given: ``"kick"`` for
+    Model B with the paper PD (``"B"`` or ``"pd"``, any case) at ``sigma <=``
+    ``KICK_DEFAULT_MAX_SIGMA`` when no importance-sampling option (``IS_ONLY_OPTIONS``) is
+    among ``options`` (names), ``"is"`` otherwise."""
+    is_b = isinstance(target, str) and target.strip().lower() in ("b", "pd")
+    if is_b and sigma <= KICK_DEFAULT_MAX_SIGMA and not IS_ONLY_OPTIONS.intersection(options):
+        return "kick"
+    return "is"
+
 
 @dataclass(frozen=True)
 class MfptResult:
@@ -438,7 +479,7 @@ def mfpt(
     episodes: int | None = None,
     max_steps: int = 1_000_000,
     budget_steps: float = 2e7,
-    rare_method: str = "is",
+    rare_method: str | None = None,
     max_wall_s: float = 600.0,
     budget_s: float | None = None,
     progress: bool = False,
@@ -461,7 +502,9 @@ def mfpt(
     :param episodes: direct episodes (default: enough for ``rel_ci`` at the pilot's MFPT).
     :param max_steps: cap per direct episode; capped episodes are censored, never dropped.
     :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
-    :param rare_method: ``"is"`` (importance sampling), ``"ams"`` (multilevel splitting of the
+    :param rare_method: ``None`` (the default: :func:`default_rare_method`, the kick for
+        Model B at ``sigma <= KICK_DEFAULT_MAX_SIGMA``, importance sampling otherwise),
+        ``"is"`` (importance sampling), ``"ams"`` (multilevel splitting of the
         walker's state), ``"subset"`` (subset simulation of the slope draws; options
         ``samples``, ``runs``, ``level_p``, ``rho``, ``max_levels``) or ``"kick"`` (conditional
         Monte Carlo over the first large slope of each excursion, with the scan's edge search
@@ -542,9 +585,11 @@ def mfpt(
             f"unknown options for the direct estimator: {sorted(options)} (options go to the "
             "renewal and rare-event estimators)"
         )
-    if rare_method not in RARE_METHODS:
+    if rare_method is not None and rare_method not in RARE_METHODS:
         raise ValueError(f"rare_method must be one of {RARE_METHODS}, got {rare_method!r}")
     core_target, name = _resolve(target)
+    if rare_method is None:
+        rare_method = default_rare_method(core_target, sigma, options)
     no_ladder = "ladder_top" in options and options["ladder_top"] is None
     if no_ladder:
         del options["ladder_top"]
@@ -816,4 +861,14 @@ def _rare_or_renewal(
     return MfptResult._from_core(core_result, name, time.perf_counter() - t0)
 
 
-__all__ = ["METHODS", "RELIABILITY_RULES", "MfptResult", "mfpt", "mfpt_mesh", "unreliable_because"]
+__all__ = [
+    "KICK_DEFAULT_MAX_SIGMA",
+    "METHODS",
+    "RARE_METHODS",
+    "RELIABILITY_RULES",
+    "MfptResult",
+    "default_rare_method",
+    "mfpt",
+    "mfpt_mesh",
+    "unreliable_because",
+]

@@ -11,7 +11,13 @@ import pytest
 
 from headstab_gym import FALL_REASONS, InvalidArgumentError
 from headstab_gym.cli import main as cli_main
-from headstab_gym.mfpt import MfptResult, _direct_native, mfpt
+from headstab_gym.mfpt import (
+    KICK_DEFAULT_MAX_SIGMA,
+    MfptResult,
+    _direct_native,
+    default_rare_method,
+    mfpt,
+)
 from headstab_gym.policies import ZeroTorque
 
 
@@ -176,6 +182,25 @@ def test_kick_method_runs_from_python_and_refuses_what_it_cannot_evaluate() -> N
     for bad, name in (({"edge_tol": -1.0}, "edge_tol"), ({"cells": 0.1}, "cells")):
         with pytest.raises(ValueError, match=name):
             mfpt("B", 0.03, "rare", rare_method="kick", **{**small, **bad})
+
+
+def test_the_default_rare_method_is_the_kick_for_model_b_at_small_sigma() -> None:
+    """Without ``rare_method``, Model B (paper PD, by either name) at sigma <=
+    ``KICK_DEFAULT_MAX_SIGMA`` is estimated by the kick's conditional Monte Carlo, and
+    everything else by importance sampling, as is Model B given an option only importance
+    sampling takes; the user's call and ``headstab mfpt`` both follow it (the method the result
+    names)."""
+    s = KICK_DEFAULT_MAX_SIGMA
+    assert default_rare_method("B", s) == default_rare_method(" pd ", s / 2) == "kick"
+    assert default_rare_method("B", s * 1.25) == "is"
+    assert default_rare_method("A", s / 2) == default_rare_method("zero", s / 2) == "is"
+    assert default_rare_method("B", s, {"proposal": "mixture"}) == "is"
+    assert default_rare_method("B", s, {"excursions": 10, "edge_tol": 0.1}) == "kick"
+    assert default_rare_method({"kp": [1.0, 1.0]}, s) == "is"
+    small = dict(excursions=10, pilot=10, pilot_rounds=1, n_l_excursions=50, edge_tol=0.2)
+    assert mfpt("B", s, "rare", seed=1, **small).method == "rare_kick"
+    small_is = dict(excursions=50, pilot=20, ladder_top=None, entrance_states=50)
+    assert mfpt("B", s, "rare", rare_method="is", seed=1, **small_is).method == "rare_is"
 
 
 def test_every_argument_is_checked_before_any_work() -> None:

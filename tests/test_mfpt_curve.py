@@ -213,17 +213,17 @@ def _parsed(*argv: str):
     ("argv", "sigma", "key_top", "passed"),
     [
         # the walker's default ladder below its top is named in the key; mfpt() applies it
-        ((), 0.01, 0.0125, {}),
+        ((), 0.011, 0.0125, {}),
         # at and above the top there is none: the key older checkpoints hold
         ((), 0.0125, None, {}),
-        (("--no-ladder",), 0.01, None, {"ladder_top": None}),
-        (("--ladder-top", "0.02"), 0.01, 0.02, {"ladder_top": 0.02}),
+        (("--no-ladder",), 0.011, None, {"ladder_top": None}),
+        (("--ladder-top", "0.02"), 0.011, 0.02, {"ladder_top": 0.02}),
         # a proposal a ladder cannot carry gets no default ladder
-        (("--proposal", "mixture"), 0.01, None, {"proposal": "mixture"}),
+        (("--proposal", "mixture"), 0.011, None, {"proposal": "mixture"}),
         # the direct method samples no proposal: no ladder either
-        (("--method", "direct", "--ladder-top", "0.02"), 0.01, None, {}),
+        (("--method", "direct", "--ladder-top", "0.02"), 0.011, None, {}),
         # the renewal estimator fits no proposal: its key names no ladder
-        (("--method", "renewal"), 0.01, None, {}),
+        (("--method", "renewal"), 0.011, None, {}),
     ],
 )
 def test_the_sigma_ladder_in_effect_is_part_of_the_key(argv, sigma, key_top, passed) -> None:
@@ -241,11 +241,30 @@ def test_the_path_template_is_passed_and_part_of_the_key_only_where_it_samples()
         assert cli_mfpt.is_options(args) == {"path_template": True}
         key = cli_mfpt.curve_key(cli_mfpt._curve_target("B"), 0.01, args)
         assert key["path_template"] is True
-    plain = cli_mfpt.curve_key(cli_mfpt._curve_target("B"), 0.01, _parsed())
+    plain = cli_mfpt.curve_key(cli_mfpt._curve_target("B"), 0.011, _parsed())
     assert "path_template" not in plain
     args = _parsed("--path-template", "--method", "direct")
     assert cli_mfpt.is_options(args) == {}
     assert "path_template" not in cli_mfpt.curve_key(cli_mfpt._curve_target("B"), 0.01, args)
+
+
+def test_a_kick_point_is_keyed_as_the_kick_and_other_points_keep_their_keys() -> None:
+    """Where ``mfpt()``'s default rare-event method is the kick (Model B at sigma <= 0.01), a
+    point's key names it and no proposal, so an importance-sampling checkpoint of that point is
+    recomputed; Model A there, B above 0.01, B given an importance-sampling option and the
+    direct and renewal methods keep the keys they had."""
+    b, a = cli_mfpt._curve_target("B"), cli_mfpt._curve_target("A")
+    for method in ("auto", "rare"):
+        key = cli_mfpt.curve_key(b, 0.01, _parsed("--method", method))
+        assert key["rare_method"] == "kick" and "proposal" not in key
+    for target, sigma, argv in (
+        (a, 0.005, ()),
+        (b, 0.0125, ()),
+        (b, 0.01, ("--proposal", "mixture")),
+        (b, 0.01, ("--method", "direct")),
+        (b, 0.01, ("--method", "renewal")),
+    ):
+        assert "rare_method" not in cli_mfpt.curve_key(target, sigma, _parsed(*argv))
 
 
 def test_ladder_top_and_no_ladder_exclude_each_other() -> None:

@@ -37,6 +37,10 @@ class Preset:
     :param max_wall_s: time budget of one rare-event MFPT estimate.
     :param rare_excursions: excursions of the first importance-sampling attempt.
     :param sensitivity_sigmas: textures of the sensitivity table.
+    :param rare_method: rare-event method of the MFPT estimates (``None``: ``mfpt``'s default,
+        :func:`headstab_gym.mfpt.default_rare_method`: the kick's conditional Monte Carlo for
+        Model B at sigma <= 0.01, 5-10 minutes a point at its default sample). The smoke and
+        quick presets name importance sampling, whose sample ``rare_excursions`` sizes.
     """
 
     name: str
@@ -49,13 +53,24 @@ class Preset:
     rare_excursions: int
     sensitivity_sigmas: tuple[float, ...] = SENSITIVITY_SIGMAS
     mfpt_sigmas: tuple[float, ...] = SIGMAS
+    rare_method: str | None = None
 
 
 PRESETS: dict[str, Preset] = {
     "smoke": Preset(
-        "smoke", 48, 16, 300, 1, 0.5, 5.0, 300, sensitivity_sigmas=(0.03,), mfpt_sigmas=(0.03,)
+        "smoke",
+        48,
+        16,
+        300,
+        1,
+        0.5,
+        5.0,
+        300,
+        sensitivity_sigmas=(0.03,),
+        mfpt_sigmas=(0.03,),
+        rare_method="is",
     ),
-    "quick": Preset("quick", 3000, 600, 5000, 1, 0.25, 10.0, 1000),
+    "quick": Preset("quick", 3000, 600, 5000, 1, 0.25, 10.0, 1000, rare_method="is"),
     "full": Preset("full", 2_270_600, 45_600, 100_000, 4, 0.1, 600.0, 10_000),
 }
 

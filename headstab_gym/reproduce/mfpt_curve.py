@@ -8,7 +8,7 @@ from typing import Any
 
 from headstab_gym import _core
 from headstab_gym._core import WalkerParams
-from headstab_gym.mfpt import MfptResult, mfpt
+from headstab_gym.mfpt import MfptResult, default_rare_method, mfpt
 from headstab_gym.reproduce.common import (
     SEVERAL_MILLION,
     SIGMAS,
@@ -34,6 +34,7 @@ def _mfpt_estimate(
 ) -> dict[str, Any]:
     pr = ctx.preset
     opts = dict(options or {})
+    rare_method = pr.rare_method or default_rare_method(model, sigma, opts)
     key = {
         "kind": "mfpt",
         "model": model,
@@ -46,6 +47,8 @@ def _mfpt_estimate(
         "options": opts,
         "params": None if params is None else params.to_json(),
         "core": _core.__version__,
+        # named only where it is the kick, so that importance-sampling estimates keep their keys
+        **({"rare_method": "kick"} if rare_method == "kick" and method in ("auto", "rare") else {}),
     }
 
     def compute() -> dict[str, Any]:
@@ -71,8 +74,10 @@ def _mfpt_estimate(
             return MfptResult._from_core(native, model).to_dict()
         kw: dict[str, Any] = {}
         if method in ("auto", "rare"):
-            kw["excursions"] = opts.pop("excursions", pr.rare_excursions)
-            kw["pilot"] = opts.pop("pilot", max(200, pr.rare_excursions // 5))
+            kw["rare_method"] = rare_method
+            if rare_method == "is":  # the preset sizes importance sampling's sample
+                kw["excursions"] = opts.pop("excursions", pr.rare_excursions)
+                kw["pilot"] = opts.pop("pilot", max(200, pr.rare_excursions // 5))
         if method == "renewal":
             kw["excursions"] = opts.pop("excursions", pr.rare_excursions)
         kw.update(opts)

@@ -258,6 +258,35 @@ pub fn swing_toe_height(q: &[f64; NQ], slope: f64, p: &WalkerParams) -> f64 {
     height_above_ground([x, y], slope)
 }
 
+/// Rate of change (m/s) of the swing toe's height above the stance ground line of slope `slope`
+/// (rad), `dh/dt = grad h . qd`: negative while the toe comes down. With [`swing_toe_height`], the
+/// graze test of the heel-strike guard (MODEL.md section 5).
+#[inline]
+pub fn swing_toe_height_rate(q: &[f64; NQ], qd: &[f64; NQ], slope: f64, p: &WalkerParams) -> f64 {
+    let (sp, cp) = sin_cos(q[PHI]);
+    let (ss, cs) = sin_cos(q[THETA] - q[PHI]);
+    let hip = [q[LP] * sp, q[LP] * cp];
+    let toe = [hip[0] + p.l_p0 * ss, hip[1] - p.l_p0 * cs];
+    swing_toe_height_rate_on(hip, toe, q, qd, sin_cos(slope))
+}
+
+/// [`swing_toe_height_rate`] from the hip and swing-toe positions of [`skeleton`] at `q` (no
+/// trigonometry) and the slope's `(sin, cos)`.
+#[inline]
+pub fn swing_toe_height_rate_on(
+    hip: V2,
+    toe: V2,
+    q: &[f64; NQ],
+    qd: &[f64; NQ],
+    (s, c): (f64, f64),
+) -> f64 {
+    // hip = l_p (sin phi, cos phi); toe - hip = l_p0 (sin psi, -cos psi), psi = theta - phi
+    let (lpd, phid, psid) = (qd[LP], qd[PHI], qd[THETA] - qd[PHI]);
+    let vx = lpd * hip[0] / q[LP] + hip[1] * phid + (hip[1] - toe[1]) * psid;
+    let vy = lpd * hip[1] / q[LP] - hip[0] * phid + (toe[0] - hip[0]) * psid;
+    -s * vx + c * vy
+}
+
 /// Solve the heel-strike condition for phi: the swing toe on the ground line of slope `slope`,
 /// given theta and l_p. Returns the root nearest the symmetric guess `theta / 2` (Newton from
 /// there), or `None` if the geometry admits none.
@@ -316,6 +345,28 @@ mod tests {
                     assert!((fd - j[i][k][c]).abs() < 1e-8, "mass {i} coord {k}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn toe_height_rate_is_the_derivative_of_the_height_along_qd() {
+        let p = WalkerParams::default();
+        let q = sample_q();
+        let qd = [-1.1, 0.07, 1.9, 0.3, -0.2, 0.4];
+        for slope in [-0.04, 0.0, 0.03] {
+            let e = 1e-6;
+            let along = |t: f64| -> [f64; NQ] { std::array::from_fn(|k| q[k] + t * qd[k]) };
+            let fd = (swing_toe_height(&along(e), slope, &p)
+                - swing_toe_height(&along(-e), slope, &p))
+                / (2.0 * e);
+            let rate = swing_toe_height_rate(&q, &qd, slope, &p);
+            assert!(
+                (rate - fd).abs() < 1e-8,
+                "slope {slope}: {rate} against {fd}"
+            );
+            let sk = skeleton(&q, &p);
+            let on = swing_toe_height_rate_on(sk.hip, sk.swing_toe, &q, &qd, sin_cos(slope));
+            assert!((on - rate).abs() < 1e-14);
         }
     }
 

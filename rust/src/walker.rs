@@ -12,10 +12,11 @@ use crate::events::{
     apply_toe_off_impulse, check_fall, check_fall_on, leg_exchange, past_clearance,
     within_envelope, Fall, FallReason, HeelStrikeInfo,
 };
+use crate::fastmath::sin_cos;
 use crate::integrate::{locate_crossing, State, NX};
 use crate::model::{
-    gravitational_energy, height_above_ground, kinetic_energy, skeleton, swing_toe_height, Model,
-    LP, NQ, PHI, THETA, V2,
+    gravitational_energy, height_above_ground, kinetic_energy, skeleton, swing_toe_height,
+    swing_toe_height_rate, swing_toe_height_rate_on, Model, LP, NQ, PHI, THETA, V2,
 };
 use crate::params::{Integrator, WalkerParams};
 use crate::scheme::{neck_is_linear_law, DpScheme, Rk4Scheme, RoswScheme, Scheme};
@@ -164,6 +165,11 @@ fn one() -> f64 {
 /// Time tolerance (s) of [`Walker::integrate`]: a requested duration counts as elapsed when less
 /// than this is left (1 ns, far above the rounding of sums of 1 ms steps, far below any step).
 pub const GRID_TOL: f64 = 1e-9;
+
+/// Tolerance (m/s) on the swing toe's height rate where [`Walker::locate_graze`] locates the
+/// height's minimum in an integration step. The height there is off by about `rate^2 / (2 a)`,
+/// `a` the toe's normal acceleration (~10 m/s^2): ~1e-20 m, far below `heel_strike_tol`.
+const GRAZE_RATE_TOL: f64 = 1e-9;
 
 /// A completed walking step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -334,8 +340,10 @@ impl Walker {
 
     /// Integrate single support in whole integrator steps until at least `duration` seconds
     /// have elapsed (to [`GRID_TOL`]). Stops early just before a heel strike (located to
-    /// `heel_strike_tol` on the toe height, by re-integrating the step) or at a fall (a state
-    /// leaving the physical envelope is the fall `Diverged`, the last state inside kept).
+    /// `heel_strike_tol` on the toe height, by re-integrating the step; a toe that dips under the
+    /// ground and out again inside one step strikes too: MODEL.md section 5, "Grazes") or at a
+    /// fall (a state leaving the physical envelope is the fall `Diverged`, the last state inside
+    /// kept).
     ///
     /// The integration grid is anchored at the last heel strike whatever the caller's period. A
     /// step that would end more than `dt` past `duration` is cut to end on it
@@ -400,6 +408,7 @@ impl Walker {
         let p = self.params();
         let d = &self.dynamics;
         let t_end = st.time + duration;
+        let slope_sc = sin_cos(st.slope);
         let mut k1_cache: Option<State> = None;
         let mut polls = 0u32;
         loop {
@@ -460,9 +469,11 @@ impl Walker {
                     return Ok(None);
                 }
             }
-            if st.toe_above && h1 <= 0.0 && past_clearance(&q1, p) {
+            let strike = if !(st.toe_above && past_clearance(&q1, p)) {
+                None
+            } else if h1 <= 0.0 {
                 let h0 = swing_toe_height(&st.q, st.slope, p);
-                let (tau, xs) = locate_crossing(
+                Some(locate_crossing(
                     |tau| {
                         let x = scheme.partial(d, &x0, &data, tau);
                         let (q, _) = unpack(&x);
@@ -473,7 +484,13 @@ impl Walker {
                     h1,
                     x1,
                     p.heel_strike_tol,
-                );
+                ))
+            } else if swing_toe_height_rate_on(sk1.hip, sk1.swing_toe, &q1, &qd1, slope_sc) > 0.0 {
+                self.locate_graze(scheme, st, &x0, &data, h, x1)
+            } else {
+                None
+            };
+            if let Some((tau, xs)) = strike {
                 let (qs, qds) = unpack(&xs);
                 if past_clearance(&qs, p) && xs.iter().all(|v| v.is_finite()) {
                     self.note_clearance(st, &qs, 0.0, st.step_time + tau);
@@ -506,6 +523,63 @@ impl Walker {
                 return Ok(Some(Advance::Fall(fall)));
             }
         }
+    }
+
+    /// A graze inside the integration step of length `h` from `x0` (the state `st`, swing toe
+    /// above the ground past `theta_c`) to `x1` (toe above the ground again and rising): the toe
+    /// came down and went up within the step, and may have dipped under the ground between the
+    /// two samples, which a test on the samples' signs misses. The height's minimum in the step
+    /// is located on the scheme's dense output (where its rate crosses zero upwards); below the
+    /// ground there, the heel strike is located between the step's start and it. `None` when the
+    /// toe was already rising at `x0` or stays above the ground. The heel-strike guard's rule,
+    /// "the height crosses zero from above", holds in continuous time (MODEL.md section 5).
+    fn locate_graze<S: Scheme>(
+        &self,
+        scheme: &S,
+        st: &WalkerState,
+        x0: &State,
+        data: &S::Data,
+        h: f64,
+        x1: State,
+    ) -> Option<(f64, State)> {
+        let p = self.params();
+        let d = &self.dynamics;
+        let rate = |x: &State| {
+            let (q, qd) = unpack(x);
+            swing_toe_height_rate(&q, &qd, st.slope, p)
+        };
+        let rate0 = swing_toe_height_rate(&st.q, &st.qd, st.slope, p);
+        if rate0 >= 0.0 {
+            return None;
+        }
+        let (t_low, x_low) = locate_crossing(
+            |tau| {
+                let x = scheme.partial(d, x0, data, tau);
+                (-rate(&x), x)
+            },
+            -rate0,
+            h,
+            -rate(&x1),
+            x1,
+            GRAZE_RATE_TOL,
+        );
+        let (q_low, _) = unpack(&x_low);
+        let h_low = swing_toe_height(&q_low, st.slope, p);
+        if h_low > 0.0 {
+            return None;
+        }
+        Some(locate_crossing(
+            |tau| {
+                let x = scheme.partial(d, x0, data, tau);
+                let (q, _) = unpack(&x);
+                (swing_toe_height(&q, st.slope, p), x)
+            },
+            swing_toe_height(&st.q, st.slope, p),
+            t_low,
+            h_low,
+            x_low,
+            p.heel_strike_tol,
+        ))
     }
 
     /// Record [`WalkerState::clearance_height`] when the move from `st.q` to `q1` passes

@@ -413,3 +413,71 @@ fn clearance_trough_is_the_lowest_toe_height_after_theta_c() {
         }
     }
 }
+
+/// The heel-strike guard's rule holds in continuous time (MODEL.md section 5: the toe's height
+/// crosses zero from above): a toe that dips under the ground and out again between two
+/// integration samples strikes there. So at the edge of the set of slopes whose swing toe, above
+/// the ground at `theta_c`, strikes early, its trough only touches the ground: the strike is
+/// tangential, the toe's normal velocity vanishing there (`-sqrt(2 a d)` for a dip of depth `d`
+/// at normal acceleration `a`). A guard that only watches the samples' signs strikes, at that
+/// edge, on a sample: the toe then comes down at `a` times that sample's distance from the
+/// trough, up to `a dt / 2`. Checked on three RK4 grids and three Rosenbrock-W grids, whose
+/// samples fall at different places of the dip; the toe's rate is differentiated numerically
+/// from the contract's geometry.
+#[test]
+fn at_the_edge_of_early_strikes_the_toe_grazes_the_ground() {
+    let model = Model::B;
+    let rosw = |f: f64| {
+        let integrator = Integrator::RosenbrockW {
+            h: 7.5e-3 * f,
+            h_first: 3.125e-4 * f,
+        };
+        let params = WalkerParams {
+            integrator,
+            ..WalkerParams::default()
+        };
+        Walker::new(model, params, NeckDrive::PaperPd).unwrap()
+    };
+    let walkers = [
+        walker_dt(model, 1e-3),
+        walker_dt(model, 1.003e-3),
+        walker_dt(model, 1.006e-3),
+        rosw(1.0),
+        rosw(1.006),
+        rosw(1.018),
+    ];
+    for w in &walkers {
+        let p = w.params();
+        // early: struck before the toe came up again (no trough)
+        let strike = |s: f64| {
+            let (adv, st, _) = one_step(w, &SKIMMING, s);
+            assert_eq!(adv, Advance::PreImpact, "slope {s}");
+            (st.clearance_trough().is_none(), st)
+        };
+        let (mut above, mut below) = (0.012, 0.020);
+        assert!(!strike(above).0 && strike(below).0);
+        for _ in 0..60 {
+            let mid = 0.5 * (above + below);
+            if strike(mid).0 {
+                below = mid;
+            } else {
+                above = mid;
+            }
+        }
+        let (_, st) = strike(below);
+        let e = 1e-7;
+        let along = |t: f64| -> [f64; NQ] { std::array::from_fn(|k| st.q[k] + t * st.qd[k]) };
+        let rate = (toe_height(&along(e), below, p) - toe_height(&along(-e), below, p)) / (2.0 * e);
+        let (_, walk_on) = strike(above);
+        assert!(
+            rate.abs() < 1e-4,
+            "{:?}: edge at slope {below}, the toe comes down at {rate:e} m/s at the strike \
+             (t = {} s); at the slope above its trough is {:?}",
+            p.integrator,
+            st.step_time,
+            walk_on.clearance_trough()
+        );
+        // early: at the trough's time, about a third of the way through the swing
+        assert!(st.step_time < 0.5 * walk_on.step_time);
+    }
+}
