@@ -21,6 +21,9 @@ IS_MAX_PARETO_K: float
 IS_DEFAULT_REPLICATES: int
 IS_MAX_RECORD_FALLS: int
 SUBSET_DEFAULT_RUNS: int
+AMS_DEFAULT_RUNS: int
+#: Each option of ``mfpt_kernel_method``: the estimators (``which``) that read it.
+KERNEL_OPTIONS: dict[str, tuple[str, ...]]
 
 class HeadstabError(Exception): ...
 

@@ -151,25 +151,11 @@ RARE_METHODS: tuple[str, ...] = ("is", "ams", "subset", "kick")
 KICK_DEFAULT_MAX_SIGMA = 0.01
 
 #: Options only importance sampling takes: given any, the default rare-event method stays
-#: ``"is"`` (:func:`default_rare_method`).
+#: ``"is"`` (:func:`default_rare_method`). From the core's table of the estimators that read
+#: each option (``_core.KERNEL_OPTIONS``; an option the chosen estimator does not read is an
+#: error).
 IS_ONLY_OPTIONS = frozenset(
-    {
-        "proposal",
-        "kick_weight",
-        "kick_margin",
-        "kick_horizon",
-        "ce_iters",
-        "ce_updates",
-        "elite",
-        "record_falls",
-        "path_template",
-        "ladder_top",
-        "ladder_ratio",
-        "grow_rel_ci",
-        "grow_max_wall_s",
-        "grow_max_doublings",
-        "grow_replicates",
-    }
+    name for name, readers in _core.KERNEL_OPTIONS.items() if tuple(readers) == ("is",)
 )
 
 
@@ -392,6 +378,30 @@ def _direct_native(
 #: Episodes of the first chunk of a budgeted direct run (run in parallel).
 DIRECT_CHUNK = 16
 
+#: ``"auto"``'s direct pilot: this many episodes, capped at ``AUTO_PILOT_CAP`` steps, the cap
+#: ten times longer while fewer than ``AUTO_PILOT_FALLS`` episodes fell and the longer pilot
+#: costs at most a tenth of ``budget_steps``. Direct is chosen when at least that many fell
+#: and the falls the requested precision needs, at the pilot's censored (geometric) MLE of the
+#: MFPT, cost at most ``budget_steps``: a walker whose MFPT is a few thousand steps is
+#: measured directly, not by a rare-event estimator.
+AUTO_PILOT_EPISODES = 64
+AUTO_PILOT_CAP = 500
+AUTO_PILOT_FALLS = 10
+
+
+def _auto_pilot(
+    core_target: Any, name: str, sigma: float, seed: int, params: Any, budget_steps: float
+) -> tuple[MfptResult, int]:
+    """``"auto"``'s direct pilot (:data:`AUTO_PILOT_EPISODES`): the last one run, and its cap."""
+    cap = AUTO_PILOT_CAP
+    while True:
+        pilot, _, _ = _direct_native(
+            core_target, name, sigma, seed, AUTO_PILOT_EPISODES, cap, params, progress=False
+        )
+        if pilot.falls >= AUTO_PILOT_FALLS or AUTO_PILOT_EPISODES * cap * 10 > budget_steps / 10:
+            return pilot, cap
+        cap *= 10
+
 
 def direct_cap(budget_s: float, per_step: float) -> int:
     """Walking-step cap per direct episode so that a chunk of :data:`DIRECT_CHUNK` episodes takes
@@ -501,7 +511,8 @@ def mfpt(
     :param params: ``WalkerParams`` (or a dict) for the built-in walkers.
     :param episodes: direct episodes (default: enough for ``rel_ci`` at the pilot's MFPT).
     :param max_steps: cap per direct episode; capped episodes are censored, never dropped.
-    :param budget_steps: ``"auto"`` uses direct when its expected cost is below this many steps.
+    :param budget_steps: ``"auto"`` uses direct when its expected cost, from a direct pilot
+        (:data:`AUTO_PILOT_EPISODES`), is below this many steps.
     :param rare_method: ``None`` (the default: :func:`default_rare_method`, the kick for
         Model B at ``sigma <= KICK_DEFAULT_MAX_SIGMA``, importance sampling otherwise),
         ``"is"`` (importance sampling), ``"ams"`` (multilevel splitting of the
@@ -531,10 +542,12 @@ def mfpt(
     :param progress: show a progress bar.
     :param num_envs: vector-env width for Python callables.
     :param env_kwargs: extra env arguments for Python callables (``neck_control`` etc.).
-    :param options: method options passed to the Rust estimators: ``excursions``, ``pilot``,
-        ``particles``, ``runs``, ...; ``entrance_states`` and ``entrance_generations`` (where the
-        excursions start: the kernel's entrance distribution, sampled by that many chains of
-        that many excursions; importance sampling and splitting default to 2000 and 3,
+    :param options: method options passed to the Rust estimators (``_core.KERNEL_OPTIONS``
+        names the estimators that read each one; an option the chosen estimator does not read
+        is an error): ``excursions``, ``pilot``, ``particles``, ``runs``, ...;
+        ``entrance_states`` and ``entrance_generations`` (where the excursions start: the
+        kernel's entrance distribution, sampled by that many chains of that many excursions;
+        importance sampling and splitting default to 2000 and 3,
         ``"renewal"`` to 0 generations, the paper's restart at the limit cycle); for
         importance sampling ``proposal``: ``"mixture"`` (the cross-entropy Gaussian mixture,
         the default for policies and neck laws), ``"tail_bins"`` (the cross-entropy log-tail
@@ -641,12 +654,9 @@ def mfpt(
         )
     # auto: a pilot tells the scale; then the cheaper method for the requested precision
     t_auto = time.perf_counter()
-    pilot_cap = 500
-    pilot, _, _ = _direct_native(
-        core_target, name, sigma, seed, 64, pilot_cap, params, progress=False
-    )
+    pilot, pilot_cap = _auto_pilot(core_target, name, sigma, seed, params, budget_steps)
     expected_cost = (pilot.estimate if math.isfinite(pilot.estimate) else math.inf) * falls_needed
-    if pilot.censored <= 1 and expected_cost <= budget_steps:
+    if pilot.falls >= AUTO_PILOT_FALLS and expected_cost <= budget_steps:
         res, _, _ = _direct_native(
             core_target,
             name,
@@ -657,7 +667,12 @@ def mfpt(
             params,
             progress,
         )
-        return res
+        note = (
+            f"auto: direct ({pilot.falls} of {pilot.episodes} pilot episodes of at most "
+            f"{pilot_cap} steps fell: MFPT about {pilot.estimate:.3g}, "
+            f"{falls_needed} falls for rel_ci {rel_ci:g} within budget_steps {budget_steps:g})"
+        )
+        return replace(res, notes=[*res.notes, note], wall_time_s=time.perf_counter() - t_auto)
     if not isinstance(core_target, str):
         # a policy or a neck law: the rare-event estimators regenerate in the limit kernel of the
         # paper's PD, which another gait seldom visits, so their cost has no bound; stay direct,
@@ -760,14 +775,15 @@ def _rare_grown(
     proposal fitted where it seldom samples a fall path reads high with light-looking
     weights). Splitting reruns, each run a
     complete, independent estimate (the same seed, a larger sample: twice the excursions, or
-    for subset simulation twice the independent runs); the last one is returned, with the wall
-    time of all of them."""
+    for splitting (subset simulation, AMS) twice the independent runs); the last one is
+    returned, with the wall time of all of them."""
     t0 = time.perf_counter()
     opts = dict(options)
-    # what a rerun doubles: subset simulation's independent runs, the others' excursions
-    size_key = "runs" if rare_method == "subset" else "excursions"
+    # what a rerun doubles: splitting's independent runs, the others' excursions
+    size_key = "runs" if rare_method in ("subset", "ams") else "excursions"
     default_size = {
         "subset": _core.SUBSET_DEFAULT_RUNS,
+        "ams": _core.AMS_DEFAULT_RUNS,
         "kick": _core.KICK_DEFAULT_EXCURSIONS,
     }.get(rare_method, _core.IS_DEFAULT_EXCURSIONS)
     opts.setdefault(size_key, default_size)

@@ -9,12 +9,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from headstab_gym import FALL_REASONS, InvalidArgumentError
+from headstab_gym import FALL_REASONS, InvalidArgumentError, _core
 from headstab_gym.cli import main as cli_main
 from headstab_gym.mfpt import (
     KICK_DEFAULT_MAX_SIGMA,
     MfptResult,
     _direct_native,
+    _rare_grown,
     default_rare_method,
     mfpt,
 )
@@ -135,6 +136,79 @@ def test_kernel_methods_run_and_validate_options() -> None:
         mfpt("A", 0.0, "renewal")
     with pytest.raises(ValueError, match="rare_method"):
         mfpt("A", 0.03, "rare", rare_method="magic")
+
+
+KERNEL_METHODS = ("renewal", "ams", "subset", "is", "kick")
+
+
+def test_each_estimator_parses_its_own_options_and_refuses_the_others() -> None:
+    """Every option of the core's table reaches a parser in each estimator said to read it (a
+    value of no type is refused for its type, naming the option, not as unknown), and every
+    other estimator refuses it as not its own rather than ignoring it; an unknown name is
+    refused with the list of what the estimator reads. Nothing is computed: options are read
+    before the walker's limit cycle is."""
+    table = _core.KERNEL_OPTIONS
+    assert set().union(*map(set, table.values())) == set(KERNEL_METHODS)
+    for name, readers in table.items():
+        for which in KERNEL_METHODS:
+            with pytest.raises(InvalidArgumentError) as err:
+                _core.mfpt_kernel_method("B", 0.03, which, 0, {name: object()})
+            assert err.value.name == name
+            if which in readers:
+                assert err.value.reason.startswith("must be"), (name, which, err.value.reason)
+            else:
+                assert f'not an option of the "{which}" estimator' in err.value.reason
+    for which in KERNEL_METHODS:
+        with pytest.raises(InvalidArgumentError, match="unknown option") as err:
+            _core.mfpt_kernel_method("B", 0.03, which, 0, {"bogus": 1})
+        own = [n for n, r in table.items() if which in r]
+        assert err.value.reason.endswith(", ".join(own) + ")")
+    # through the user's call: an importance-sampling option given to the kick is refused
+    with pytest.raises(InvalidArgumentError, match="proposal"):
+        mfpt("B", 0.03, "rare", rare_method="kick", proposal="mixture")
+
+
+def test_a_grown_splitting_sample_doubles_its_independent_runs() -> None:
+    """A rerun of adaptive multilevel splitting doubles its independent runs (what it reads),
+    so the second estimate comes from twice the sample of the first."""
+    opts: dict[str, Any] = {"particles": 10, "runs": 2, "max_excursion_steps": 2000}
+    first = mfpt("A", 0.03, "rare", rare_method="ams", seed=4, **opts)
+    grown = _rare_grown("A", "A", 0.03, 4, "ams", None, opts, False, 1e-6, math.inf, rounds=1)
+    assert first.diagnostics["runs"] == 2.0 and grown.diagnostics["runs"] == 4.0
+    assert grown.estimate != first.estimate
+
+
+def _agree(a: MfptResult, b: MfptResult) -> bool:
+    """Two estimates within 1.96 joint standard errors of each other (log scale, from their
+    95 % intervals)."""
+    d = abs(math.log(a.estimate / b.estimate))
+    se = math.hypot(*(math.log(r.ci95[1] / r.ci95[0]) / 3.92 for r in (a, b)))
+    return d < 1.96 * se
+
+
+def test_auto_measures_directly_what_its_pilot_shows_to_be_cheap() -> None:
+    """``"auto"`` goes direct when the pilot's falls say the requested precision is affordable,
+    also when some pilot episodes outlived the cap: Model A at sigma 0.0075 (MFPT near 190,
+    about a twentieth of 64 episodes walk past 500 steps) is measured by direct Monte Carlo,
+    and agrees with importance sampling, a second method."""
+    r = mfpt("A", 0.0075, "auto", rel_ci=0.3, seed=2)
+    assert r.method == "direct" and r.falls >= math.ceil((1.96 / 0.3) ** 2)
+    assert any(n.startswith("auto: direct") and "at most 500 steps" in n for n in r.notes)
+    rare = mfpt("A", 0.0075, "rare", excursions=10_000, seed=2)
+    assert rare.method == "rare_is" and _agree(r, rare), (r.ci95, rare.ci95)
+
+
+@pytest.mark.slow
+def test_auto_lengthens_its_pilot_before_it_leaves_direct_monte_carlo() -> None:
+    """Model A at sigma 0.005 (MFPT near 1e4): every episode of the 500-step pilot is censored;
+    the pilot is rerun ten times longer, finds falls, and the point is measured directly (a few
+    hundred thousand steps, where importance sampling spent its 600 s budget and stayed
+    flagged: docs/MODEL.md section 9), in agreement with importance sampling."""
+    r = mfpt("A", 0.005, "auto", rel_ci=0.3, seed=1)
+    assert r.method == "direct" and r.falls >= math.ceil((1.96 / 0.3) ** 2)
+    assert any(n.startswith("auto: direct") and "at most 5000 steps" in n for n in r.notes)
+    rare = mfpt("A", 0.005, "rare", excursions=20_000, seed=1)
+    assert _agree(r, rare), (r.ci95, rare.ci95)
 
 
 def test_subset_simulation_agrees_with_direct_and_names_bad_options() -> None:

@@ -474,11 +474,7 @@ impl Walker {
             } else if h1 <= 0.0 {
                 let h0 = swing_toe_height(&st.q, st.slope, p);
                 Some(locate_crossing(
-                    |tau| {
-                        let x = scheme.partial(d, &x0, &data, tau);
-                        let (q, _) = unpack(&x);
-                        (swing_toe_height(&q, st.slope, p), x)
-                    },
+                    |tau| self.toe_height_in_step(scheme, &x0, &data, st.slope, tau),
                     h0,
                     h,
                     h1,
@@ -569,17 +565,29 @@ impl Walker {
             return None;
         }
         Some(locate_crossing(
-            |tau| {
-                let x = scheme.partial(d, x0, data, tau);
-                let (q, _) = unpack(&x);
-                (swing_toe_height(&q, st.slope, p), x)
-            },
+            |tau| self.toe_height_in_step(scheme, x0, data, st.slope, tau),
             swing_toe_height(&st.q, st.slope, p),
             t_low,
             h_low,
             x_low,
             p.heel_strike_tol,
         ))
+    }
+
+    /// The swing toe's height (m) above the ground of slope `slope` (rad) at `tau` (s) into the
+    /// integration step from `x0`, on the scheme's dense output, with the state there: what the
+    /// heel strike's location finds the zero of.
+    fn toe_height_in_step<S: Scheme>(
+        &self,
+        scheme: &S,
+        x0: &State,
+        data: &S::Data,
+        slope: f64,
+        tau: f64,
+    ) -> (f64, State) {
+        let x = scheme.partial(&self.dynamics, x0, data, tau);
+        let (q, _) = unpack(&x);
+        (swing_toe_height(&q, slope, self.params()), x)
     }
 
     /// Record [`WalkerState::clearance_height`] when the move from `st.q` to `q1` passes

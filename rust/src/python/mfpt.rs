@@ -7,7 +7,7 @@ use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLikeDyn, PyUntypedArr
 use pyo3::prelude::*;
 
 use numpy::{PyArray1, PyArrayLike1};
-use pyo3::types::PyList;
+use pyo3::types::{PyList, PyTuple};
 use rayon::prelude::*;
 
 use super::{
@@ -423,6 +423,69 @@ impl PyNativePolicy {
     }
 }
 
+/// The kernel-based estimators (`which` of `mfpt_kernel_method`) that read each option of
+/// [`kernel_options`]. An option the chosen estimator does not read is an error, not ignored; the
+/// Python layer reads the table as `_core.KERNEL_OPTIONS` (which options only importance sampling
+/// takes decides the default rare-event method).
+pub(crate) const KERNEL_OPTIONS: &[(&str, &[&str])] = &[
+    ("q", ALL_KERNEL),
+    ("rank_tol", ALL_KERNEL),
+    ("excursions", &["renewal", "is", "kick"]),
+    ("max_excursion_steps", ALL_KERNEL),
+    ("require_exit", ALL_KERNEL),
+    ("entrance_states", ALL_KERNEL),
+    ("entrance_generations", ALL_KERNEL),
+    ("particles", &["ams"]),
+    ("runs", &["ams", "subset"]),
+    ("max_iter", &["ams"]),
+    ("samples", &["subset"]),
+    ("level_p", &["subset"]),
+    ("rho", &["subset"]),
+    ("max_levels", &["subset"]),
+    ("pilot", &["is", "kick"]),
+    ("proposal", &["is"]),
+    ("kick_weight", &["is"]),
+    ("kick_margin", &["is"]),
+    ("kick_horizon", &["is"]),
+    ("ce_iters", &["is"]),
+    ("ce_updates", &["is"]),
+    ("elite", &["is"]),
+    ("record_falls", &["is"]),
+    ("path_template", &["is"]),
+    ("ladder_top", &["is"]),
+    ("ladder_ratio", &["is"]),
+    ("grow_rel_ci", &["is"]),
+    ("grow_max_wall_s", &["is"]),
+    ("grow_max_doublings", &["is"]),
+    ("grow_replicates", &["is"]),
+    ("pilot_rounds", &["kick"]),
+    ("level", &["kick"]),
+    ("k_max", &["kick"]),
+    ("horizon", &["kick"]),
+    ("cell", &["kick"]),
+    ("span", &["kick"]),
+    ("defensive", &["kick"]),
+    ("tail_share", &["kick"]),
+    ("tail_depth", &["kick"]),
+    ("edge_tol", &["kick"]),
+    ("early_window", &["kick"]),
+    ("n_l_excursions", &["kick"]),
+    ("clearance_lipschitz", &["kick"]),
+];
+
+/// Every kernel-based estimator.
+const ALL_KERNEL: &[&str] = &["renewal", "ams", "subset", "is", "kick"];
+
+/// The options of [`KERNEL_OPTIONS`] that `which` reads, comma-separated (for error messages).
+fn options_of(which: &str) -> String {
+    KERNEL_OPTIONS
+        .iter()
+        .filter(|(_, m)| m.contains(&which))
+        .map(|(k, _)| *k)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Options of the kernel-based estimators, from a Python dict (unknown keys are errors).
 struct KernelOptions {
     q: f64,
@@ -439,8 +502,12 @@ struct KernelOptions {
     kick: KickCmcOptions,
 }
 
+/// The options of estimator `which` from `opts`: a key `which` does not read (in
+/// [`KERNEL_OPTIONS`]) is an error naming the estimators that do, an unknown key one listing
+/// what `which` reads.
 fn kernel_options(
     py: Python<'_>,
+    which: &str,
     seed: u64,
     sigma: f64,
     opts: Option<&Bound<'_, PyDict>>,
@@ -473,6 +540,31 @@ fn kernel_options(
     let Some(opts) = opts else { return Ok(k) };
     for (key, value) in opts.iter() {
         let key: String = key.extract()?;
+        match KERNEL_OPTIONS.iter().find(|(name, _)| *name == key) {
+            None => {
+                return Err(arg_err(
+                    py,
+                    &key,
+                    format!(
+                        "unknown option (the {which:?} estimator reads: {})",
+                        options_of(which)
+                    ),
+                ))
+            }
+            Some((_, readers)) if !readers.contains(&which) => {
+                return Err(arg_err(
+                    py,
+                    &key,
+                    format!(
+                        "not an option of the {which:?} estimator (read by {}; {which:?} reads: \
+                         {})",
+                        readers.join(", "),
+                        options_of(which)
+                    ),
+                ))
+            }
+            Some(_) => {}
+        }
         let int = |v: &Bound<'_, PyAny>| -> PyResult<u64> {
             v.extract::<u64>()
                 .map_err(|_| arg_err(py, &key, "must be a non-negative integer"))
@@ -609,21 +701,8 @@ fn kernel_options(
                     _ => g.max_doublings = int(&value)?,
                 }
             }
-            _ => {
-                return Err(arg_err(
-                    py,
-                    &key,
-                    "unknown option (q, rank_tol, excursions, max_excursion_steps, require_exit, \
-                     entrance_states, entrance_generations, particles, runs, max_iter, samples, \
-                     level_p, rho, max_levels, pilot, \
-                     ce_iters, ce_updates, elite, proposal, kick_weight, kick_margin, \
-                     kick_horizon, grow_rel_ci, grow_max_wall_s, grow_max_doublings, \
-                     grow_replicates, ladder_top, ladder_ratio, record_falls, path_template; \
-                     kick: pilot_rounds, level, k_max, horizon, cell, span, defensive, \
-                     tail_share, tail_depth, edge_tol, early_window, n_l_excursions, \
-                     clearance_lipschitz)",
-                ))
-            }
+            // a name in KERNEL_OPTIONS without an arm here (tests/test_mfpt.py parses each)
+            _ => return Err(arg_err(py, &key, "listed but not parsed (a bug)")),
         }
     }
     Ok(k)
@@ -656,7 +735,7 @@ fn mfpt_kernel_method(
             format!("expected 'renewal', 'ams', 'subset', 'is' or 'kick', got {which:?}"),
         ));
     }
-    let opts = kernel_options(py, seed, sigma, options)?;
+    let opts = kernel_options(py, which, seed, sigma, options)?;
     let (target, xi, _) = target_arg(py, target, params, sigma)?;
     let which = which.to_string();
     if let Some(cb) = &progress {
@@ -852,6 +931,13 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("IS_DEFAULT_REPLICATES", DEFAULT_REPLICATES)?;
     // subset simulation's run count, which the Python layer doubles
     m.add("SUBSET_DEFAULT_RUNS", SubsetOptions::default().runs)?;
+    // adaptive multilevel splitting's run count, which the Python layer doubles
+    m.add("AMS_DEFAULT_RUNS", AmsOptions::default().runs)?;
+    let table = PyDict::new(m.py());
+    for (name, readers) in KERNEL_OPTIONS {
+        table.set_item(*name, PyTuple::new(m.py(), readers.iter())?)?;
+    }
+    m.add("KERNEL_OPTIONS", table)?;
     m.add(
         "IS_MAX_RECORD_FALLS",
         crate::mfpt::importance::MAX_RECORD_FALLS,
